@@ -1,0 +1,113 @@
+"""Robot descriptions: the packaged TX60 and the robots of example-robot-data."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import pinocchio as pin
+
+from .exceptions import InputError, RobotNotFound
+
+
+@dataclass(frozen=True)
+class RobotFrames:
+    """Default calibration frames of a known robot (``base=None``: the model's root frame)."""
+
+    tool: str
+    base: str | None = None
+
+
+#: Robots whose URDF ships inside pincal (``urdf/`` in the source tree).
+PACKAGED_URDFS = {"tx60": "tx60.urdf"}
+
+#: Default base and tool frames per robot name, used by :func:`default_frames`.
+DEFAULT_FRAMES = {
+    "tx60": RobotFrames(tool="flange", base="shoulder"),
+    "ur3": RobotFrames(tool="tool0"),
+    "ur5": RobotFrames(tool="tool0"),
+    "ur10": RobotFrames(tool="tool0"),
+    "panda": RobotFrames(tool="panda_hand_tcp"),
+    "kinova": RobotFrames(tool="j2s6s200_end_effector"),
+    "xarm7": RobotFrames(tool="link_eef"),
+    "z1": RobotFrames(tool="gripperStator"),
+}
+
+
+def urdf_dir() -> Path:
+    """Folder holding the packaged robot descriptions.
+
+    Installed, they live in ``pincal/urdf`` (the wheel maps the source tree's
+    top-level ``urdf/`` there); from a source checkout they are read in place.
+    """
+    installed = Path(str(resources.files("pincal"))) / "urdf"
+    if installed.is_dir():
+        return installed
+    return Path(__file__).resolve().parent.parent / "urdf"
+
+
+def _erd_names() -> list[str]:
+    import example_robot_data as erd
+
+    return sorted(erd.robots_loader.ROBOTS)
+
+
+def known_robots() -> list[str]:
+    """Names :func:`load_robot` accepts: pincal's own, then example-robot-data's."""
+    return sorted(PACKAGED_URDFS) + [n for n in _erd_names() if n not in PACKAGED_URDFS]
+
+
+def robot_urdf_path(name: str) -> Path:
+    """Path of the URDF behind a robot name (packaged or from example-robot-data)."""
+    if name in PACKAGED_URDFS:
+        return urdf_dir() / PACKAGED_URDFS[name]
+    import example_robot_data as erd
+
+    if name not in erd.robots_loader.ROBOTS:
+        raise RobotNotFound(name, known_robots())
+    loader = erd.robots_loader.ROBOTS[name]()
+    return Path(loader.df_path)
+
+
+def load_robot(name: str) -> pin.Model:
+    """Load a robot's kinematic model by name.
+
+    Args:
+        name: ``"tx60"`` (pincal's packaged Staubli TX60) or any robot of
+            example-robot-data (``"ur5"``, ``"ur10"``, ``"panda"``, ...).
+
+    Returns:
+        The ``pin.Model`` (fixed base).
+
+    Raises:
+        RobotNotFound: the name is unknown; the message lists the valid names.
+    """
+    if name in PACKAGED_URDFS:
+        return pin.buildModelFromUrdf(str(urdf_dir() / PACKAGED_URDFS[name]))
+    import example_robot_data as erd
+
+    if name not in erd.robots_loader.ROBOTS:
+        raise RobotNotFound(name, known_robots())
+    return erd.load(name).model
+
+
+def default_frames(name: str) -> RobotFrames | None:
+    """Default ``(tool, base)`` frames for a known robot name, or ``None``."""
+    return DEFAULT_FRAMES.get(name)
+
+
+def load_urdf(path: str | Path) -> pin.Model:
+    """Build a fixed-base ``pin.Model`` from a URDF file.
+
+    Raises:
+        InputError: the file is missing or Pinocchio cannot parse it (the message names the file).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such URDF file")
+    try:
+        return pin.buildModelFromUrdf(str(path))
+    except (RuntimeError, ValueError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise InputError(f"{path}: not a URDF Pinocchio can read ({first})") from exc

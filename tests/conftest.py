@@ -1,0 +1,43 @@
+"""Shared fixtures: robots are loaded once per test session."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from pincal import PoeModel, load_robot
+from pincal.robots import default_frames
+
+
+@functools.cache
+def cached_model(name: str) -> pin.Model:
+    """A robot's pin.Model, loaded once (callers must not modify it)."""
+    return load_robot(name)
+
+
+@functools.cache
+def cached_poe(name: str) -> PoeModel:
+    """The POE model of a robot between its default frames."""
+    frames = default_frames(name)
+    assert frames is not None
+    return PoeModel.from_pinocchio(cached_model(name), frames.tool, frames.base)
+
+
+def pinocchio_tool_poses(poe: PoeModel, model: pin.Model, Q: np.ndarray) -> np.ndarray:
+    """Tool poses in the base frame from Pinocchio's framesForwardKinematics, one by one."""
+    data = model.createData()
+    tool, base = model.getFrameId(poe.tool_frame), model.getFrameId(poe.base_frame)
+    out = np.empty((len(Q), 4, 4))
+    for k, q in enumerate(poe.to_q(Q)):
+        pin.framesForwardKinematics(model, data, q)
+        out[k] = (data.oMf[base].inverse() * data.oMf[tool]).homogeneous
+    return out
+
+
+@pytest.fixture
+def tx60() -> PoeModel:
+    """The packaged TX60 between 'shoulder' and 'flange'."""
+    return cached_poe("tx60")
