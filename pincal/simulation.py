@@ -1,0 +1,274 @@
+r"""Simulated calibration campaigns: a truth robot, random poses, tracker noise, outliers, compliance.
+
+Every set this module makes says so: its ``source`` starts with "simulated" and describes the
+truth, noise and seed. The truth is the nominal model plus an error set, either the paper's
+Table 2 (:data:`TABLE2`, read as method.md section 12 says: :math:`\delta\omega` [rad] and
+:math:`\delta v` [mm] added to the nominal twist coordinates, the tool error as
+:math:`g_{SH}\exp(\delta\xi_{SH})`) or random errors of given magnitudes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike
+
+from . import lie
+from .error_model import Poe42, make_error_model
+from .exceptions import InputError
+from .lie import Array
+from .measurements import MeasurementSet
+from .poe import PoeModel
+
+#: Paper Table 2 (Qiao et al. 2024), the identified TX60 errors, used as pincal's simulation
+#: truth. Rows dw_x, dw_y, dw_z [rad], dv_x, dv_y, dv_z [mm]; columns xi_1..xi_6, xi_SH.
+TABLE2 = np.array(
+    [
+        [-2.20e-4, 4.10e-4, 6.10e-4, 2.60e-4, -3.10e-4, 1.90e-4, 9.00e-5],
+        [-5.30e-4, 6.30e-4, -9.00e-5, -1.90e-4, -2.20e-4, -3.30e-4, -8.00e-5],
+        [-1.20e-4, 1.10e-3, 1.50e-3, -3.00e-5, 4.90e-4, -4.00e-5, 2.00e-3],
+        [-2.01e-2, -2.02e-2, -1.95e-2, -1.71e-2, -4.80e-3, 2.03e-2, 2.07e-2],
+        [1.34e-2, -2.03e-2, 2.00e-2, -2.22e-2, -2.02e-2, 2.30e-2, 2.00e-2],
+        [-1.40e-3, -1.94e-2, 2.01e-2, -1.90e-3, -3.80e-3, -1.68e-2, -5.90e-3],
+    ]
+)
+
+#: Joint ranges of the embedded TX60 campaign [deg]: the arm works in front of the robot (joint 1
+#: within +-75 deg of straight ahead) with moderate wrist motion, as a tracker campaign would.
+TX60_CAMPAIGN_JOINT_RANGE_DEG = np.array([75.0, 70.0, 100.0, 120.0, 90.0, 180.0])
+
+#: Box for the flange origin in the shoulder frame [m] (lower, upper corners): at most 0.30 m
+#: below the shoulder, i.e. at least 75 mm above the floor that base_link stands on.
+TX60_CAMPAIGN_BOX = (np.array([-1.0, -1.0, -0.30]), np.array([1.0, 1.0, 1.0]))
+
+
+@dataclass(frozen=True)
+class TrackerNoise:
+    """Gaussian measurement noise, independent per axis.
+
+    Attributes:
+        sigma_position_m: standard deviation per axis of the measured position [m].
+        sigma_orientation_rad: standard deviation per axis of the measured orientation [rad]
+            (a rotation vector applied on the left of the true orientation).
+    """
+
+    sigma_position_m: float = 1e-5
+    sigma_orientation_rad: float = float(np.radians(0.003))
+
+    def describe(self) -> str:
+        """The noise in mm and deg, labelled."""
+        return f"sigma {self.sigma_position_m * 1e3:g} mm and {np.degrees(self.sigma_orientation_rad):g} deg per axis"
+
+
+@dataclass(frozen=True, eq=False)
+class SimulatedCampaign:
+    """A simulated measurement campaign and the truth behind it.
+
+    Attributes:
+        measurements: the simulated rows (``source`` starts with "simulated").
+        nominal: the model the calibration starts from.
+        truth: the model that produced the measurements (before compliance and noise).
+        true_positions: ``(N, 3)`` noise-free measured points [m] (compliance included).
+        true_rotations: ``(N, 3, 3)`` noise-free orientations, or None for position-only rows.
+        outlier_rows: indices of the rows given a gross error.
+        description: how the set was made, one line.
+    """
+
+    measurements: MeasurementSet
+    nominal: PoeModel
+    truth: PoeModel
+    true_positions: Array
+    true_rotations: Array | None
+    outlier_rows: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    description: str = ""
+
+
+def table2_truth(nominal: PoeModel) -> PoeModel:
+    """The nominal model plus the paper's Table 2 errors (6-joint chains only)."""
+    if nominal.n_joints != 6:
+        raise InputError(f"Table 2 holds errors of 6 joints; the chain has {nominal.n_joints}")
+    em = Poe42(nominal)
+    return em.poe(em.from_paper_table(TABLE2))
+
+
+def random_truth(
+    nominal: PoeModel,
+    rng: np.random.Generator | int | None = None,
+    angle_rad: float = 1e-3,
+    length_m: float = 1e-3,
+    error_model: str = "poe42",
+) -> tuple[PoeModel, Array]:
+    """Nominal plus random errors, uniform in ``[-angle_rad, angle_rad]`` / ``[-length_m, length_m]``.
+
+    Args:
+        nominal: the nominal model.
+        rng: generator or seed.
+        angle_rad: bound of every angular parameter [rad].
+        length_m: bound of every length parameter [m].
+        error_model: ``"poe42"`` (gains and pitches included) or ``"revolute"``.
+
+    Returns:
+        The truth model and its parameter vector in that error model.
+    """
+    rng = np.random.default_rng(rng)
+    em = make_error_model(error_model, nominal)
+    bounds = np.array([angle_rad if u == "rad" else length_m for u in em.param_units])
+    p = rng.uniform(-bounds, bounds)
+    return em.poe(p), p
+
+
+def configurations_in_box(
+    poe: PoeModel,
+    n: int,
+    rng: np.random.Generator,
+    box: tuple[ArrayLike, ArrayLike] | None = None,
+    joint_bounds: tuple[ArrayLike, ArrayLike] | None = None,
+    max_draws: int = 1_000_000,
+) -> Array:
+    """``(n, n_joints)`` random joint values, uniform inside the limits, tool origin inside ``box``.
+
+    Args:
+        poe: the model that decides where the tool is.
+        n: number of configurations.
+        rng: random generator.
+        box: ``(lower, upper)`` corners in the base frame [m], or None for no restriction.
+        joint_bounds: ``(lower, upper)`` joint ranges [rad or m], intersected with the limits;
+            None for the full limits.
+        max_draws: give up after this many candidates.
+    """
+    lo = np.where(np.isfinite(poe.lower), poe.lower, -np.pi)
+    hi = np.where(np.isfinite(poe.upper), poe.upper, np.pi)
+    if joint_bounds is not None:
+        lo = np.maximum(lo, np.asarray(joint_bounds[0], dtype=float))
+        hi = np.minimum(hi, np.asarray(joint_bounds[1], dtype=float))
+        if np.any(lo > hi):
+            raise InputError("joint_bounds do not overlap the joint limits")
+    if box is None:
+        return rng.uniform(lo, hi, size=(n, poe.n_joints))
+    lower, upper = (np.asarray(c, dtype=float) for c in box)
+    found: list[Array] = []
+    count, drawn = 0, 0
+    while count < n:
+        if drawn >= max_draws:
+            raise InputError(f"only {count} of {n} random configurations reach the box {lower}..{upper} m")
+        Q = rng.uniform(lo, hi, size=(4096, poe.n_joints))
+        drawn += len(Q)
+        p = poe.forward(Q)[:, :3, 3]
+        keep = Q[np.all((p >= lower) & (p <= upper), axis=1)]
+        found.append(keep)
+        count += len(keep)
+    return np.vstack(found)[:n]
+
+
+def gravity_deflection(poe: PoeModel, Q: ArrayLike, compliance_rad_per_nm: ArrayLike) -> Array:
+    r"""Joint deflections [rad] proportional to the gravity torque of the source model.
+
+    :math:`\Delta\theta = c \odot \tau_g(\theta)` with Pinocchio's generalised gravity
+    (the model's inertias: approximate for the packaged TX60).
+    """
+    Q = np.asarray(Q, dtype=float)
+    c = np.broadcast_to(np.asarray(compliance_rad_per_nm, dtype=float), (poe.n_joints,))
+    model = poe.model
+    data = model.createData()
+    iv = [model.idx_vs[j] for j in poe.joint_ids]
+    tau = np.array([pin.computeGeneralizedGravity(model, data, q)[iv] for q in poe.to_q(Q)])
+    return c * tau
+
+
+def simulate_campaign(
+    nominal: PoeModel,
+    truth: PoeModel,
+    n_poses: int = 160,
+    seed: int = 0,
+    noise: TrackerNoise | None = None,
+    workspace: tuple[ArrayLike, ArrayLike] | None = None,
+    joint_bounds: tuple[ArrayLike, ArrayLike] | None = None,
+    orientation: bool = True,
+    tool_points: ArrayLike | None = None,
+    n_outliers: int = 0,
+    outlier_m: float = 5e-3,
+    compliance_rad_per_nm: ArrayLike | None = None,
+    label: str = "",
+) -> SimulatedCampaign:
+    """Simulate a tracker campaign on the truth robot.
+
+    Args:
+        nominal: the model a calibration will start from (defines the joint names).
+        truth: the robot that is "measured".
+        n_poses: number of configurations.
+        seed: seed of every random draw (configurations, noise, outliers), in that order.
+        noise: tracker noise (default 0.010 mm and 0.003 deg per axis).
+        workspace: ``(lower, upper)`` box [m] in the base frame for the tool origin, or None.
+        joint_bounds: ``(lower, upper)`` joint ranges to draw from (within the limits), or None.
+        orientation: full-pose rows (True) or position-only rows.
+        tool_points: ``(K, 3)`` reflector points in the tool frame [m]; each configuration then
+            gives K position-only rows with targets 0..K-1. Default: the tool origin.
+        n_outliers: rows given a gross position error.
+        outlier_m: size of each gross error [m], in a random direction.
+        compliance_rad_per_nm: joint compliance (scalar or per joint) for an unmodelled
+            gravity deflection, or None.
+        label: text added to the set's description.
+    """
+    noise = noise or TrackerNoise()
+    rng = np.random.default_rng(seed)
+    Q = configurations_in_box(truth, n_poses, rng, workspace, joint_bounds)
+    Q_true = Q if compliance_rad_per_nm is None else Q + gravity_deflection(truth, Q, compliance_rad_per_nm)
+    T = truth.forward(Q_true)
+    if tool_points is not None:
+        points = np.asarray(tool_points, dtype=float).reshape(-1, 3)
+        if orientation:
+            raise InputError("several reflector points give position-only rows: use orientation=False")
+    else:
+        points = np.zeros((1, 3))
+    K = len(points)
+    joints = np.repeat(Q, K, axis=0)
+    targets = np.tile(np.arange(K), n_poses)
+    T_rows = np.repeat(T, K, axis=0)
+    true_positions = lie.act(T_rows, points[targets])
+    N = len(joints)
+    positions = true_positions + rng.normal(scale=noise.sigma_position_m, size=(N, 3))
+    true_rotations = rotations = None
+    if orientation:
+        true_rotations = T_rows[:, :3, :3]
+        rotations = lie.exp3(rng.normal(scale=noise.sigma_orientation_rad, size=(N, 3))) @ true_rotations
+    outliers = np.sort(rng.choice(N, size=n_outliers, replace=False)) if n_outliers else np.zeros(0, dtype=int)
+    if n_outliers:
+        direction = rng.normal(size=(n_outliers, 3))
+        positions[outliers] += outlier_m * direction / np.linalg.norm(direction, axis=1, keepdims=True)
+    parts = [
+        f"simulated: {n_poses} configurations of {truth.tool_frame!r} in {truth.base_frame!r}",
+        "full pose" if orientation else f"position only, {K} reflector(s)",
+        noise.describe(),
+        f"seed {seed}",
+    ]
+    if joint_bounds is not None:
+        parts.append("joints drawn in restricted ranges")
+    if workspace is not None:
+        lo, hi = (np.asarray(c, dtype=float) for c in workspace)
+        parts.append(f"tool in the box {np.round(lo, 3).tolist()}..{np.round(hi, 3).tolist()} m")
+    if n_outliers:
+        parts.append(f"{n_outliers} outliers of {outlier_m * 1e3:g} mm")
+    if compliance_rad_per_nm is not None:
+        parts.append("unmodelled gravity compliance")
+    if label:
+        parts.append(label)
+    description = "; ".join(parts)
+    measurements = MeasurementSet(
+        joints=joints,
+        positions=positions,
+        rotations=rotations,
+        targets=targets,
+        joint_names=nominal.joint_names,
+        source=description,
+    )
+    return SimulatedCampaign(
+        measurements=measurements,
+        nominal=nominal,
+        truth=truth,
+        true_positions=true_positions,
+        true_rotations=true_rotations,
+        outlier_rows=outliers,
+        description=description,
+    )

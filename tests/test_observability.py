@@ -1,0 +1,71 @@
+"""Observability indices O1..O5 (method.md section 10)."""
+
+import numpy as np
+import pytest
+
+from pincal import lie
+from pincal.error_model import Poe42, RevoluteErrors
+from pincal.exceptions import InputError
+from pincal.measurements import MeasurementSet
+from pincal.observability import indices_from_singular_values, observability, scaled_jacobian
+from pincal.residuals import CalibrationProblem
+
+
+def test_indices_from_known_singular_values():
+    """O1..O5 follow their definitions for s = (4, 2, 1) over m = 4 poses."""
+    o = indices_from_singular_values([1.0, 4.0, 2.0], n_poses=4, scaling="none")
+    assert o.O1 == pytest.approx(2.0 / 2.0)  # (4*2*1)^(1/3) / sqrt(4)
+    assert o.O2 == pytest.approx(0.25)
+    assert o.O3 == pytest.approx(1.0)
+    assert o.O4 == pytest.approx(0.25)
+    assert o.O5 == pytest.approx(1 / (0.25 + 0.5 + 1.0))
+    assert o.rank == 3 and list(o.singular_values) == [4.0, 2.0, 1.0]
+
+
+def test_rank_deficient_set_reports_zero_indices(tx60):
+    """Position-only data: an offset reflector loses the 3 tool rotations (rank 39 of 42), O1, O3, O5 = 0.
+
+    A reflector on joint 6's axis (the flange origin) also hides joint 6's rotation part: rank 36.
+    """
+    rng = np.random.default_rng(0)
+    Q = tx60.random_configurations(40, rng)
+    T = tx60.forward(Q)
+    offset = np.array([[0.03, 0.0, 0.05]])
+    mset = MeasurementSet(Q, lie.act(T, offset[0]))
+    o = observability(CalibrationProblem(Poe42(tx60), mset, tool_points=offset))
+    assert o.rank == 39
+    assert o.O1 == 0 and o.O3 == 0 and o.O5 == 0
+    on_axis = observability(CalibrationProblem(Poe42(tx60), MeasurementSet(Q, T[:, :3, 3])))
+    assert on_axis.rank == 36
+
+
+def test_unit_scaling_ignores_parameter_units(tx60):
+    """With 'unit' scaling the indices do not change when residual units change; 'none' does change."""
+    rng = np.random.default_rng(1)
+    Q = tx60.random_configurations(50, rng)
+    T = tx60.forward(Q)
+    mset = MeasurementSet(Q, T[:, :3, 3], lie.exp3(np.zeros((50, 3))) @ T[:, :3, :3])
+    problem = CalibrationProblem(RevoluteErrors(tx60), mset)
+    J = scaled_jacobian(problem, scaling="unit")
+    np.testing.assert_allclose(np.linalg.norm(J, axis=0), 1.0)
+    unit = observability(problem)
+    none = observability(problem, scaling="none")
+    assert unit.scaling == "unit" and none.scaling == "none"
+    assert unit.rank == none.rank == 30
+    assert not np.isclose(unit.O1, none.O1)
+    with pytest.raises(InputError, match="unit, none"):
+        observability(problem, scaling="max")
+
+
+def test_more_spread_poses_observe_better(tx60):
+    """Poses spread over the joint ranges observe better (O1, O3) than poses clustered near zero."""
+    rng = np.random.default_rng(2)
+    wide = tx60.random_configurations(60, rng)
+    narrow = wide * 0.05
+
+    def indices(Q):
+        T = tx60.forward(Q)
+        return observability(CalibrationProblem(RevoluteErrors(tx60), MeasurementSet(Q, T[:, :3, 3], T[:, :3, :3])))
+
+    assert indices(wide).O1 > indices(narrow).O1
+    assert indices(wide).O3 > indices(narrow).O3

@@ -1,0 +1,96 @@
+"""Residuals, weighting and the paper's fitness (eq. 13)."""
+
+import numpy as np
+import pytest
+
+from pincal import lie
+from pincal.error_model import Poe42
+from pincal.exceptions import InputError
+from pincal.measurements import MeasurementSet
+from pincal.residuals import CalibrationProblem, Weighting
+
+
+def offset_measurements(tx60, rng, n=20):
+    """Measurements of the nominal TX60 moved by known position and orientation offsets."""
+    Q = tx60.random_configurations(n, rng)
+    T = tx60.forward(Q)
+    dp = rng.normal(scale=1e-3, size=(n, 3))
+    dphi = rng.normal(scale=1e-3, size=(n, 3))
+    return MeasurementSet(Q, T[:, :3, 3] + dp, lie.exp3(dphi) @ T[:, :3, :3]), dp, dphi
+
+
+def test_errors_are_position_difference_and_rotation_log(tx60):
+    """Errors: dp = p_meas - p_model [m] and dphi = log3(R_meas R_model^T) [rad], not log6's linear part."""
+    rng = np.random.default_rng(0)
+    mset, dp, dphi = offset_measurements(tx60, rng)
+    problem = CalibrationProblem(Poe42(tx60), mset)
+    got_dp, got_dphi = problem.errors(np.zeros(42))
+    np.testing.assert_allclose(got_dp, dp, atol=1e-15)
+    np.testing.assert_allclose(got_dphi, dphi, atol=1e-15)
+
+
+def test_fitness_is_eq13_in_mm_and_rad(tx60):
+    """Fitness f = sum_j sqrt(k1 |dphi_j|^2 + |dp_j|^2) with dp in mm, dphi in rad, k1 = 100."""
+    rng = np.random.default_rng(1)
+    mset, dp, dphi = offset_measurements(tx60, rng)
+    problem = CalibrationProblem(Poe42(tx60), mset)
+    expected = np.sum(np.sqrt(100 * np.sum(dphi**2, axis=1) + np.sum((dp * 1e3) ** 2, axis=1)))
+    assert problem.fitness(np.zeros(42)) == pytest.approx(expected, rel=1e-12)
+    assert problem.cost(np.zeros(42)) == pytest.approx(np.sum(problem.residuals(np.zeros(42)) ** 2), rel=1e-12)
+    k1 = CalibrationProblem(Poe42(tx60), mset, Weighting(k1_mm2_per_rad2=400))
+    expected = np.sum(np.sqrt(400 * np.sum(dphi**2, axis=1) + np.sum((dp * 1e3) ** 2, axis=1)))
+    assert k1.fitness(np.zeros(42)) == pytest.approx(expected, rel=1e-12)
+
+
+def test_fitness_of_many_parameter_sets(tx60):
+    """fitness((P, B)) equals fitness of each row."""
+    rng = np.random.default_rng(2)
+    mset, _, _ = offset_measurements(tx60, rng)
+    problem = CalibrationProblem(Poe42(tx60), mset)
+    P = rng.normal(scale=1e-3, size=(5, 42))
+    np.testing.assert_allclose(problem.fitness(P), [problem.fitness(p) for p in P], rtol=1e-13)
+    np.testing.assert_allclose(problem.cost(P), [problem.cost(p) for p in P], rtol=1e-13)
+
+
+def test_sigma_weighting_and_row_weights(tx60):
+    """With sigmas each residual is divided by its sigma; row weights multiply the row."""
+    rng = np.random.default_rng(3)
+    mset, dp, dphi = offset_measurements(tx60, rng, n=4)
+    weights = np.array([1.0, 2.0, 0.5, 1.0])
+    mset = MeasurementSet(mset.joints, mset.positions, mset.rotations, weights=weights)
+    w = Weighting(sigma_position_m=2e-5, sigma_orientation_rad=1e-4)
+    r = CalibrationProblem(Poe42(tx60), mset, w).weighted_errors(np.zeros(42))
+    np.testing.assert_allclose(r[:, :3], weights[:, None] * dp / 2e-5, rtol=1e-9)
+    np.testing.assert_allclose(r[:, 3:], weights[:, None] * dphi / 1e-4, rtol=1e-9)
+    assert "sigma_p = 0.02 mm" in w.describe()
+    assert "k1 = 100 mm^2/rad^2" in Weighting().describe()
+
+
+def test_weighting_rejects_bad_values():
+    """Half-given sigmas and non-positive values are InputErrors."""
+    with pytest.raises(InputError, match="both"):
+        Weighting(sigma_position_m=1e-5)
+    with pytest.raises(InputError, match="k1"):
+        Weighting(k1_mm2_per_rad2=-1)
+
+
+def test_position_only_residuals_and_tool_points(tx60):
+    """Position-only rows give 3 residuals each, measured at the target's tool point."""
+    rng = np.random.default_rng(4)
+    Q = tx60.random_configurations(6, rng)
+    points = np.array([[0.0, 0.0, 0.1], [0.05, 0.0, 0.0]])
+    targets = np.array([0, 1, 0, 1, 0, 1])
+    T = tx60.forward(Q)
+    mset = MeasurementSet(Q, lie.act(T, points[targets]), targets=targets)
+    problem = CalibrationProblem(Poe42(tx60), mset, tool_points=points)
+    assert problem.n_residuals == 18 and problem.residuals_per_row == 3
+    np.testing.assert_allclose(problem.residuals(np.zeros(42)), 0, atol=1e-12)
+    with pytest.raises(InputError, match="tool_points"):
+        CalibrationProblem(Poe42(tx60), mset, tool_points=points[:1])
+
+
+def test_joint_count_mismatch(tx60):
+    """Measurements with the wrong number of joints are refused naming the counts."""
+    mset = MeasurementSet(np.zeros((3, 5)), np.zeros((3, 3)), source="five.csv")
+    with pytest.raises(InputError, match="five.csv: 5 joint values per row, the chain has 6"):
+        CalibrationProblem(Poe42(tx60), mset)
