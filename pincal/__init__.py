@@ -12,6 +12,7 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0+source"
 
+from .error_model import ErrorModel, Poe42, RevoluteErrors, make_error_model
 from .exceptions import (
     ChainError,
     FrameNotFound,
@@ -22,23 +23,49 @@ from .exceptions import (
     ShapeError,
     UnsupportedJoint,
 )
+from .identification import CalibrationSettings, IdentificationResult, SearchBox, calibrate
+from .measurements import DataError, MeasurementSet, read_measurements, write_measurements
+from .metrics import ErrorStats, evaluate
+from .observability import ObservabilityIndices, observability
 from .poe import PoeModel, poe_forward
+from .residuals import CalibrationProblem, Weighting
 from .robots import known_robots, load_robot, load_urdf, robot_urdf_path
+from .simulation import TrackerNoise, simulate_campaign
 
 __all__ = [
+    "CalibrationProblem",
+    "CalibrationSettings",
     "ChainError",
+    "DataError",
+    "ErrorModel",
+    "ErrorStats",
     "FrameNotFound",
+    "IdentificationResult",
     "InputError",
     "JointNotFound",
+    "MeasurementSet",
+    "ObservabilityIndices",
     "PincalError",
+    "Poe42",
     "PoeModel",
+    "RevoluteErrors",
     "RobotNotFound",
+    "SearchBox",
     "ShapeError",
+    "TrackerNoise",
     "UnsupportedJoint",
+    "Weighting",
     "__version__",
+    "calibrate",
+    "evaluate",
     "known_robots",
     "load_robot",
     "load_urdf",
+    "make_error_model",
+    "observability",
     "poe_forward",
+    "read_measurements",
     "robot_urdf_path",
+    "simulate_campaign",
+    "write_measurements",
 ]

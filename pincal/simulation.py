@@ -35,8 +35,9 @@ TABLE2 = np.array(
     ]
 )
 
-#: Joint ranges of the embedded TX60 campaign [deg]: the arm works in front of the robot (joint 1
-#: within +-75 deg of straight ahead) with moderate wrist motion, as a tracker campaign would.
+#: Joint ranges of the embedded TX60 campaign [deg], each +- about zero: restricted like a tracker
+#: campaign that keeps the reflector in view (joint 1 within +-75 deg, moderate wrist motion).
+#: With the Table 2 truth they give the nominal errors method.md quotes (ACPE ~0.6 mm, ~0.15 deg).
 TX60_CAMPAIGN_JOINT_RANGE_DEG = np.array([75.0, 70.0, 100.0, 120.0, 90.0, 180.0])
 
 #: Box for the flange origin in the shoulder frame [m] (lower, upper corners): at most 0.30 m
@@ -272,3 +273,48 @@ def simulate_campaign(
         outlier_rows=outliers,
         description=description,
     )
+
+
+def apply_joint_offsets(poe: PoeModel, offsets: ArrayLike) -> PoeModel:
+    r"""The same robot with joint zero offsets folded into its twists and tool (exactly).
+
+    A robot whose joints read :math:`\theta` while they stand at :math:`\theta + \delta` has
+    :math:`\prod_i e^{\hat\xi_i(\theta_i + \delta_i)} g_{SH} = \prod_i e^{\hat\xi'_i\theta_i} g'_{SH}`
+    with :math:`E_i = e^{\hat\xi_i\delta_i}`, :math:`\xi'_i = \mathrm{Ad}(E_1\cdots E_{i-1})\xi_i`
+    and :math:`g'_{SH} = E_1\cdots E_n g_{SH}`: offsets are absorbed by the POE twists
+    (method.md section 5).
+
+    Args:
+        poe: the robot.
+        offsets: ``(n,)`` joint zero offsets [rad or m].
+    """
+    offsets = np.asarray(offsets, dtype=float).reshape(poe.n_joints)
+    E = lie.exp6(poe.twists * offsets[:, None])
+    prefix = np.eye(4)
+    twists = np.empty_like(poe.twists)
+    for i in range(poe.n_joints):
+        twists[i] = lie.adjoint(prefix) @ poe.twists[i]
+        prefix = prefix @ E[i]
+    return poe.replace_kinematics(twists, prefix @ poe.tool_matrix)
+
+
+def hard_truth(
+    nominal: PoeModel,
+    rng: np.random.Generator | int | None = None,
+    twist_scale: float = 10.0,
+    offset_rad: float = float(np.radians(2.0)),
+    tool_offset_m: float = 0.020,
+) -> PoeModel:
+    """A truth far from nominal, for testing global searches (the identifier issue's benchmark).
+
+    Per seed: every twist and tool error of the paper's Table 2 magnitude times
+    ``twist_scale`` with a random sign and a random factor in [0.5, 1.5]; joint zero offsets
+    uniform in ``[-offset_rad, offset_rad]``; a tool position error uniform in
+    ``[-tool_offset_m, tool_offset_m]`` per axis. 6-joint chains (Table 2) only.
+    """
+    rng = np.random.default_rng(rng)
+    table = TABLE2 * twist_scale * rng.choice([-1.0, 1.0], size=TABLE2.shape) * rng.uniform(0.5, 1.5, TABLE2.shape)
+    em = Poe42(nominal)
+    p = em.from_paper_table(table)
+    p[-6:-3] += rng.uniform(-tool_offset_m, tool_offset_m, size=3)
+    return apply_joint_offsets(em.poe(p), rng.uniform(-offset_rad, offset_rad, size=nominal.n_joints))

@@ -14,7 +14,23 @@ def test_all_is_sorted_and_importable():
 
 def test_modules_import():
     """Every module of the package imports on its own."""
-    for module in ["lie", "poe", "robots", "exceptions", "cli", "tables"]:
+    for module in [
+        "lie",
+        "poe",
+        "robots",
+        "exceptions",
+        "cli",
+        "tables",
+        "error_model",
+        "residuals",
+        "metrics",
+        "observability",
+        "simulation",
+        "datasets",
+        "measurements",
+        "plots",
+        "identification",
+    ]:
         importlib.import_module(f"pincal.{module}")
 
 

@@ -117,3 +117,26 @@ def test_random_truth_bounds(name, tx60):
     assert np.all(np.abs(p) <= 3e-3) and np.abs(p).max() > 1e-3
     if name == "revolute":
         np.testing.assert_allclose(np.linalg.norm(truth.twists[:, 3:], axis=1), 1.0, atol=1e-15)
+
+
+def test_joint_offsets_fold_into_twists(tx60):
+    """apply_joint_offsets(poe, d).forward(theta) equals poe.forward(theta + d) to 1e-14."""
+    from pincal.simulation import apply_joint_offsets
+
+    rng = np.random.default_rng(10)
+    d = rng.uniform(-0.05, 0.05, 6)
+    Q = tx60.random_configurations(100, rng)
+    np.testing.assert_allclose(apply_joint_offsets(tx60, d).forward(Q), tx60.forward(Q + d), atol=1e-14)
+
+
+def test_hard_truth_is_far_from_nominal(tx60):
+    """Hard truths move the TX60 by millimetres to centimetres and differ per seed."""
+    from pincal.simulation import hard_truth
+
+    Q = tx60.random_configurations(200, 11)
+    errors = []
+    for seed in range(3):
+        truth = hard_truth(tx60, seed)
+        errors.append(np.linalg.norm(truth.forward(Q)[:, :3, 3] - tx60.forward(Q)[:, :3, 3], axis=1).mean())
+    assert min(errors) > 2e-3 and max(errors) < 0.1
+    assert len(set(np.round(errors, 6))) == 3

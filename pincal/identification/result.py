@@ -1,0 +1,220 @@
+"""What a calibration returns: the calibrated model, each stage's numbers, a JSON-ready report."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..error_model import ErrorModel
+from ..lie import Array
+from ..measurements import MeasurementSet
+from ..metrics import ErrorStats
+from ..observability import ObservabilityIndices
+from ..poe import PoeModel
+from ..residuals import Weighting
+from ..tables import format_table
+
+PAPER_ROWS = ("dw_x [rad]", "dw_y [rad]", "dw_z [rad]", "dv_x [mm]", "dv_y [mm]", "dv_z [mm]")
+
+
+@dataclass(frozen=True, eq=False)
+class StageResult:
+    """One stage of a calibration (a global search or a Levenberg-Marquardt run).
+
+    Attributes:
+        name: ``"lm-probe"`` (LM from the nominal model, seeding the pack), ``"gwo"``,
+            ``"igwo"`` or ``"lm"``.
+        parameters: the stage's estimate.
+        fitness: eq. 13 on the identification set.
+        cost: sum of squared weighted residuals on the identification set.
+        history: best eq. 13 fitness per iteration (global stages) or least-squares cost per
+            accepted step (LM), starting with the initial value.
+        identification: errors on the identification set after the stage.
+        validation: errors on the validation set after the stage (None without one).
+        wall_time_s: elapsed time [s].
+        n_evaluations: fitness evaluations (global) or Jacobian evaluations (LM).
+        n_iterations: iterations run.
+        note: how it stopped.
+    """
+
+    name: str
+    parameters: Array
+    fitness: float
+    cost: float
+    history: Array
+    identification: ErrorStats
+    validation: ErrorStats | None
+    wall_time_s: float
+    n_evaluations: int
+    n_iterations: int
+    note: str
+
+    @property
+    def history_kind(self) -> str:
+        """``"fitness"`` (eq. 13) for global stages, ``"cost"`` (sum of squares) for LM."""
+        return "cost" if self.name.startswith("lm") else "fitness"
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict."""
+        return {
+            "name": self.name,
+            "fitness_eq13": self.fitness,
+            "cost": self.cost,
+            "identification": self.identification.to_dict(),
+            "validation": None if self.validation is None else self.validation.to_dict(),
+            "wall_time_s": self.wall_time_s,
+            "n_evaluations": self.n_evaluations,
+            "n_iterations": self.n_iterations,
+            "note": self.note,
+            "history_kind": self.history_kind,
+            "history": [float(h) for h in self.history],
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class IdentificationResult:
+    """The outcome of :func:`pincal.calibrate`.
+
+    Attributes:
+        model: the calibrated :class:`~pincal.poe.PoeModel` (``model.to_pinocchio()`` for Pinocchio).
+        nominal: the model the calibration started from.
+        error_model: the parameterisation used (``error_model.name``: ``"poe42"`` or ``"revolute"``).
+        parameters: the identified parameter vector (SI; names in ``error_model.param_names``).
+        method: ``"igwo+lm"``, ``"lm"``, ``"igwo"``, ``"gwo"`` or ``"gwo+lm"``.
+        seed: seed of the global stage.
+        weighting: residual weighting.
+        stages: every stage run, in order.
+        chosen: name of the stage whose estimate is the result.
+        identification_before: nominal model on the identification set.
+        identification_after: calibrated model on the identification set.
+        validation_before: nominal model on the validation set (None without one).
+        validation_after: calibrated model on the validation set (None without one).
+        observability: O1..O5 of the identification poses under the error model.
+        identification: the identification measurements.
+        validation: the validation measurements, or None.
+        total_time_s: wall time of the whole calibration [s].
+    """
+
+    model: PoeModel
+    nominal: PoeModel
+    error_model: ErrorModel
+    parameters: Array
+    method: str
+    seed: int
+    weighting: Weighting
+    stages: tuple[StageResult, ...]
+    chosen: str
+    identification_before: ErrorStats
+    identification_after: ErrorStats
+    validation_before: ErrorStats | None
+    validation_after: ErrorStats | None
+    observability: ObservabilityIndices
+    identification: MeasurementSet
+    validation: MeasurementSet | None
+    total_time_s: float
+
+    # ------------------------------------------------------------------ layouts
+    def paper_table(self) -> Array:
+        """Identified errors in the paper's Table 2 layout, ``(6, n + 1)`` (rows: dw [rad], dv [mm])."""
+        return self.error_model.to_paper_table(self.parameters)
+
+    def stage(self, name: str) -> StageResult:
+        """The stage called ``name``."""
+        for s in self.stages:
+            if s.name == name:
+                return s
+        raise KeyError(f"no stage {name!r}; stages: {[s.name for s in self.stages]}")
+
+    @property
+    def timing_s(self) -> dict[str, float]:
+        """Wall time per stage and in total [s]."""
+        out = {s.name: s.wall_time_s for s in self.stages}
+        out["total"] = self.total_time_s
+        return out
+
+    # ------------------------------------------------------------------ reports
+    def report(self) -> dict[str, Any]:
+        """A JSON-ready dict of everything the calibration found (schema in the README)."""
+        from .. import __version__
+
+        def stats(s: ErrorStats | None) -> dict[str, Any] | None:
+            return None if s is None else s.to_dict()
+
+        columns = [f"xi_{i + 1}" for i in range(self.nominal.n_joints)] + ["xi_SH"]
+        ident, valid = self.identification, self.validation
+        return {
+            "pincal_version": __version__,
+            "pinocchio_version": pin.__version__,
+            "method": self.method,
+            "error_model": self.error_model.name,
+            "n_parameters": self.error_model.n_params,
+            "seed": self.seed,
+            "chosen_stage": self.chosen,
+            "robot": {
+                "base_frame": self.nominal.base_frame,
+                "tool_frame": self.nominal.tool_frame,
+                "joint_names": list(self.nominal.joint_names),
+            },
+            "data": {
+                "identification_source": ident.source,
+                "validation_source": None if valid is None else valid.source,
+                "simulated": ident.is_simulated and (valid is None or valid.is_simulated),
+                "orientation": ident.has_orientation,
+            },
+            "weighting": self.weighting.describe(),
+            "identification": {"before": stats(self.identification_before), "after": stats(self.identification_after)},
+            "validation": {"before": stats(self.validation_before), "after": stats(self.validation_after)},
+            "stages": [s.to_dict() for s in self.stages],
+            "observability": self.observability.to_dict(),
+            "parameters": {
+                "names": list(self.error_model.param_names),
+                "units": list(self.error_model.param_units),
+                "values": [float(x) for x in self.parameters],
+                "paper_table": {
+                    "rows": list(PAPER_ROWS),
+                    "columns": columns,
+                    "values": self.paper_table().tolist(),
+                },
+            },
+            "timing_s": self.timing_s,
+        }
+
+    def table(self) -> str:
+        """The paper-style table: ACPE/ACAE of the nominal model and after each stage."""
+
+        def cells(s: ErrorStats | None) -> list[str]:
+            if s is None:
+                return ["-", "-"]
+            return [f"{s.acpe_mm:.4f}", "-" if s.acae_deg is None else f"{s.acae_deg:.4f}"]
+
+        rows = [["nominal model", *cells(self.identification_before), *cells(self.validation_before), "", ""]]
+        for s in self.stages:
+            mark = " *" if s.name == self.chosen else ""
+            row = [s.name + mark, *cells(s.identification), *cells(s.validation), f"{s.wall_time_s:.3f}", s.note]
+            rows.append(row)
+        n_id = len(self.identification)
+        n_va = 0 if self.validation is None else len(self.validation)
+        simulated = " (SIMULATED data)" if self.identification.is_simulated else ""
+        title = (
+            f"pincal {self.method}, error model {self.error_model.name} ({self.error_model.n_params} parameters), "
+            f"{n_id} identification / {n_va} validation rows{simulated}"
+        )
+        headers = ["stage", "ident ACPE [mm]", "ident ACAE [deg]", "valid ACPE [mm]", "valid ACAE [deg]"]
+        headers += ["time [s]", ""]
+        footer = f"* the result ({self.chosen}); total {self.total_time_s:.3f} s"
+        footer += f"; weighting: {self.weighting.describe()}"
+        return format_table(headers, rows, title=title) + "\n" + footer
+
+    def paper_table_text(self, truth: Array | None = None) -> str:
+        """The identified errors in the paper's Table 2 layout, optionally beside a known truth."""
+        table = self.paper_table()
+        columns = [f"xi_{i + 1}" for i in range(self.nominal.n_joints)] + ["xi_SH"]
+        rows = []
+        for r, label in enumerate(PAPER_ROWS):
+            rows.append([label, *(f"{x:+.3e}" for x in table[r])])
+            if truth is not None:
+                rows.append(["  truth", *(f"{x:+.3e}" for x in np.asarray(truth)[r])])
+        return format_table(["", *columns], rows, title="identified errors (paper Table 2 layout)")
