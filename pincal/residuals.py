@@ -219,3 +219,7 @@ class CalibrationProblem:
             blocks.append(-(s_phi * w) * (lie.right_jacobian3_inv(dphi) @ Js[:, 3:]))
         J = np.concatenate(blocks, axis=1).reshape(-1, self.error_model.n_params)
         return self._weigh(dp, dphi).reshape(-1), J
+
+    def jacobian_matrix(self, p: ArrayLike) -> Array:
+        """Only the Jacobian ``(N * m, B)`` of :meth:`jacobian` (for solvers that ask for it separately)."""
+        return self.jacobian(p)[1]
