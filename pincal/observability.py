@@ -97,10 +97,14 @@ def indices_from_singular_values(s: ArrayLike, n_poses: int, scaling: str) -> Ob
 
 
 def scaled_jacobian(problem: CalibrationProblem, p: ArrayLike | None = None, scaling: str = "unit") -> Array:
-    """The identification Jacobian at ``p`` (default nominal) with its columns scaled."""
+    """The identification Jacobian at ``p`` (default the start) with its columns scaled.
+
+    ``problem`` may also be a :class:`~pincal.identifiability.FreeParameters` view (the
+    Jacobian of the free parameters only).
+    """
     if scaling not in SCALINGS:
         raise InputError(f"unknown column scaling {scaling!r}; choose one of {', '.join(SCALINGS)}")
-    p = problem.error_model.zero() if p is None else np.asarray(p, dtype=float)
+    p = problem.zero() if p is None else np.asarray(p, dtype=float)
     _, J = problem.jacobian(p)
     if scaling == "unit":
         norms = np.linalg.norm(J, axis=0)

@@ -20,14 +20,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from . import lie
 from .error_model import ErrorModel, spatial_jacobian
-from .exceptions import InputError
+from .exceptions import InputError, ShapeError
 from .lie import Array
 from .measurements import MeasurementSet
-from .poe import poe_forward, poe_forward_soa
+from .poe import PoeModel, poe_forward, poe_forward_soa
 
 
 @dataclass(frozen=True)
@@ -75,14 +76,29 @@ class Weighting:
 
 
 class CalibrationProblem:
-    """An error model, the measurements it must explain and the weighting of their residuals.
+    r"""An error model, the measurements it must explain and the weighting of their residuals.
+
+    The parameter vector is ``[kinematic | target points | tracker]``:
+
+    - the error model's parameters (``error_model.n_params``);
+    - with ``estimate_points``, 3 per target: :math:`t_k = t_k^0 + \delta t_k` [m], the
+      measured point of target k in the tool frame;
+    - with ``tracker`` (data in the tracker's frame), 6 for the tracker-from-base transform,
+      :math:`T_{TB} = T_{TB}^0 \exp(\delta\xi_{TB})` (right perturbation, Pinocchio order).
+
+    The prediction of row j is :math:`y_j = T_{TB}\, g(\theta_j)\, t_{k_j}` and, for full-pose
+    rows, the orientation :math:`R_{TB} R(\theta_j)`; :math:`T_{TB} = I` for base-frame data.
 
     Args:
         error_model: the parameterisation of the kinematic errors.
-        measurements: rows in the base frame of the error model's nominal chain.
+        measurements: the rows (base frame, or the tracker's frame when ``tracker`` is given).
         weighting: residual weighting (default eq. 13, k1 = 100 mm^2/rad^2).
-        tool_points: ``(K, 3)`` measured point per target id in the tool frame [m]; default
-            the tool origin for every target.
+        tool_points: ``(K, 3)`` measured point per target id in the tool frame [m] (the start
+            value when estimated); default the tool origin for every target.
+        estimate_points: make the target points parameters.
+        tracker: initial tracker-from-base transform :math:`T_{TB}^0` (4x4 or ``pin.SE3``): the
+            measurements are in the tracker's frame and the transform is estimated; None for
+            base-frame data.
     """
 
     def __init__(
@@ -91,6 +107,8 @@ class CalibrationProblem:
         measurements: MeasurementSet,
         weighting: Weighting | None = None,
         tool_points: ArrayLike | None = None,
+        estimate_points: bool = False,
+        tracker: ArrayLike | pin.SE3 | None = None,
     ) -> None:
         n = error_model.nominal.n_joints
         if measurements.joints.shape[1] != n:
@@ -103,17 +121,40 @@ class CalibrationProblem:
         self.measurements = measurements
         self.weighting = weighting or Weighting()
         assert measurements.targets is not None and measurements.weights is not None
-        n_targets = int(measurements.targets.max()) + 1
-        points = np.zeros((n_targets, 3)) if tool_points is None else np.asarray(tool_points, dtype=float)
-        if points.ndim != 2 or points.shape[1] != 3 or len(points) < n_targets:
-            raise InputError(f"tool_points: expected ({n_targets}, 3) points [m], got shape {points.shape}")
+        self.n_targets = int(measurements.targets.max()) + 1
+        points = np.zeros((self.n_targets, 3)) if tool_points is None else np.asarray(tool_points, dtype=float)
+        if points.ndim != 2 or points.shape[1] != 3 or len(points) < self.n_targets:
+            raise InputError(f"tool_points: expected ({self.n_targets}, 3) points [m], got shape {points.shape}")
         self.tool_points = points
-        self._points = points[measurements.targets]  # (N, 3) per row
+        self.estimate_points = bool(estimate_points)
+        if isinstance(tracker, pin.SE3):
+            tracker = tracker.homogeneous
+        self.tracker0: Array | None = None if tracker is None else np.array(tracker, dtype=float).reshape(4, 4)
+        self._targets = measurements.targets
         self._row_weights = measurements.weights
         self.Q = measurements.joints
-        self._points_soa = [self._points[:, a] for a in range(3)]
         if measurements.rotations is not None:
             self._rotations_soa = [[measurements.rotations[:, a, b] for b in range(3)] for a in range(3)]
+        # Layout of the parameter vector.
+        self.n_kinematic = error_model.n_params
+        self.n_point_params = 3 * len(points) if self.estimate_points else 0
+        self.n_tracker_params = 0 if self.tracker0 is None else 6
+        self.n_params = self.n_kinematic + self.n_point_params + self.n_tracker_params
+        self.kinematic_block = slice(0, self.n_kinematic)
+        self.point_block = slice(self.n_kinematic, self.n_kinematic + self.n_point_params)
+        self.tracker_block = slice(self.n_kinematic + self.n_point_params, self.n_params)
+        names, units = list(error_model.param_names), list(error_model.param_units)
+        if self.estimate_points:
+            for k in range(len(points)):
+                names += [f"target_{k}.d{a} [m]" for a in "xyz"]
+                units += ["m"] * 3
+        if self.tracker0 is not None:
+            names += [f"tracker.dv{a} [m]" for a in "xyz"] + [f"tracker.dw{a} [rad]" for a in "xyz"]
+            units += ["m"] * 3 + ["rad"] * 3
+        #: ``"block.label [unit]"`` per parameter.
+        self.param_names: tuple[str, ...] = tuple(names)
+        #: ``"rad"`` or ``"m"`` per parameter.
+        self.param_units: tuple[str, ...] = tuple(units)
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -131,26 +172,64 @@ class CalibrationProblem:
         """Length of the residual vector."""
         return len(self.measurements) * self.residuals_per_row
 
+    def zero(self) -> Array:
+        """The start: nominal kinematics, the given points, the initial tracker transform."""
+        return np.zeros(self.n_params)
+
+    def _check(self, p: ArrayLike) -> Array:
+        p = np.asarray(p, dtype=float)
+        if p.shape[-1:] != (self.n_params,):
+            raise ShapeError("calibration parameters", f"(..., {self.n_params})", p.shape)
+        return p
+
+    # ------------------------------------------------------------------ the blocks
+    def kinematic(self, p: ArrayLike) -> Array:
+        """The error model's part of ``p``."""
+        return self._check(p)[..., self.kinematic_block]
+
+    def points(self, p: ArrayLike) -> Array:
+        """Target points ``(..., K, 3)`` in the tool frame [m]."""
+        p = self._check(p)
+        if not self.estimate_points:
+            return np.broadcast_to(self.tool_points, p.shape[:-1] + self.tool_points.shape)
+        return self.tool_points + p[..., self.point_block].reshape(p.shape[:-1] + (-1, 3))
+
+    def tracker(self, p: ArrayLike) -> Array | None:
+        """Tracker-from-base transforms ``(..., 4, 4)``, or None for base-frame data."""
+        if self.tracker0 is None:
+            return None
+        return self.tracker0 @ lie.exp6(self._check(p)[..., self.tracker_block])
+
+    def poe(self, p: ArrayLike) -> PoeModel:
+        """The calibrated POE model of one parameter vector."""
+        return self.error_model.poe(self.kinematic(p))
+
     # ------------------------------------------------------------------ errors
-    def errors_of_poses(self, T: ArrayLike) -> tuple[Array, Array | None]:
-        """Unweighted errors of model tool poses ``(..., N, 4, 4)``: ``dp`` [m] and ``dphi`` [rad]."""
-        T = np.asarray(T, dtype=float)
-        m = self.measurements
-        predicted = lie.act(T, self._points)
-        dp = m.positions - predicted
-        if m.rotations is None:
-            return dp, None
-        dphi = lie.log3(m.rotations @ np.swapaxes(T[..., :3, :3], -1, -2))
-        return dp, dphi
+    def predict(self, p: ArrayLike) -> tuple[Array, Array | None]:
+        """Predicted points ``(..., N, 3)`` and orientations ``(..., N, 3, 3)`` in the measurement frame."""
+        p = self._check(p)
+        k = self.kinematic(p)
+        T = poe_forward(self.error_model.twists(k), self.error_model.tool(k), self.Q)
+        pts = np.take(self.points(p), self._targets, axis=-2)
+        y = lie.act(T, pts)
+        R = T[..., :3, :3]
+        X = self.tracker(p)
+        if X is not None:
+            y = lie.act(X[..., None, :, :], y)
+            R = X[..., None, :3, :3] @ R
+        return y, (R if self.has_orientation else None)
 
     def errors(self, p: ArrayLike) -> tuple[Array, Array | None]:
         """Unweighted errors ``dp (..., N, 3)`` [m] and ``dphi (..., N, 3)`` [rad] (None without orientation).
 
         ``p`` may be ``(B,)`` or ``(P, B)`` (all parameter sets at once).
         """
-        p = np.asarray(p, dtype=float)
-        T = poe_forward(self.error_model.twists(p), self.error_model.tool(p), self.Q)
-        return self.errors_of_poses(T)
+        y, R = self.predict(p)
+        m = self.measurements
+        dp = m.positions - y
+        if R is None or m.rotations is None:
+            return dp, None
+        return dp, lie.log3(m.rotations @ np.swapaxes(R, -1, -2))
 
     def _weigh(self, dp: Array, dphi: Array | None) -> Array:
         s_p, s_phi = self.weighting.scales
@@ -173,16 +252,20 @@ class CalibrationProblem:
         The optimizers' hot loop: evaluated on structure-of-arrays poses, and only the angle
         of each orientation error (not its axis) is computed.
         """
-        p = np.asarray(p, dtype=float)
-        R, t = poe_forward_soa(self.error_model.twists(p), self.error_model.tool(p), self.Q)
+        p = self._check(p)
+        k = self.kinematic(p)
+        R, t = poe_forward_soa(self.error_model.twists(k), self.error_model.tool(k), self.Q)
+        pts = np.take(self.points(p), self._targets, axis=-2)  # (..., N, 3)
+        pt = [pts[..., a] for a in range(3)]
+        y = [t[a] + R[a][0] * pt[0] + R[a][1] * pt[1] + R[a][2] * pt[2] for a in range(3)]
+        X = self.tracker(p)
+        if X is not None:
+            Xs = [[X[..., a, b, None] for b in range(4)] for a in range(3)]
+            y = [Xs[a][0] * y[0] + Xs[a][1] * y[1] + Xs[a][2] * y[2] + Xs[a][3] for a in range(3)]
+            R = [[Xs[a][0] * R[0][b] + Xs[a][1] * R[1][b] + Xs[a][2] * R[2][b] for b in range(3)] for a in range(3)]
         m = self.measurements
         s_p, s_phi = self.weighting.scales
-        pt = self._points_soa
-        sq = 0.0
-        for a in range(3):
-            predicted = t[a] + R[a][0] * pt[0] + R[a][1] * pt[1] + R[a][2] * pt[2]
-            sq = sq + (m.positions[:, a] - predicted) ** 2
-        sq = sq * s_p**2
+        sq = sum((m.positions[:, a] - y[a]) ** 2 for a in range(3)) * s_p**2
         if m.rotations is not None:
             Rm = self._rotations_soa
             # M = R_meas R^T: trace and skew part give the angle of the orientation error.
@@ -200,25 +283,55 @@ class CalibrationProblem:
 
     # ------------------------------------------------------------------ Jacobian
     def jacobian(self, p: ArrayLike) -> tuple[Array, Array]:
-        """Weighted residual vector and its analytic Jacobian at one parameter vector.
+        r"""Weighted residual vector and its analytic Jacobian at one parameter vector.
+
+        With :math:`x = g\,t` the predicted point in the base frame and :math:`(J_v, J_w)` the
+        spatial Jacobian of the chain (eq. 7): :math:`dx = J_v - [x]_\times J_w` per kinematic
+        parameter and :math:`dx = R\, dt` per target point; in the tracker's frame
+        :math:`dy = R_{TB}\, dx`, and for the tracker block :math:`dy = R_{TB}(dv - [x]_\times dw)`
+        with :math:`(dv, dw) = J_r(\delta\xi_{TB})\, d\delta\xi_{TB}`. Orientation rows take
+        :math:`-J_r^{-1}(\delta\phi)` of the spatial rotation of the prediction.
 
         Returns:
             ``r`` ``(N * m,)`` and ``J`` ``(N * m, B)`` with ``J = d r / d p``.
         """
-        p = self.error_model._check(p)
-        T, Js = spatial_jacobian(self.error_model, p, self.Q)  # (N, 4, 4), (N, 6, B)
-        dp, dphi = self.errors_of_poses(T)
-        point = lie.act(T, self._points)
-        # Spatial twist (dv, dw) moves a base-frame point x by dv + dw x x = dv - [x] dw.
-        J_point = Js[:, :3] - lie.hat3(point) @ Js[:, 3:]
+        p = self._check(p)
+        N = len(self.measurements)
+        k = self.kinematic(p)
+        T, Js = spatial_jacobian(self.error_model, k, self.Q)  # (N, 4, 4), (N, 6, Bk)
+        x = lie.act(T, self.points(p)[self._targets])  # predicted point, base frame
+        Jy = np.zeros((N, 3, self.n_params))  # d(prediction)/dp
+        Jw = np.zeros((N, 3, self.n_params))  # spatial rotation of the prediction per parameter
+        Jy[:, :, self.kinematic_block] = Js[:, :3] - lie.hat3(x) @ Js[:, 3:]
+        Jw[:, :, self.kinematic_block] = Js[:, 3:]
+        if self.estimate_points:
+            for target in range(len(self.tool_points)):
+                rows = self._targets == target
+                cols = slice(self.n_kinematic + 3 * target, self.n_kinematic + 3 * target + 3)
+                Jy[rows, :, cols] = T[rows, :3, :3]
+        X = self.tracker(p)
+        y, R_pred = x, T[:, :3, :3]
+        if X is not None:
+            RX = X[:3, :3]
+            Jy = np.einsum("ij,njb->nib", RX, Jy)
+            Jw = np.einsum("ij,njb->nib", RX, Jw)
+            Jx = lie.right_jacobian6(p[self.tracker_block])
+            move = np.concatenate([np.broadcast_to(np.eye(3), (N, 3, 3)), -lie.hat3(x)], axis=2)
+            Jy[:, :, self.tracker_block] = RX @ (move @ Jx)
+            Jw[:, :, self.tracker_block] = RX @ Jx[3:]
+            y = lie.act(X, x)
+            R_pred = RX @ R_pred
+        m = self.measurements
         s_p, s_phi = self.weighting.scales
         w = self._row_weights[:, None, None]
-        blocks = [-(s_p * w) * J_point]
-        if dphi is not None:
+        blocks = [-(s_p * w) * Jy]
+        dphi = None
+        if m.rotations is not None:
+            dphi = lie.log3(m.rotations @ np.swapaxes(R_pred, -1, -2))
             # log3(R_meas R^T exp(-dw)) = dphi - Jr^-1(dphi) dw to first order.
-            blocks.append(-(s_phi * w) * (lie.right_jacobian3_inv(dphi) @ Js[:, 3:]))
-        J = np.concatenate(blocks, axis=1).reshape(-1, self.error_model.n_params)
-        return self._weigh(dp, dphi).reshape(-1), J
+            blocks.append(-(s_phi * w) * (lie.right_jacobian3_inv(dphi) @ Jw))
+        J = np.concatenate(blocks, axis=1).reshape(-1, self.n_params)
+        return self._weigh(m.positions - y, dphi).reshape(-1), J
 
     def jacobian_matrix(self, p: ArrayLike) -> Array:
         """Only the Jacobian ``(N * m, B)`` of :meth:`jacobian` (for solvers that ask for it separately)."""

@@ -94,3 +94,49 @@ def test_joint_count_mismatch(tx60):
     mset = MeasurementSet(np.zeros((3, 5)), np.zeros((3, 3)), source="five.csv")
     with pytest.raises(InputError, match="five.csv: 5 joint values per row, the chain has 6"):
         CalibrationProblem(Poe42(tx60), mset)
+
+
+@pytest.mark.parametrize("orientation", [True, False])
+@pytest.mark.parametrize("with_points", [True, False])
+@pytest.mark.parametrize("with_tracker", [True, False])
+def test_jacobian_with_points_and_tracker_matches_central_differences(tx60, orientation, with_points, with_tracker):
+    """Target-point and tracker-frame blocks of the Jacobian equal central differences (1e-6 relative)."""
+    rng = np.random.default_rng([int(orientation), int(with_points), int(with_tracker)])
+    Q = tx60.random_configurations(30, rng)
+    targets = np.tile([0, 1], 15)
+    tracker = lie.exp6(rng.normal(size=6) * [1, 1, 1, 1, 1, 1])
+    points = np.array([[0.02, 0.0, 0.05], [-0.03, 0.01, 0.04]])
+    T = tx60.forward(Q)
+    y = lie.act(tracker, lie.act(T, points[targets]))
+    rotations = tracker[:3, :3] @ T[:, :3, :3] if orientation else None
+    mset = MeasurementSet(Q, y + rng.normal(scale=1e-3, size=y.shape), rotations, targets=targets)
+    problem = CalibrationProblem(
+        Poe42(tx60),
+        mset,
+        tool_points=points + 0.01,
+        estimate_points=with_points,
+        tracker=lie.exp6(lie.log6(tracker) + 0.01) if with_tracker else None,
+    )
+    p = rng.normal(scale=2e-3, size=problem.n_params)
+    r, J = problem.jacobian(p)
+    np.testing.assert_allclose(r, problem.residuals(p), atol=1e-12)
+    h = 1e-6
+    for k in range(problem.n_params):
+        e = np.zeros(problem.n_params)
+        e[k] = h
+        fd = (problem.residuals(p + e) - problem.residuals(p - e)) / (2 * h)
+        err = np.linalg.norm(J[:, k] - fd) / max(np.linalg.norm(fd), 1e-300)
+        assert err <= 1e-6 or np.linalg.norm(fd) < 1e-9, (problem.param_names[k], err)
+    np.testing.assert_allclose(problem.fitness(p[None])[0], problem.fitness(p), rtol=1e-12)
+    expected = np.linalg.norm(problem.weighted_errors(p), axis=1).sum()
+    assert problem.fitness(p) == pytest.approx(expected, rel=1e-12)
+
+
+def test_parameter_layout_names(tx60):
+    """Kinematic, target and tracker blocks are named and sized in that order."""
+    Q = tx60.random_configurations(4, 0)
+    mset = MeasurementSet(Q, tx60.forward(Q)[:, :3, 3], targets=np.array([0, 1, 0, 1]))
+    problem = CalibrationProblem(Poe42(tx60), mset, estimate_points=True, tracker=np.eye(4))
+    assert problem.n_params == 42 + 6 + 6
+    assert problem.param_names[42] == "target_0.dx [m]" and problem.param_names[-1] == "tracker.dwz [rad]"
+    assert problem.param_units[-1] == "rad" and problem.param_units[-4] == "m"

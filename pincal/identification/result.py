@@ -93,9 +93,17 @@ class IdentificationResult:
         validation_before: nominal model on the validation set (None without one).
         validation_after: calibrated model on the validation set (None without one).
         observability: O1..O5 of the identification poses under the error model.
-        identification: the identification measurements.
+        identification: the identification measurements (without rejected outliers).
         validation: the validation measurements, or None.
         total_time_s: wall time of the whole calibration [s].
+        frame: ``"base"`` or ``"tracker"`` (the frame of the measurements).
+        problem: the calibration problem of the identification rows (all parameter blocks).
+        full_parameters: the whole parameter vector (kinematic, target points, tracker).
+        free: boolean mask of the parameters identified (False: fixed as unobservable).
+        tool_points: ``(K, 3)`` measured point per target in the tool frame [m] (estimated or given).
+        tracker: the tracker-from-base transform (4x4), or None for base-frame data.
+        rejected: rows rejected as outliers.
+        uncertainty: parameter standard deviations and the predicted workspace accuracy.
     """
 
     model: PoeModel
@@ -115,6 +123,14 @@ class IdentificationResult:
     identification: MeasurementSet
     validation: MeasurementSet | None
     total_time_s: float
+    frame: str = "base"
+    problem: Any = None
+    full_parameters: Array | None = None
+    free: Array | None = None
+    tool_points: Array | None = None
+    tracker: Array | None = None
+    rejected: tuple[Any, ...] = ()
+    uncertainty: Any = None
 
     # ------------------------------------------------------------------ layouts
     def paper_table(self) -> Array:
@@ -127,6 +143,13 @@ class IdentificationResult:
             if s.name == name:
                 return s
         raise KeyError(f"no stage {name!r}; stages: {[s.name for s in self.stages]}")
+
+    @property
+    def fixed_parameters(self) -> tuple[str, ...]:
+        """Names of the parameters fixed as unobservable by this data."""
+        if self.free is None or self.problem is None:
+            return ()
+        return tuple(n for n, f in zip(self.problem.param_names, self.free, strict=True) if not f)
 
     @property
     def timing_s(self) -> dict[str, float]:
@@ -169,6 +192,19 @@ class IdentificationResult:
             "validation": {"before": stats(self.validation_before), "after": stats(self.validation_after)},
             "stages": [s.to_dict() for s in self.stages],
             "observability": self.observability.to_dict(),
+            "frame": self.frame,
+            "fixed_parameters": list(self.fixed_parameters),
+            "target_points_m": None if self.tool_points is None else self.tool_points.tolist(),
+            "tracker_from_base": None if self.tracker is None else np.asarray(self.tracker).tolist(),
+            "outliers": {
+                "rejected": [
+                    {"row": r.row, "index": r.index, "position_error_mm": r.position_error_mm} for r in self.rejected
+                ],
+                "n_rejected": len(self.rejected),
+            },
+            "uncertainty": None
+            if self.uncertainty is None or self.problem is None
+            else self.uncertainty.to_dict(self.problem.param_names),
             "parameters": {
                 "names": list(self.error_model.param_names),
                 "units": list(self.error_model.param_units),

@@ -27,19 +27,24 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..error_model import ErrorModel, make_error_model
+from .. import lie
+from ..error_model import make_error_model
 from ..exceptions import InputError
+from ..identifiability import DEFAULT_TOLERANCE, FreeParameters, observable_parameters
 from ..lie import Array
 from ..measurements import MeasurementSet
-from ..metrics import ErrorStats, evaluate
+from ..metrics import ErrorStats, error_stats
 from ..observability import observability
 from ..poe import PoeModel
 from ..residuals import CalibrationProblem, Weighting
+from ..tracker import align_to_nominal, initial_registration, rebase
+from ..uncertainty import parameter_uncertainty
 from .gwo import GreyWolfOptimizer, PackSettings, Progress
 from .igwo import ImprovedGreyWolfOptimizer
 from .lm import LmResult, LmSettings, levenberg_marquardt
@@ -60,9 +65,9 @@ class SearchBox:
     angle_rad: float = 5e-3
     length_m: float = 5e-3
 
-    def bounds(self, error_model: ErrorModel) -> tuple[Array, Array]:
-        """``(lower, upper)`` corners for an error model's parameters."""
-        half = np.array([self.angle_rad if u == "rad" else self.length_m for u in error_model.param_units])
+    def bounds(self, units: Sequence[str]) -> tuple[Array, Array]:
+        """``(lower, upper)`` corners for parameters of the given units (``"rad"`` or ``"m"`` each)."""
+        half = np.array([self.angle_rad if u == "rad" else self.length_m for u in units])
         return -half, half
 
 
@@ -80,6 +85,14 @@ class CalibrationSettings:
         lm: Levenberg-Marquardt stopping rules.
         weighting: residual weighting (eq. 13 with k1 = 100 mm^2/rad^2 by default).
         seed_with_lm: run the LM probe and put its estimate into the initial pack.
+        fix_unobservable: find the parameters the data cannot identify and fix them at their
+            start value (:mod:`pincal.identifiability`).
+        observability_tolerance: unit-column distance below which a parameter is unobservable.
+        outlier_threshold: with ``outliers="reject"``, rows whose weighted residual norm exceeds
+            this multiple of the median are rejected (5: no Gaussian row of 3 or 6 residuals
+            ever is, while a gross error far above the noise always is).
+        max_outlier_rounds: fit-and-reject rounds at most.
+        uncertainty_samples: configurations for the predicted workspace accuracy (0: skip).
     """
 
     pack: PackSettings = field(default_factory=_default_pack)
@@ -87,30 +100,35 @@ class CalibrationSettings:
     lm: LmSettings = field(default_factory=LmSettings)
     weighting: Weighting = field(default_factory=Weighting)
     seed_with_lm: bool = True
+    fix_unobservable: bool = True
+    observability_tolerance: float = DEFAULT_TOLERANCE
+    outlier_threshold: float = 5.0
+    max_outlier_rounds: int = 10
+    uncertainty_samples: int = 1000
 
 
 class _Stages:
-    """Runs stages and records their numbers."""
+    """Runs stages on the free parameters and records their numbers."""
 
-    def __init__(self, problem: CalibrationProblem, validation: MeasurementSet | None, tool_points: Array | None):
-        self.problem = problem
+    def __init__(self, free: FreeParameters, validation: CalibrationProblem | None):
+        self.free = free
+        self.problem = free.problem
         self.validation = validation
-        self.tool_points = tool_points
         self.records: list[StageResult] = []
 
-    def stats(self, p: Array) -> tuple[ErrorStats, ErrorStats | None]:
-        poe = self.problem.error_model.poe(p)
-        ident = evaluate(poe, self.problem.measurements, self.tool_points)
-        valid = None if self.validation is None else evaluate(poe, self.validation, self.tool_points)
+    def stats(self, q: Array) -> tuple[ErrorStats, ErrorStats | None]:
+        p = self.free.expand(q)
+        ident = error_stats(*self.problem.errors(p))
+        valid = None if self.validation is None else error_stats(*self.validation.errors(p))
         return ident, valid
 
-    def record(self, name: str, p: Array, history: Array, t: float, n_eval: int, n_it: int, note: str) -> StageResult:
-        ident, valid = self.stats(p)
+    def record(self, name: str, q: Array, history: Array, t: float, n_eval: int, n_it: int, note: str) -> StageResult:
+        ident, valid = self.stats(q)
         stage = StageResult(
             name=name,
-            parameters=p.copy(),
-            fitness=float(self.problem.fitness(p)),
-            cost=float(self.problem.cost(p)),
+            parameters=self.problem.kinematic(self.free.expand(q)).copy(),
+            fitness=float(self.free.fitness(q)),
+            cost=float(self.free.cost(q)),
             history=np.asarray(history, dtype=float),
             identification=ident,
             validation=valid,
@@ -123,9 +141,62 @@ class _Stages:
         return stage
 
     def lm(self, name: str, x0: Array, settings: LmSettings, progress: Progress | None) -> LmResult:
-        res = levenberg_marquardt(self.problem.jacobian, self.problem.residuals, x0, settings, progress)
+        res = levenberg_marquardt(self.free.jacobian, self.free.residuals, x0, settings, progress)
         self.record(name, res.x, res.history, res.wall_time_s, res.n_jacobians, res.n_iterations, f"stop: {res.reason}")
         return res
+
+
+@dataclass(frozen=True)
+class RejectedRow:
+    """A measurement row left out as an outlier.
+
+    Attributes:
+        row: the row's line in its file (``MeasurementSet.rows``).
+        index: its index in the measurement set given to :func:`calibrate`.
+        position_error_mm: its position error under the fit that rejected it [mm].
+        weighted_residual: the norm of its weighted residual (the quantity compared to the threshold).
+    """
+
+    row: int
+    index: int
+    position_error_mm: float
+    weighted_residual: float
+
+
+def _reject_outliers(
+    build: Callable[[MeasurementSet], CalibrationProblem],
+    measurements: MeasurementSet,
+    free_mask: Array,
+    settings: CalibrationSettings,
+) -> tuple[Array, list[RejectedRow]]:
+    """Iterative rejection: fit by LM, drop rows whose weighted residual exceeds the threshold, repeat.
+
+    Returns the mask of kept rows and the rejected rows of the last round.
+    """
+    keep = np.ones(len(measurements), dtype=bool)
+    full = build(measurements)
+    q = None
+    norms = np.zeros(len(measurements))
+    for _ in range(settings.max_outlier_rounds):
+        free = FreeParameters(build(measurements.subset(keep)), free_mask)
+        q = levenberg_marquardt(free.jacobian, free.residuals, free.zero() if q is None else q, settings.lm).x
+        norms = np.linalg.norm(full.weighted_errors(free.expand(q)), axis=1)
+        threshold = settings.outlier_threshold * float(np.median(norms[keep]))
+        new_keep = norms <= threshold
+        if np.array_equal(new_keep, keep):
+            break
+        keep = new_keep
+    dp, _ = full.errors(FreeParameters(full, free_mask).expand(q))
+    assert measurements.rows is not None
+    rejected = [
+        RejectedRow(int(measurements.rows[i]), int(i), float(np.linalg.norm(dp[i]) * 1e3), float(norms[i]))
+        for i in np.flatnonzero(~keep)
+    ]
+    return keep, rejected
+
+
+FRAMES = ("base", "tracker")
+OUTLIER_MODES = (None, "reject")
 
 
 def calibrate(
@@ -137,22 +208,31 @@ def calibrate(
     validation: MeasurementSet | None = None,
     *,
     settings: CalibrationSettings | None = None,
+    frame: str = "base",
     tool_points: ArrayLike | None = None,
+    estimate_points: bool | None = None,
+    outliers: str | None = None,
     progress: Progress | None = None,
 ) -> IdentificationResult:
     """Identify the kinematic errors of a robot from measurements (the paper's method by default).
 
     Args:
         poe: the nominal model (e.g. ``PoeModel.from_pinocchio(model, "flange", "shoulder")``).
-        measurements: identification rows, in the model's base frame.
+        measurements: identification rows, in the model's base frame (``frame="base"``) or in
+            the tracker's own frame (``frame="tracker"``).
         method: ``"igwo+lm"`` (default), ``"lm"``, ``"igwo"``, ``"gwo"`` or ``"gwo+lm"``.
         error_model: ``"poe42"`` (the paper's 6n + 6 twist coordinates) or ``"revolute"``
             (every estimate exactly a URDF).
         seed: seed of the global stage's random generator.
-        validation: rows to validate on (not used for fitting), or None.
-        settings: pack, search box, LM and weighting settings (defaults documented in the README).
-        tool_points: ``(K, 3)`` measured point per target in the tool frame [m]; default the
-            tool origin.
+        validation: rows to validate on (not used for fitting; same frame), or None.
+        settings: pack, search box, LM, weighting, outlier and observability settings.
+        frame: ``"base"``, or ``"tracker"``: the tracker-to-base transform is unknown and
+            estimated (a closed-form registration first, then jointly with the kinematics).
+        tool_points: ``(K, 3)`` measured point per target in the tool frame [m] (the start
+            value when estimated); default the tool origin.
+        estimate_points: estimate the target points; default True for position-only data.
+        outliers: None, or ``"reject"``: iterative rejection of rows whose weighted residual
+            exceeds ``settings.outlier_threshold`` times the median (listed in the result).
         progress: ``progress(stage, iteration, n_iterations, best)`` after every iteration
             of every stage (e.g. a progress bar).
 
@@ -162,14 +242,38 @@ def calibrate(
     start = time.perf_counter()
     if method not in METHODS:
         raise InputError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if frame not in FRAMES:
+        raise InputError(f"unknown frame {frame!r}; choose one of {', '.join(FRAMES)}")
+    if outliers not in OUTLIER_MODES:
+        raise InputError(f"unknown outlier mode {outliers!r}; choose None or 'reject'")
     s = settings or CalibrationSettings()
     em = make_error_model(error_model, poe)
+    estimate = (not measurements.has_orientation) if estimate_points is None else bool(estimate_points)
     points = None if tool_points is None else np.asarray(tool_points, dtype=float)
-    problem = CalibrationProblem(em, measurements, s.weighting, points)
-    if validation is not None:
-        CalibrationProblem(em, validation, s.weighting, points)  # same checks on the validation rows
-    run = _Stages(problem, validation, points)
-    zero = em.zero()
+    tracker0 = None
+    if frame == "tracker":
+        tracker0, registered = initial_registration(poe, measurements, points, estimate)
+        points = registered if estimate else points
+
+    def build(rows: MeasurementSet) -> CalibrationProblem:
+        return CalibrationProblem(em, rows, s.weighting, points, estimate, tracker0)
+
+    problem = build(measurements)
+    validation_problem = None if validation is None else build(validation)
+    free_mask = (
+        observable_parameters(problem, tolerance=s.observability_tolerance)
+        if s.fix_unobservable
+        else np.ones(problem.n_params, dtype=bool)
+    )
+    rejected: list[RejectedRow] = []
+    identification = measurements
+    if outliers == "reject":
+        keep, rejected = _reject_outliers(build, measurements, free_mask, s)
+        identification = measurements.subset(keep)
+        problem = build(identification)
+    free = FreeParameters(problem, free_mask)
+    run = _Stages(free, validation_problem)
+    zero = free.zero()
 
     global_name = method.split("+")[0] if method != "lm" else None
     refine = method == "lm" or method.endswith("+lm")
@@ -179,7 +283,7 @@ def calibrate(
         candidates.append(("lm", res.x))
     else:
         initial = [zero]
-        lower, upper = s.box.bounds(em)
+        lower, upper = s.box.bounds(free.param_units)
         if refine and s.seed_with_lm:
             probe = run.lm("lm-probe", zero, s.lm, progress)
             candidates.append(("lm-probe", probe.x))
@@ -191,7 +295,7 @@ def calibrate(
         pack = s.pack if len(initial) > 1 else dataclasses.replace(s.pack, patience=None)
         optimizer_cls = ImprovedGreyWolfOptimizer if global_name == "igwo" else GreyWolfOptimizer
         optimizer = optimizer_cls(pack, seed=seed)
-        found = optimizer.minimize(problem.fitness, lower, upper, np.array(initial), progress)
+        found = optimizer.minimize(free.fitness, lower, upper, np.array(initial), progress)
         note = f"{'early stop' if found.stopped_early else 'budget'} after {found.n_iterations} iterations"
         run.record(
             global_name, found.x, found.history, found.wall_time_s, found.n_evaluations, found.n_iterations, note
@@ -203,16 +307,22 @@ def calibrate(
             candidates.append((global_name, found.x))
 
     # The lowest least-squares cost on the identification rows wins (the probe included).
-    costs = [float(problem.cost(p)) for _, p in candidates]
-    chosen, p_final = candidates[int(np.argmin(costs))]
-    model = em.poe(p_final)
+    costs = [float(free.cost(q)) for _, q in candidates]
+    chosen, q_final = candidates[int(np.argmin(costs))]
+    p_final = free.expand(q_final)
+    uncertainty = None
+    if s.uncertainty_samples:
+        uncertainty = parameter_uncertainty(free, q_final, s.uncertainty_samples, rng=seed)
+    if tracker0 is not None:
+        p_final = _align_gauge(problem, p_final, poe)
     ident_before, valid_before = run.stats(zero)
-    ident_after, valid_after = run.stats(p_final)
+    ident_after = error_stats(*problem.errors(p_final))
+    valid_after = None if validation_problem is None else error_stats(*validation_problem.errors(p_final))
     return IdentificationResult(
-        model=model,
+        model=problem.poe(p_final),
         nominal=poe,
         error_model=em,
-        parameters=p_final.copy(),
+        parameters=problem.kinematic(p_final).copy(),
         method=method,
         seed=seed,
         weighting=s.weighting,
@@ -222,8 +332,29 @@ def calibrate(
         identification_after=ident_after,
         validation_before=valid_before,
         validation_after=valid_after,
-        observability=observability(problem),
-        identification=measurements,
+        observability=observability(free),
+        identification=identification,
         validation=validation,
         total_time_s=time.perf_counter() - start,
+        frame=frame,
+        problem=problem,
+        full_parameters=p_final,
+        free=free_mask,
+        tool_points=problem.points(p_final).copy(),
+        tracker=problem.tracker(p_final),
+        rejected=tuple(rejected),
+        uncertainty=uncertainty,
     )
+
+
+def _align_gauge(problem: CalibrationProblem, p: Array, nominal: PoeModel) -> Array:
+    """Re-express a tracker-frame solution in the base frame closest to the nominal one (same predictions)."""
+    calibrated = problem.poe(p)
+    X = align_to_nominal(calibrated, nominal)
+    rebased = rebase(calibrated, X)
+    tracker = problem.tracker(p)
+    assert tracker is not None and problem.tracker0 is not None
+    out = p.copy()
+    out[problem.kinematic_block] = problem.error_model.parameters_of(rebased)
+    out[problem.tracker_block] = lie.log6(lie.inverse(problem.tracker0) @ tracker @ lie.inverse(X))
+    return out

@@ -1,0 +1,108 @@
+r"""Uncertainty of the identified parameters and the accuracy it predicts over the workspace.
+
+At the solution, with :math:`J` the Jacobian of the weighted residuals over the free
+parameters, m residuals and n free parameters, the covariance of the estimate is
+
+.. math:: C = \hat\sigma_0^2 (J^T J)^{-1}, \qquad \hat\sigma_0^2 = \frac{|r|^2}{m - n},
+
+(:math:`\hat\sigma_0` is the a-posteriori standard deviation of unit weight: about 1 when the
+weighting gives the true measurement sigmas). The predicted accuracy over the workspace propagates
+:math:`C` to the position of the measured point (target 0) in the base frame at random
+configurations drawn uniformly inside the range of the identification data's joint values:
+:math:`\Sigma_x = J_x C J_x^T`, reported as the RMS 3-D error :math:`\sqrt{\mathrm{tr}\,\Sigma_x}`
+(mean and 95th percentile over the configurations, mm). It is the error the calibrated model
+itself is expected to make because of measurement noise, not counting unmodelled effects.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from . import lie
+from .error_model import spatial_jacobian
+from .identifiability import FreeParameters
+from .lie import Array
+
+
+@dataclass(frozen=True, eq=False)
+class Uncertainty:
+    """Standard deviations of the parameters and the accuracy they predict.
+
+    Attributes:
+        parameter_std: ``(B,)`` standard deviation per parameter (SI; NaN for fixed ones).
+        sigma0: a-posteriori standard deviation of unit weight (weighted-residual units).
+        dof: degrees of freedom, residuals minus free parameters.
+        predicted_mean_mm: mean over the workspace of the predicted RMS position error [mm].
+        predicted_p95_mm: its 95th percentile [mm].
+        n_workspace: configurations the prediction was averaged over.
+    """
+
+    parameter_std: Array
+    sigma0: float
+    dof: int
+    predicted_mean_mm: float
+    predicted_p95_mm: float
+    n_workspace: int
+
+    def to_dict(self, names: tuple[str, ...]) -> dict[str, object]:
+        """JSON-ready dict (NaN standard deviations of fixed parameters become null)."""
+        return {
+            "sigma0": self.sigma0,
+            "dof": self.dof,
+            "predicted_position_error_mm": {
+                "mean": self.predicted_mean_mm,
+                "p95": self.predicted_p95_mm,
+                "n_configurations": self.n_workspace,
+                "meaning": "RMS 3-D error of the calibrated model's point from measurement noise alone",
+            },
+            "parameter_std": {
+                n: (None if np.isnan(s) else float(s)) for n, s in zip(names, self.parameter_std, strict=True)
+            },
+        }
+
+
+def parameter_uncertainty(
+    free: FreeParameters, q: ArrayLike, n_workspace: int = 1000, rng: np.random.Generator | int | None = 0
+) -> Uncertainty:
+    """Covariance of the free parameters at ``q`` and the position accuracy it predicts.
+
+    Args:
+        free: the problem over its free parameters.
+        q: the estimate (free parameters).
+        n_workspace: configurations for the workspace prediction.
+        rng: generator or seed for those configurations.
+    """
+    problem = free.problem
+    r, J = free.jacobian(q)
+    m, n = J.shape
+    dof = max(m - n, 1)
+    sigma0_sq = float(r @ r) / dof
+    cov = sigma0_sq * np.linalg.pinv(J.T @ J)
+    std = np.full(problem.n_params, np.nan)
+    std[free.index] = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+
+    rng = np.random.default_rng(rng)
+    Qd = problem.measurements.joints
+    Q = rng.uniform(Qd.min(axis=0), Qd.max(axis=0), size=(n_workspace, Qd.shape[1]))
+    p = free.expand(q)
+    T, Js = spatial_jacobian(problem.error_model, problem.kinematic(p), Q)
+    point = problem.points(p)[0]
+    x = lie.act(T, point)
+    Jx = np.zeros((n_workspace, 3, problem.n_params))
+    Jx[:, :, problem.kinematic_block] = Js[:, :3] - lie.hat3(x) @ Js[:, 3:]
+    if problem.estimate_points:
+        Jx[:, :, problem.n_kinematic : problem.n_kinematic + 3] = T[:, :3, :3]
+    Jf = Jx[:, :, free.index]
+    trace = np.einsum("nib,bc,nic->n", Jf, cov, Jf)
+    rms_mm = np.sqrt(np.clip(trace, 0.0, None)) * 1e3
+    return Uncertainty(
+        parameter_std=std,
+        sigma0=float(np.sqrt(sigma0_sq)),
+        dof=dof,
+        predicted_mean_mm=float(rms_mm.mean()),
+        predicted_p95_mm=float(np.percentile(rms_mm, 95)),
+        n_workspace=n_workspace,
+    )
