@@ -246,7 +246,7 @@ class RevoluteErrors(ErrorModel):
                 out[..., k, :3], out[..., k, 3:] = axis, 0.0
                 continue
             q = self._points[k] + block[..., 2:3] * self._b[k] + block[..., 3:4] * self._c[k]
-            out[..., k, :3] = np.cross(q, axis) + self._pitch[k] * axis
+            out[..., k, :3] = lie.cross(q, axis) + self._pitch[k] * axis
             out[..., k, 3:] = axis
         return out
 
@@ -268,10 +268,10 @@ class RevoluteErrors(ErrorModel):
             h = self._pitch[k]
             J = np.zeros((6, 4))
             for j, da in enumerate(d_axis):
-                J[:3, j] = np.cross(q, da) + h * da
+                J[:3, j] = lie.cross(q, da) + h * da
                 J[3:, j] = da
-            J[:3, 2] = np.cross(b, axis)
-            J[:3, 3] = np.cross(c, axis)
+            J[:3, 2] = lie.cross(b, axis)
+            J[:3, 3] = lie.cross(c, axis)
             out.append(J)
         return out
 
@@ -354,7 +354,9 @@ def spatial_jacobian(error_model: ErrorModel, p: ArrayLike, Q: ArrayLike) -> tup
     X = twists[None] * Q[:, :, None]  # (N, n, 6): xi_i theta_i
     A = Q[:, :, None, None] * lie.left_jacobian6(X)  # (N, n, 6, 6), eq. 6
     Ad = lie.adjoint(prefix[:, :-1])  # (N, n, 6, 6)
+    AdA = Ad @ A
     for k, D in enumerate(error_model.twist_jacobians(p)):
-        J[:, :, error_model.blocks[k]] = Ad[:, k] @ A[:, k] @ D
+        identity = D.shape == (6, 6) and np.array_equal(D, np.eye(6))  # poe42: skip the product
+        J[:, :, error_model.blocks[k]] = AdA[:, k] if identity else AdA[:, k] @ D
     J[:, :, error_model.blocks[-1]] = lie.adjoint(T) @ error_model.tool_jacobian(p)
     return T, J

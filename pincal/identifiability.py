@@ -6,8 +6,9 @@ or whatever a particular pose set cannot see. :func:`observable_parameters` find
 identification Jacobian with its columns scaled to unit norm: scanning the columns in a
 priority order (tracker, target points, then the kinematic parameters base to tool), a column
 is kept when its distance to the span of the kept ones exceeds ``tolerance``; the others are
-fixed at their start value (nominal) and named in the report. This is a QR factorisation with
-pivoting in a chosen order: the kept set is a maximal independent one, preferring the
+fixed at their start value (nominal) and named in the report. This is a QR factorisation of the
+columns taken in a chosen order (|R_jj| is that distance): the kept set is a maximal independent
+one, preferring the
 quantities a tracker campaign genuinely does not know (where the tracker stands, where the
 reflectors sit) over kinematic parameters that are redundant with them.
 
@@ -50,20 +51,14 @@ def observable_parameters(
     _, J = problem.jacobian(p)
     norms = np.linalg.norm(J, axis=0)
     scale = norms.max() if norms.size else 1.0
+    order = priority_order(problem)
+    seen = norms[order] > 1e-12 * scale  # columns the residuals do not see at all are fixed outright
+    columns = order[seen]
+    # Unpivoted QR in priority order: |R_jj| is the distance of unit column j to the span of
+    # the columns before it (the Gram-Schmidt distance), computed stably by Householder.
+    R = np.linalg.qr(J[:, columns] / norms[columns], mode="r")
     free = np.zeros(problem.n_params, dtype=bool)
-    basis: list[Array] = []
-    for j in priority_order(problem):
-        if norms[j] <= 1e-12 * scale:
-            continue  # a parameter the residuals do not see at all
-        c = J[:, j] / norms[j]
-        for b in basis:  # modified Gram-Schmidt, twice for stability
-            c = c - b * (b @ c)
-        for b in basis:
-            c = c - b * (b @ c)
-        distance = np.linalg.norm(c)
-        if distance > tolerance:
-            basis.append(c / distance)
-            free[j] = True
+    free[columns] = np.abs(np.diag(R)) > tolerance
     return free
 
 

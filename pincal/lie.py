@@ -70,6 +70,20 @@ def _coeff_log(t: Array) -> Array:
     )
 
 
+def cross(a: ArrayLike, b: ArrayLike) -> Array:
+    """Cross product of ``(..., 3)`` vectors (``np.cross`` without its overhead on small arrays)."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    return np.stack(
+        [
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ],
+        axis=-1,
+    )
+
+
 def hat3(w: ArrayLike) -> Array:
     """Skew matrix ``[w]x`` of ``(..., 3)`` vectors, shape ``(..., 3, 3)``."""
     w = np.asarray(w, dtype=float)
@@ -257,7 +271,15 @@ def left_jacobian6(xi: ArrayLike) -> Array:
     The paper's twist coefficient matrix (eq. 6) is ``A_i = theta_i * left_jacobian6(theta_i * xi_i)``.
     """
     xi = np.asarray(xi, dtype=float)
-    t = np.linalg.norm(xi[..., 3:], axis=-1)[..., None, None]
+    a1, a2, a3, a4 = _left_jacobian6_coefficients(np.linalg.norm(xi[..., 3:], axis=-1)[..., None, None])
+    O1 = ad(xi)
+    O2 = O1 @ O1
+    O3 = O2 @ O1
+    return np.eye(6) + a1 * O1 + a2 * O2 + a3 * O3 + a4 * (O2 @ O2)
+
+
+def _left_jacobian6_coefficients(t: Array) -> tuple[Array, Array, Array, Array]:
+    """The four coefficients of :func:`left_jacobian6` at angles ``t``."""
     t2 = t * t
     t4 = t2 * t2
     # The closed forms cancel like t**k/t**k; their series (to t**8) take over
@@ -287,10 +309,7 @@ def left_jacobian6(xi: ArrayLike) -> Array:
         lambda s: (2 * s - 3 * np.sin(s) + s * np.cos(s)) / (2 * s**5),
         _JL_SERIES_THRESHOLD,
     )
-    O1 = ad(xi)
-    O2 = O1 @ O1
-    O3 = O2 @ O1
-    return np.eye(6) + a1 * O1 + a2 * O2 + a3 * O3 + a4 * (O2 @ O2)
+    return a1, a2, a3, a4
 
 
 def right_jacobian6(xi: ArrayLike) -> Array:

@@ -318,3 +318,34 @@ def hard_truth(
     p = em.from_paper_table(table)
     p[-6:-3] += rng.uniform(-tool_offset_m, tool_offset_m, size=3)
     return apply_joint_offsets(em.poe(p), rng.uniform(-offset_rad, offset_rad, size=nominal.n_joints))
+
+
+def perturb_joint_placements(
+    model: pin.Model,
+    rng: np.random.Generator | int | None = None,
+    translation_m: float = 2e-3,
+    rotation_rad: float = float(np.radians(0.3)),
+    joints: list[str] | None = None,
+) -> pin.Model:
+    """A copy of a Pinocchio model whose joint placements carry random errors (a URDF-like truth).
+
+    Each joint placement M becomes ``M exp(d)`` with the translation part of d uniform in
+    ``[-translation_m, translation_m]`` and the rotation part uniform in
+    ``[-rotation_rad, rotation_rad]`` per axis (FIGAROH's synthetic benchmark uses 2 mm and
+    0.3 deg on every joint placement).
+
+    Args:
+        model: the nominal model (not modified).
+        rng: generator or seed.
+        translation_m: bound per axis [m].
+        rotation_rad: bound per axis [rad].
+        joints: names of the joints to perturb (default: every joint).
+    """
+    rng = np.random.default_rng(rng)
+    out = pin.Model(model)
+    names = list(model.names)[1:] if joints is None else joints
+    for name in names:
+        j = out.getJointId(name)
+        d = np.concatenate([rng.uniform(-translation_m, translation_m, 3), rng.uniform(-rotation_rad, rotation_rad, 3)])
+        out.jointPlacements[j] = out.jointPlacements[j] * pin.exp6(d)
+    return out

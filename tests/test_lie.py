@@ -51,6 +51,7 @@ def test_hat_vee_round_trip():
     w, x = RNG.normal(size=(50, 3)), RNG.normal(size=(50, 3))
     np.testing.assert_allclose(lie.vee3(lie.hat3(w)), w, atol=0)
     np.testing.assert_allclose(np.einsum("nij,nj->ni", lie.hat3(w), x), np.cross(w, x), atol=1e-15)
+    np.testing.assert_allclose(lie.cross(w, x), np.cross(w, x), atol=1e-15)
     xi = RNG.normal(size=(7, 3, 6))
     np.testing.assert_allclose(lie.vee6(lie.hat6(xi)), xi, atol=0)
 
@@ -192,3 +193,4 @@ def test_batched_shapes_broadcast():
     assert lie.log6(T).shape == (2, 3, 4, 6)
     assert lie.left_jacobian6(xi).shape == (2, 3, 4, 6, 6)
     assert lie.adjoint(T).shape == (2, 3, 4, 6, 6)
+

@@ -104,7 +104,7 @@ class CalibrationSettings:
     observability_tolerance: float = DEFAULT_TOLERANCE
     outlier_threshold: float = 5.0
     max_outlier_rounds: int = 10
-    uncertainty_samples: int = 1000
+    uncertainty_samples: int = 250
 
 
 class _Stages:

@@ -1,0 +1,162 @@
+"""pincal against the peer's published synthetic benchmark (FIGAROH), SIMULATED data.
+
+The peer's setting (method.md section 13): a UR10 (example-robot-data, tool frame tool0) whose
+every joint placement is off by up to +-2 mm and +-0.3 deg (uniform per axis), measured by a
+tracker at an unknown place with a marker at an unknown point on the tool, 100 poses, noise
+0.05 mm. The peer reports a model error of 0.054 mm (position only) and 0.020 mm (full pose)
+against the noise-free truth, in about 0.4 s per solve.
+
+Here, per seed: a random truth, a random tracker placement (any rotation, 1-3 m away), a marker
+at a random point 50-100 mm from the tool origin given to pincal as the tool origin (unknown),
+100 random poses inside the joint limits, Gaussian noise 0.05 mm per axis (and 0.01 deg per axis
+on orientations for full-pose rows, the order of a 6-DoF tracker probe; the peer states only the
+0.05 mm). pincal calibrates in the tracker frame (``frame="tracker"``), residuals weighted by those
+sigmas. Model error: mean distance between the calibrated and the true
+prediction of the marker, in the tracker frame, over 1000 noise-free random configurations.
+Time: the whole ``pincal.calibrate`` call.
+
+If the peer is installed (``pip install figaroh``), ``--peer`` runs it on the same data in the same
+process (scripts/_figaroh_runner.py).
+
+Usage: python scripts/benchmark_peer.py [--seeds 10] [--peer]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import time
+
+import numpy as np
+
+from pincal import PoeModel, lie, load_robot
+from pincal.identification import CalibrationSettings, calibrate
+from pincal.measurements import MeasurementSet
+from pincal.residuals import Weighting
+from pincal.simulation import TrackerNoise, perturb_joint_placements, simulate_campaign
+from pincal.tables import format_table
+
+PEER = {"position": 0.054, "pose": 0.020, "time_s": 0.4}
+NOISE = TrackerNoise(sigma_position_m=5e-5, sigma_orientation_rad=float(np.radians(0.01)))
+SETTINGS = CalibrationSettings(
+    weighting=Weighting(sigma_position_m=NOISE.sigma_position_m, sigma_orientation_rad=NOISE.sigma_orientation_rad)
+)
+
+
+def make_case(seed: int, full_pose: bool):
+    """A truth, a tracker, a marker and 100 noisy measurements (tracker frame)."""
+    rng = np.random.default_rng(seed)
+    model = load_robot("ur10")
+    nominal = PoeModel.from_pinocchio(model, "tool0")
+    truth = PoeModel.from_pinocchio(perturb_joint_placements(model, rng), "tool0")
+    direction = rng.normal(size=3)
+    marker = direction / np.linalg.norm(direction) * rng.uniform(0.05, 0.10)
+    X = np.eye(4)
+    X[:3, :3] = lie.exp3(rng.normal(size=3) * 2.0)
+    d = rng.normal(size=3)
+    X[:3, 3] = d / np.linalg.norm(d) * rng.uniform(1.0, 3.0)
+    noise = NOISE
+    if full_pose:
+        # The tracker measures the pose of a 6-DoF probe whose frame is the tool frame moved to the marker.
+        probe = np.eye(4)
+        probe[:3, 3] = marker
+        truth_probe = truth.replace_kinematics(truth.twists, truth.tool_matrix @ probe)
+        c = simulate_campaign(nominal, truth_probe, 100, seed=seed, noise=noise, orientation=True)
+    else:
+        c = simulate_campaign(nominal, truth, 100, seed=seed, noise=noise, orientation=False, tool_points=[marker])
+    m = c.measurements
+    rotations = None if m.rotations is None else X[:3, :3] @ m.rotations
+    tracked = MeasurementSet(m.joints, lie.act(X, m.positions), rotations, targets=m.targets, source=m.source)
+    return nominal, truth, marker, X, tracked
+
+
+def model_error_mm(result, truth, marker, X, n: int = 1000) -> float:
+    """Mean distance of the calibrated vs true marker prediction in the tracker frame [mm]."""
+    Q = result.nominal.random_configurations(n, 12345)
+    est_point = result.tool_points[0]
+    est = lie.act(result.tracker, lie.act(result.model.forward(Q), est_point))
+    true = lie.act(X, lie.act(truth.forward(Q), marker))
+    return float(np.linalg.norm(est - true, axis=1).mean() * 1e3)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--peer", action="store_true", help="also run FIGAROH on the same data (if installed)")
+    args = parser.parse_args()
+    peer = None
+    if args.peer:
+        if importlib.util.find_spec("figaroh") is None:
+            print("FIGAROH is not installed (pip install figaroh): comparing with its published numbers only")
+        else:
+            import _figaroh_runner as peer  # type: ignore[import-not-found]
+    rows = []
+    for full_pose in (False, True):
+        for error_model in ("revolute", "poe42"):
+            for method in ("lm", "igwo+lm"):
+                errors, times = [], []
+                for seed in range(args.seeds):
+                    nominal, truth, marker, X, mset = make_case(seed, full_pose)
+                    t = time.perf_counter()
+                    r = calibrate(
+                        nominal,
+                        mset,
+                        method=method,
+                        error_model=error_model,
+                        frame="tracker",
+                        seed=seed,
+                        settings=SETTINGS,
+                    )
+                    times.append(time.perf_counter() - t)
+                    errors.append(model_error_mm(r, truth, marker, X))
+                kind = "pose" if full_pose else "position"
+                rows.append(
+                    [
+                        kind,
+                        f"pincal {method}, {error_model}",
+                        f"{np.mean(errors):.4f}",
+                        f"{np.max(errors):.4f}",
+                        f"{np.median(times) * 1e3:.1f}",
+                        f"{PEER[kind]:.3f}",
+                        f"{PEER['time_s'] / np.median(times):.0f}x",
+                    ]
+                )
+        if peer is not None:
+            errors, times = [], []
+            for seed in range(args.seeds):
+                nominal, truth, marker, X, mset = make_case(seed, full_pose)
+                err, dt = peer.run(nominal, truth, marker, X, mset, full_pose)
+                errors.append(err)
+                times.append(dt)
+            kind = "pose" if full_pose else "position"
+            rows.append(
+                [
+                    kind,
+                    "FIGAROH (same data, same process)",
+                    f"{np.mean(errors):.4f}",
+                    f"{np.max(errors):.4f}",
+                    f"{np.median(times) * 1e3:.1f}",
+                    f"{PEER[kind]:.3f}",
+                    f"{PEER['time_s'] / np.median(times):.0f}x",
+                ]
+            )
+    print(
+        format_table(
+            [
+                "data",
+                "solver",
+                "model error mean [mm]",
+                "worst [mm]",
+                "median time [ms]",
+                "peer published [mm]",
+                "speed vs peer's 0.4 s",
+            ],
+            rows,
+            title=f"UR10, joint placements +-2 mm / +-0.3 deg, unknown tracker and marker, 100 poses, noise 0.05 mm; "
+            f"{args.seeds} seeds; SIMULATED",
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()
