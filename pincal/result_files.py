@@ -29,12 +29,16 @@ REPORT_FILE = "report.json"
 
 def write_json_atomic(data: Any, path: str | Path) -> Path:
     """Write JSON to ``path`` whole or not at all (temporary file in the same folder, then rename)."""
+    return write_text_atomic(json.dumps(data, indent=1, allow_nan=False) + "\n", path)
+
+
+def write_text_atomic(text: str, path: str | Path) -> Path:
+    """Write text to ``path`` whole or not at all (temporary file in the same folder, then rename)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(data, f, indent=1, allow_nan=False)
-            f.write("\n")
+            f.write(text)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
