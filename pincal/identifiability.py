@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .lie import Array
+from .measurements import MeasurementSet
 from .residuals import CalibrationProblem
 
 #: A unit-scaled column closer than this to the span of the kept ones is unobservable.
@@ -81,7 +82,7 @@ class FreeParameters:
         self.param_units = tuple(np.array(problem.param_units)[self.index])
 
     @property
-    def measurements(self):  # noqa: ANN201 - a MeasurementSet
+    def measurements(self) -> MeasurementSet:
         """The problem's measurement rows."""
         return self.problem.measurements
 

@@ -21,13 +21,25 @@ comparable number for number.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from .exceptions import InputError
 from .lie import Array
-from .residuals import CalibrationProblem
+from .measurements import MeasurementSet
+
+
+class JacobianSource(Protocol):
+    """What the indices need: a start, a Jacobian and the rows (a CalibrationProblem or a FreeParameters view)."""
+
+    measurements: MeasurementSet
+
+    def zero(self) -> Array: ...  # noqa: D102
+
+    def jacobian(self, p: ArrayLike) -> tuple[Array, Array]: ...  # noqa: D102
+
 
 SCALINGS = ("unit", "none")
 
@@ -96,7 +108,7 @@ def indices_from_singular_values(s: ArrayLike, n_poses: int, scaling: str) -> Ob
     )
 
 
-def scaled_jacobian(problem: CalibrationProblem, p: ArrayLike | None = None, scaling: str = "unit") -> Array:
+def scaled_jacobian(problem: JacobianSource, p: ArrayLike | None = None, scaling: str = "unit") -> Array:
     """The identification Jacobian at ``p`` (default the start) with its columns scaled.
 
     ``problem`` may also be a :class:`~pincal.identifiability.FreeParameters` view (the
@@ -112,9 +124,7 @@ def scaled_jacobian(problem: CalibrationProblem, p: ArrayLike | None = None, sca
     return J
 
 
-def observability(
-    problem: CalibrationProblem, p: ArrayLike | None = None, scaling: str = "unit"
-) -> ObservabilityIndices:
+def observability(problem: JacobianSource, p: ArrayLike | None = None, scaling: str = "unit") -> ObservabilityIndices:
     """O1..O5 of the problem's pose set under its error model (method.md section 10).
 
     Args:

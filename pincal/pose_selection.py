@@ -177,7 +177,7 @@ def select_poses(
             break
     indices = np.array(chosen)
 
-    def indices_of(sel: Array) -> ObservabilityIndices:
+    def indices_of(sel: np.ndarray) -> ObservabilityIndices:
         J = blocks[sel].reshape(-1, B)
         return indices_from_singular_values(np.linalg.svd(J, compute_uv=False), len(sel), "unit")
 

@@ -174,6 +174,6 @@ def _solve_damped(JtJ: Array, diag: Array, mu: float, g: Array) -> Array:
     A = JtJ + mu * np.diag(diag)
     try:
         c = scipy.linalg.cho_factor(A, check_finite=False)
-        return -scipy.linalg.cho_solve(c, g, check_finite=False)
+        return np.asarray(-scipy.linalg.cho_solve(c, g, check_finite=False), dtype=float)
     except np.linalg.LinAlgError:
-        return -np.linalg.lstsq(A, g, rcond=None)[0]
+        return np.asarray(-np.linalg.lstsq(A, g, rcond=None)[0], dtype=float)

@@ -175,11 +175,11 @@ def _reject_outliers(
     """
     keep = np.ones(len(measurements), dtype=bool)
     full = build(measurements)
-    q = None
+    q = FreeParameters(full, free_mask).zero()
     norms = np.zeros(len(measurements))
     for _ in range(settings.max_outlier_rounds):
         free = FreeParameters(build(measurements.subset(keep)), free_mask)
-        q = levenberg_marquardt(free.jacobian, free.residuals, free.zero() if q is None else q, settings.lm).x
+        q = levenberg_marquardt(free.jacobian, free.residuals, q, settings.lm).x
         norms = np.linalg.norm(full.weighted_errors(free.expand(q)), axis=1)
         threshold = settings.outlier_threshold * float(np.median(norms[keep]))
         new_keep = norms <= threshold
