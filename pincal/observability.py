@@ -34,7 +34,8 @@ from .measurements import MeasurementSet
 class JacobianSource(Protocol):
     """What the indices need: a start, a Jacobian and the rows (a CalibrationProblem or a FreeParameters view)."""
 
-    measurements: MeasurementSet
+    @property
+    def measurements(self) -> MeasurementSet: ...  # noqa: D102
 
     def zero(self) -> Array: ...  # noqa: D102
 
