@@ -1,0 +1,80 @@
+"""``pincal export`` (calibrated URDF and sidecar) and ``pincal compensate`` (corrected joint targets)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..exceptions import InputError
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """Write the calibrated URDF of a result folder (and its sidecar)."""
+    from ..export import export_urdf
+    from ..result_files import load_calibration
+
+    loaded = load_calibration(args.result_dir)
+    urdf_in = Path(args.urdf_in) if args.urdf_in else loaded.urdf
+    report = export_urdf(loaded, urdf_in, args.out, sidecar=args.sidecar, overwrite=args.force)
+    print(report.summary())
+    return 0
+
+
+def cmd_compensate(args: argparse.Namespace) -> int:
+    """Compensate a program's targets with the calibrated model of a result folder; exit 1 if some fail."""
+    from ..compensation import compensate, read_targets
+    from ..result_files import load_calibration
+
+    out, targets_path = Path(args.out), Path(args.targets)
+    if out.exists() and out.resolve() == targets_path.resolve():
+        raise InputError(f"{out}: the output would replace the targets file; choose another file")
+    if out.exists() and not args.force:
+        raise InputError(f"{out} exists; remove it or give --force")
+    loaded = load_calibration(args.result_dir)
+    targets = read_targets(targets_path, loaded.nominal)
+    result = compensate(loaded, targets.values)
+    kind = "nominal-model joint values" if targets.joints is not None else "tool poses"
+    comment = (
+        f"pincal compensate: joint commands for which the calibrated model of {loaded.path} reaches the targets\n"
+        f"targets: {targets_path} ({len(result)} {kind}), one row per target row, in order\n"
+        f"error model: {loaded.error_model.name}; "
+        "uncompensated_* = the calibrated model's error at the program's joints"
+    )
+    result.write_csv(out, joint_unit=args.joint_unit, comment=comment, overwrite=args.force)
+    print(result.summary())
+    print(f"wrote {out}")
+    failed = targets.rows[~result.ok]
+    if failed.size:
+        shown = ", ".join(str(int(r)) for r in failed[:20]) + (", ..." if failed.size > 20 else "")
+        print(f"{failed.size} targets not reached or outside the joint limits (lines {shown} of {targets_path})")
+        return 1
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``export`` and ``compensate``."""
+    export = sub.add_parser(
+        "export",
+        help="write the calibrated robot as a URDF (only the chain's joint origins change) plus a sidecar JSON",
+    )
+    export.add_argument("result_dir", help="result folder (holding report.json) or the report file")
+    export.add_argument("--urdf-in", help="nominal URDF to start from (default: the one the calibration used)")
+    export.add_argument("--out", required=True, help="URDF file to write")
+    export.add_argument("--sidecar", help="sidecar JSON to write (default: OUT with suffix .calibration.json)")
+    export.add_argument("--force", action="store_true", help="overwrite existing output files")
+    export.set_defaults(func=cmd_export)
+
+    comp = sub.add_parser(
+        "compensate",
+        help="joint commands for which the calibrated robot reaches a program's targets (CSV in, CSV out)",
+    )
+    comp.add_argument("result_dir", help="result folder (holding report.json) or the report file")
+    comp.add_argument(
+        "--targets",
+        required=True,
+        help="CSV of targets: joint columns q1..qn (nominal program, e.g. q1[deg]) or x,y,z,qx,qy,qz,qw (e.g. x[mm])",
+    )
+    comp.add_argument("--out", required=True, help="CSV of compensated joint values to write")
+    comp.add_argument("--joint-unit", choices=("deg", "rad"), default="deg", help="unit of the output joints")
+    comp.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    comp.set_defaults(func=cmd_compensate)
