@@ -46,9 +46,9 @@ from .measurements import (
     LENGTH_UNITS,
     QUATERNION_NORM_TOL,
     DataError,
-    _cells,
-    _quaternion_to_matrix,
-    _read_lines,
+    csv_cells,
+    quaternion_to_matrix,
+    read_csv_lines,
 )
 from .poe import PRISMATIC, PoeModel
 
@@ -472,7 +472,7 @@ def read_targets(path: str | os.PathLike[str], poe: PoeModel) -> Targets:
         DataError: one line naming the file, the line and the column of the first problem.
     """
     where = str(path)
-    lines = _read_lines(where)
+    lines = read_csv_lines(where)
     numbered = [(k, t) for k, t in enumerate(lines, start=1) if t.strip() and not t.lstrip().startswith("#")]
     joint_labels = [f"q{i + 1}" for i in range(poe.n_joints)]
     expected = f"joint columns {', '.join(joint_labels)} or pose columns {', '.join(_POSE)}"
@@ -480,7 +480,7 @@ def read_targets(path: str | os.PathLike[str], poe: PoeModel) -> Targets:
         raise DataError(where, f"no header row; expected {expected}")
     header_line, header_text = numbered[0]
     columns: list[tuple[str, str, int, float]] = []  # (header, role, slot, scale)
-    for k, cell in enumerate(_cells(where, header_line, header_text), start=1):
+    for k, cell in enumerate(csv_cells(where, header_line, header_text), start=1):
         header = cell.strip()
         m = _UNIT.fullmatch(header)
         name, unit = (m["name"], m["unit"]) if m else (header, None)
@@ -511,7 +511,7 @@ def read_targets(path: str | os.PathLike[str], poe: PoeModel) -> Targets:
     values = np.empty((len(data), len(columns)))
     bounded = _bounded(poe)
     for r, (line_no, text) in enumerate(data):
-        cells = _cells(where, line_no, text)
+        cells = csv_cells(where, line_no, text)
         if len(cells) != len(columns):
             raise DataError(where, f"{len(cells)} cells, expected {len(columns)}", line_no)
         for (header, _, slot, scale), cell in zip(columns, cells, strict=True):
@@ -529,7 +529,7 @@ def read_targets(path: str | os.PathLike[str], poe: PoeModel) -> Targets:
         quaternion = [c[0] for c in columns if c[2] >= 3]
         raise DataError(where, f"quaternion norm {norms[r]:.9g} is not 1 (within 1e-6)", int(rows[r]), quaternion)
     poses = np.tile(np.eye(4), (len(values), 1, 1))
-    poses[:, :3, :3] = _quaternion_to_matrix(q / norms[:, None])
+    poses[:, :3, :3] = quaternion_to_matrix(q / norms[:, None])
     poses[:, :3, 3] = values[:, :3]
     return Targets(joints=None, poses=poses, rows=rows)
 

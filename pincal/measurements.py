@@ -319,7 +319,7 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel) -> Measuremen
             in one line naming the file, the line and the column.
     """
     where = str(path)
-    lines = _read_lines(where)
+    lines = read_csv_lines(where)
     numbered = [
         (k, line) for k, line in enumerate(lines, start=1) if line.strip() and not line.lstrip().startswith("#")
     ]
@@ -335,7 +335,7 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel) -> Measuremen
         for text in (line.strip().lstrip("#").strip() for line in lines[: header_line - 1])
         if text.lower().startswith("simulated")
     ]
-    columns = _parse_header(_cells(where, header_line, header_text), poe, where, header_line)
+    columns = _parse_header(csv_cells(where, header_line, header_text), poe, where, header_line)
     data = numbered[1:]
     if not data:
         raise DataError(where, "the header has no data rows after it", line=header_line)
@@ -348,7 +348,7 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel) -> Measuremen
     quaternion_headers = [c.header for c in sorted(_of_role(columns, "quaternion"), key=lambda c: c.slot)]
     seen: dict[tuple[float, ...], int] = {}
     for r, (line_no, text) in enumerate(data):
-        cells = _cells(where, line_no, text)
+        cells = csv_cells(where, line_no, text)
         if len(cells) != len(columns):
             raise DataError(
                 where,
@@ -395,7 +395,7 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel) -> Measuremen
 
     rotations = None
     if quaternion_headers:
-        rotations = _quaternion_to_matrix(quaternions)
+        rotations = quaternion_to_matrix(quaternions)
     elif any(c.role == "rotvec" for c in columns):
         rotations = lie.exp3(rotvecs)
     return MeasurementSet(
@@ -410,7 +410,12 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel) -> Measuremen
     )
 
 
-def _read_lines(where: str) -> list[str]:
+def read_csv_lines(where: str) -> list[str]:
+    """The lines of a UTF-8 text file (a byte-order mark tolerated).
+
+    Raises:
+        DataError: the file is missing, a folder, unreadable or not UTF-8 (named, with the line).
+    """
     try:
         raw = Path(where).read_bytes()
     except FileNotFoundError:
@@ -430,7 +435,12 @@ def _read_lines(where: str) -> list[str]:
     return [line.rstrip("\r") for line in text.split("\n")]
 
 
-def _cells(where: str, line_no: int, text: str) -> list[str]:
+def csv_cells(where: str, line_no: int, text: str) -> list[str]:
+    """The cells of one CSV line.
+
+    Raises:
+        DataError: the line is not valid CSV (named by file and line).
+    """
     try:
         return next(csv.reader([text]))
     except csv.Error as exc:
@@ -612,7 +622,7 @@ def _check_limits(
     )
 
 
-def _quaternion_to_matrix(q: Array) -> Array:
+def quaternion_to_matrix(q: Array) -> Array:
     """``(N, 4)`` unit quaternions ``(x, y, z, w)`` -> ``(N, 3, 3)`` rotation matrices."""
     x, y, z, w = q.T
     return np.stack(
@@ -625,7 +635,7 @@ def _quaternion_to_matrix(q: Array) -> Array:
     )
 
 
-def _matrix_to_quaternion(R: ArrayLike) -> Array:
+def matrix_to_quaternion(R: ArrayLike) -> Array:
     """Unit quaternions ``(x, y, z, w)`` of ``(N, 3, 3)`` rotations, with ``w >= 0``.
 
     Shepperd's method: of the four symmetric expressions ``4 q_i q``, the one with the largest
@@ -711,7 +721,7 @@ def write_measurements(
     if mset.rotations is not None and orientation == "quaternion":
         header += list(_QUATERNION)
         scales += [1.0] * 4
-        blocks.append(_matrix_to_quaternion(mset.rotations))
+        blocks.append(matrix_to_quaternion(mset.rotations))
     elif mset.rotations is not None and orientation == "rotvec":
         header += [f"{c}{suffix(joint_unit)}" for c in _ROTVEC]
         scales += [ANGLE_UNITS[joint_unit]] * 3

@@ -20,7 +20,7 @@ from pincal.compensation import (
 )
 from pincal.datasets import default_campaign, load_default
 from pincal.exceptions import InputError
-from pincal.measurements import DataError, _matrix_to_quaternion
+from pincal.measurements import DataError, matrix_to_quaternion
 from pincal.result_files import save_report
 from pincal.simulation import TX60_CAMPAIGN_BOX, TX60_CAMPAIGN_JOINT_RANGE_DEG, configurations_in_box, random_truth
 
@@ -180,7 +180,7 @@ def test_targets_csv_joints_and_poses(tmp_path):
     np.testing.assert_allclose(joints.joints, Q, atol=1e-15)
     assert joints.poses is None and list(joints.rows) == [3, 4, 5, 6, 7]
     T = nominal.forward(Q)
-    cells = np.hstack([T[:, :3, 3] * 1e3, _matrix_to_quaternion(T[:, :3, :3])])
+    cells = np.hstack([T[:, :3, 3] * 1e3, matrix_to_quaternion(T[:, :3, :3])])
     header = ["x[mm]", "y[mm]", "z[mm]", "qx", "qy", "qz", "qw"]
     poses = read_targets(
         write_targets(tmp_path / "p.csv", header, [[repr(float(x)) for x in r] for r in cells]), nominal
@@ -258,7 +258,7 @@ def test_cli_compensate_joints_and_poses(tmp_path, capsys):
     assert "exists" in capsys.readouterr().err
     T = nominal.forward(Q)
     T[0, :3, 3] = [0, 0, 3.0]
-    cells = np.hstack([T[:, :3, 3], _matrix_to_quaternion(T[:, :3, :3])])
+    cells = np.hstack([T[:, :3, 3], matrix_to_quaternion(T[:, :3, :3])])
     p_csv = write_targets(
         tmp_path / "poses.csv", ["x", "y", "z", "qx", "qy", "qz", "qw"], [[repr(float(x)) for x in r] for r in cells]
     )
