@@ -12,6 +12,7 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0+source"
 
+from .compensation import Compensation, CompensationSettings, compensate
 from .error_model import ErrorModel, Poe42, RevoluteErrors, make_error_model
 from .exceptions import (
     ChainError,
@@ -23,6 +24,7 @@ from .exceptions import (
     ShapeError,
     UnsupportedJoint,
 )
+from .export import ExportReport, export_urdf, load_calibrated
 from .identification import CalibrationSettings, IdentificationResult, SearchBox, calibrate
 from .measurements import DataError, MeasurementSet, read_measurements, write_measurements
 from .metrics import ErrorStats, evaluate
@@ -36,9 +38,12 @@ __all__ = [
     "CalibrationProblem",
     "CalibrationSettings",
     "ChainError",
+    "Compensation",
+    "CompensationSettings",
     "DataError",
     "ErrorModel",
     "ErrorStats",
+    "ExportReport",
     "FrameNotFound",
     "IdentificationResult",
     "InputError",
@@ -57,8 +62,11 @@ __all__ = [
     "Weighting",
     "__version__",
     "calibrate",
+    "compensate",
     "evaluate",
+    "export_urdf",
     "known_robots",
+    "load_calibrated",
     "load_robot",
     "load_urdf",
     "make_error_model",

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Callable, Sequence
 
@@ -19,7 +20,7 @@ from .exceptions import PincalError
 Command = Callable[[argparse.Namespace], int]
 
 #: Modules of pincal.commands, each adding one or more subcommands.
-COMMAND_MODULES = ("info",)
+COMMAND_MODULES = ("calibrate", "view", "info", "export", "select_poses")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,6 +52,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"pincal {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `pincal demo | head`: the reader left; say nothing more
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

@@ -17,11 +17,11 @@ matplotlib.use("Agg")  # files only, no screen
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from .identification.result import IdentificationResult  # noqa: E402
 from .measurements import MeasurementSet  # noqa: E402
 from .metrics import per_pose_errors, pose_errors  # noqa: E402
-from .poe import PoeModel  # noqa: E402
 
 NOMINAL_COLOUR = "#d95f02"
 CALIBRATED_COLOUR = "#1b9e77"
@@ -46,16 +46,41 @@ def _label(mset: MeasurementSet, name: str) -> str:
     return f"{name} set, {len(mset)} rows" + (" (SIMULATED data)" if mset.is_simulated else "")
 
 
-def _errors(poe: PoeModel, mset: MeasurementSet) -> tuple[np.ndarray, np.ndarray | None]:
-    return per_pose_errors(*pose_errors(poe, mset))
+def _in_base_frame(mset: MeasurementSet, tracker_from_base: np.ndarray | None) -> MeasurementSet:
+    """Rows measured in the tracker's frame, re-expressed in the base frame by ``T_TB^-1``."""
+    if tracker_from_base is None:
+        return mset
+    from dataclasses import replace
+
+    from . import lie
+
+    base_from_tracker = lie.inverse(np.asarray(tracker_from_base, dtype=float))
+    positions = lie.act(base_from_tracker, mset.positions)
+    rotations = None if mset.rotations is None else base_from_tracker[:3, :3] @ mset.rotations
+    return replace(mset, positions=positions, rotations=rotations)
+
+
+def _before_after(result: IdentificationResult, mset: MeasurementSet) -> tuple[tuple, tuple]:
+    """Per-row errors of the nominal and the calibrated model, as the report counts them.
+
+    The nominal model is taken with the start values of the target points and of the tracker
+    registration (``result.problem``), the calibrated one with their estimates.
+    """
+    problem = getattr(result, "problem", None)
+    start_points = getattr(problem, "tool_points", None)
+    start_tracker = getattr(problem, "tracker0", None)
+    final_points = getattr(result, "tool_points", None)
+    final_tracker = getattr(result, "tracker", None)
+    before = per_pose_errors(*pose_errors(result.nominal, _in_base_frame(mset, start_tracker), start_points))
+    after = per_pose_errors(*pose_errors(result.model, _in_base_frame(mset, final_tracker), final_points))
+    return before, after
 
 
 def plot_pose_errors(result: IdentificationResult, path: str | Path, which: str = "validation") -> Path:
     """Per-pose position [mm] and attitude [deg] errors before and after calibration (paper Figs. 4-5)."""
     mset = result.validation if which == "validation" and result.validation is not None else result.identification
     name = which if mset is result.validation else "identification"
-    before = _errors(result.nominal, mset)
-    after = _errors(result.model, mset)
+    before, after = _before_after(result, mset)
     rows = 2 if before[1] is not None else 1
     fig, axes = plt.subplots(rows, 1, figsize=(9, 3.2 * rows), squeeze=False)
     index = np.arange(1, len(mset) + 1)
@@ -75,7 +100,7 @@ def plot_error_histograms(result: IdentificationResult, path: str | Path, which:
     """Histograms of position [mm] and attitude [deg] errors before and after calibration."""
     mset = result.validation if which == "validation" and result.validation is not None else result.identification
     name = which if mset is result.validation else "identification"
-    before, after = _errors(result.nominal, mset), _errors(result.model, mset)
+    before, after = _before_after(result, mset)
     cols = 2 if before[1] is not None else 1
     fig, axes = plt.subplots(1, cols, figsize=(5 * cols, 3.4), squeeze=False)
     for k, (ax, unit) in enumerate(zip(axes[0], ["position error [mm]", "attitude error [deg]"][:cols], strict=True)):
@@ -134,3 +159,57 @@ def plot_method_bars(
         ax.legend(fontsize=8)
     fig.suptitle(title, fontsize=10)
     return save_figure(fig, path)
+
+
+def plot_stage_convergence(result: IdentificationResult, path: str | Path) -> Path:
+    """Convergence of a calibration: the global stage's best fitness, and each LM run's cost.
+
+    Left panel (when the method has a global stage): best eq. 13 fitness per iteration of the
+    grey-wolf pack. Right panel: least-squares cost per accepted Levenberg-Marquardt step
+    (the LM probe and the refinement). Both are sums over the identification rows, in the
+    units of :attr:`IdentificationResult.weighting` (stated on the axes).
+    """
+    global_stages = [s for s in result.stages if s.history_kind == "fitness"]
+    lm_stages = [s for s in result.stages if s.history_kind == "cost"]
+    panels = [p for p in (global_stages, lm_stages) if p]
+    fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 3.8), squeeze=False)
+    weighted = result.weighting.sigma_position_m is None
+    for ax, stages in zip(axes[0], panels, strict=True):
+        is_global = stages[0].history_kind == "fitness"
+        for s in stages:
+            h = np.asarray(s.history, dtype=float)
+            ax.plot(np.arange(len(h)), h, "-" if is_global else "o-", ms=3, label=f"{s.name} ({s.note})")
+        ax.set_xlabel("iteration" if is_global else "accepted LM step")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        if is_global:
+            ax.set_ylabel("best fitness, eq. 13 [mm-equivalent]" if weighted else "best fitness, eq. 13 [-]")
+            ax.set_title("global stage: best wolf per iteration", fontsize=9)
+        else:
+            ax.set_ylabel("least-squares cost [mm^2-equivalent]" if weighted else "least-squares cost [-]")
+            ax.set_title("Levenberg-Marquardt", fontsize=9)
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    simulated = " (SIMULATED data)" if result.identification.is_simulated else ""
+    fig.suptitle(
+        f"Convergence of {result.method}, {len(result.identification)} identification rows{simulated}", fontsize=10
+    )
+    return save_figure(fig, path)
+
+
+def write_result_plots(result: IdentificationResult, folder: str | Path) -> list[Path]:
+    """Write every plot of a calibration into ``folder``; returns the files written.
+
+    ``pose_errors_identification.png`` and ``pose_errors_validation.png`` (per-pose position
+    and attitude errors before and after, the paper's Figs. 4-5), ``histograms_identification.png``
+    and ``histograms_validation.png``, and ``convergence.png``. The validation files are written
+    only when the result has a validation set.
+    """
+    folder = Path(folder)
+    sets = ["identification"] + (["validation"] if result.validation is not None else [])
+    written = []
+    for which in sets:
+        written.append(plot_pose_errors(result, folder / f"pose_errors_{which}.png", which=which))
+        written.append(plot_error_histograms(result, folder / f"histograms_{which}.png", which=which))
+    written.append(plot_stage_convergence(result, folder / "convergence.png"))
+    return written

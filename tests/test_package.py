@@ -1,6 +1,7 @@
 """The public API: every exported name imports, the list is sorted, the package has a version."""
 
 import importlib
+import pkgutil
 
 import pincal
 
@@ -13,25 +14,11 @@ def test_all_is_sorted_and_importable():
 
 
 def test_modules_import():
-    """Every module of the package imports on its own."""
-    for module in [
-        "lie",
-        "poe",
-        "robots",
-        "exceptions",
-        "cli",
-        "tables",
-        "error_model",
-        "residuals",
-        "metrics",
-        "observability",
-        "simulation",
-        "datasets",
-        "measurements",
-        "plots",
-        "identification",
-    ]:
-        importlib.import_module(f"pincal.{module}")
+    """Every module of the package (found by walking it) imports on its own."""
+    names = [m.name for m in pkgutil.walk_packages(pincal.__path__, "pincal.") if not m.name.endswith("__main__")]
+    assert "pincal.commands.info" in names and "pincal.identification.igwo" in names
+    for name in names:
+        importlib.import_module(name)
 
 
 def test_errors_share_one_root():

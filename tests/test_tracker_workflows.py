@@ -8,8 +8,8 @@ from conftest import cached_model, cached_poe
 
 from pincal import PoeModel, lie
 from pincal.identification import CalibrationSettings, calibrate
-from pincal.residuals import Weighting
 from pincal.measurements import MeasurementSet
+from pincal.residuals import Weighting
 from pincal.simulation import (
     TX60_CAMPAIGN_BOX,
     TX60_CAMPAIGN_JOINT_RANGE_DEG,

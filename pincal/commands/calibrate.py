@@ -1,0 +1,396 @@
+"""``pincal demo``, ``pincal calibrate`` and ``pincal simulate``: calibrate, write a result folder.
+
+A result folder (``--out DIR``) is written whole or not at all (:mod:`pincal.output`) and holds:
+
+- ``report.json``: :meth:`IdentificationResult.report` plus the robot's source and the files
+  (schema in the README, "report.json");
+- ``calibrated.urdf`` (and, for the ``poe42`` error model, the sidecar of joint gains and
+  pitches a URDF cannot hold), from :func:`pincal.export.export_urdf`;
+- ``identification.csv`` and ``validation.csv``: the rows used (``pincal view DIR`` reads them);
+- plots (:func:`pincal.plots.write_result_plots`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any, TextIO
+
+from ..exceptions import InputError
+from .common import add_robot_arguments, poe_from_arguments
+
+DEFAULT_DEMO_FOLDER = "pincal-demo"
+CALIBRATED_URDF = "calibrated.urdf"
+IDENTIFICATION_CSV = "identification.csv"
+VALIDATION_CSV = "validation.csv"
+GLOBAL_STAGES = ("igwo", "gwo")
+
+
+class ProgressBar:
+    """A progress bar of the global stage (IGWO/GWO) on a text stream (stderr by default).
+
+    Pass it as ``calibrate(..., progress=bar)``; the Levenberg-Marquardt stages take
+    milliseconds and are not shown. On a terminal the bar redraws in place; elsewhere (a log
+    file, CI) one line is written when the stage ends.
+
+    Args:
+        stream: where to write; default ``sys.stderr``.
+        width: characters of the bar.
+    """
+
+    def __init__(self, stream: TextIO | None = None, width: int = 30) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self.width = width
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._last: tuple[str, int, int, float] | None = None
+        self._drawn = 0.0
+
+    def __call__(self, stage: str, iteration: int, n_iterations: int, best: float) -> None:
+        """Record one iteration (the ``progress`` callback of :func:`pincal.calibrate`)."""
+        if stage not in GLOBAL_STAGES:
+            return
+        if self._last is not None and self._last[0] != stage:
+            self.close()
+        self._last = (stage, iteration, n_iterations, best)
+        now = time.monotonic()
+        if self.tty and (now - self._drawn > 0.05 or iteration == n_iterations):
+            self._drawn = now
+            self.stream.write("\r" + self._line())
+            self.stream.flush()
+
+    def close(self) -> None:
+        """End the bar's line (called when the stage is over)."""
+        if self._last is None:
+            return
+        self.stream.write(("\r" + self._line() + "\n") if self.tty else self._line() + "\n")
+        self.stream.flush()
+        self._last = None
+
+    def _line(self) -> str:
+        assert self._last is not None
+        stage, it, n, best = self._last
+        filled = round(self.width * it / n) if n else self.width
+        bar = "#" * filled + "." * (self.width - filled)
+        return f"{stage:5s} [{bar}] {it:4d}/{n} iterations, best fitness (eq. 13) {best:.4g}"
+
+
+def add_output_arguments(parser: argparse.ArgumentParser, default: str | None = None) -> None:
+    """``--out``, ``--force``, ``--quiet``."""
+    if default is None:
+        parser.add_argument("--out", required=True, metavar="DIR", help="result folder to write")
+    else:
+        parser.add_argument(
+            "--out", default=default, metavar="DIR", help=f"result folder to write (default: {default})"
+        )
+    parser.add_argument("--force", action="store_true", help="replace an existing result folder")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar and no messages on stderr")
+
+
+def _info(args: argparse.Namespace, message: str) -> None:
+    if not args.quiet:
+        print(message, file=sys.stderr)
+
+
+def run_and_write(
+    args: argparse.Namespace,
+    poe: Any,
+    identification: Any,
+    validation: Any,
+    *,
+    robot_name: str | None,
+    urdf: str | Path | None,
+    inputs: tuple[str | Path, ...] = (),
+) -> tuple[Any, Path]:
+    """Calibrate with the arguments' method, print the table, write the result folder.
+
+    Returns:
+        The :class:`~pincal.IdentificationResult` and the folder written.
+    """
+    import numpy as np
+
+    from ..identification import calibrate
+    from ..output import check_output_folder
+
+    out = check_output_folder(args.out, args.force, inputs)  # fail before the work, not after
+    bar = None if args.quiet else ProgressBar()
+    points = getattr(args, "tool_point", None)
+    try:
+        result = calibrate(
+            poe,
+            identification,
+            method=args.method,
+            error_model=args.error_model,
+            seed=args.seed,
+            validation=validation,
+            frame=getattr(args, "frame", "base"),
+            tool_points=None if not points else np.array(points, dtype=float) * 1e-3,
+            outliers=getattr(args, "outliers", None),
+            progress=bar,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    print(result.table())
+    files = write_result_folder(result, out, args.force, robot_name=robot_name, urdf=urdf, inputs=inputs)
+    _info(args, f"wrote {out}/: {', '.join(files)}")
+    return result, out
+
+
+def write_result_folder(
+    result: Any,
+    out: str | Path,
+    force: bool = False,
+    *,
+    robot_name: str | None = None,
+    urdf: str | Path | None = None,
+    inputs: tuple[str | Path, ...] = (),
+) -> list[str]:
+    """Write a calibration's result folder whole or not at all; returns the file names written.
+
+    Args:
+        result: the :class:`~pincal.IdentificationResult`.
+        out: the folder.
+        force: replace an existing result folder.
+        robot_name: the robot's name (``"tx60"``, an example-robot-data name), or None with ``urdf``.
+        urdf: the nominal robot's URDF file, or None with ``robot_name``.
+        inputs: files the command read (never inside ``out``).
+    """
+    from ..measurements import write_measurements
+    from ..output import output_folder
+    from ..plots import write_result_plots
+    from ..result_files import REPORT_FILE, report_with_source, write_json_atomic
+    from ..robots import robot_urdf_path
+
+    urdf_in = Path(urdf) if urdf is not None else robot_urdf_path(str(robot_name))
+    with output_folder(out, force, inputs) as tmp:
+        report = report_with_source(result, robot_name, urdf)
+        files: dict[str, Any] = {}
+        sets = {IDENTIFICATION_CSV: result.identification, VALIDATION_CSV: result.validation}
+        for name, mset in sets.items():
+            if mset is None:
+                continue
+            comment = f"{mset.source}\n{name.removesuffix('.csv')} rows of this calibration, written by pincal"
+            write_measurements(
+                tmp / name,
+                mset,
+                joint_unit="deg",
+                length_unit="mm",
+                orientation="quaternion" if mset.has_orientation else None,
+                comment=comment,
+                joint_kinds=result.nominal.joint_kinds,
+            )
+            files[name.removesuffix(".csv")] = name
+        files.update(_export(result, urdf_in, tmp))
+        files["plots"] = [p.name for p in write_result_plots(result, tmp)]
+        report["files"] = files
+        write_json_atomic(report, tmp / REPORT_FILE)
+        names = sorted(p.name for p in tmp.iterdir())
+    return names
+
+
+def _export(result: Any, urdf_in: Path, folder: Path) -> dict[str, Any]:
+    """Write ``calibrated.urdf`` (and its sidecar); returns the report's ``files`` entries."""
+    from ..export import export_urdf
+
+    exported = export_urdf(result, urdf_in, folder / CALIBRATED_URDF)
+    entries: dict[str, Any] = {"calibrated_urdf": CALIBRATED_URDF, "sidecar": None}
+    sidecar = getattr(exported, "sidecar", None)
+    if sidecar is not None and Path(sidecar).exists():
+        entries["sidecar"] = Path(sidecar).name
+    return entries
+
+
+# ---------------------------------------------------------------------- demo
+def cmd_demo(args: argparse.Namespace) -> int:
+    """Calibrate the embedded simulated TX60 campaign (the README's first command)."""
+    from ..datasets import DEFAULT_DATA_FILE, DEFAULT_NOISE, load_default
+
+    poe, data = load_default()
+    identification, validation = data.split(110, seed=0)
+    print(f"pincal demo: SIMULATED data, not real measurements ({DEFAULT_DATA_FILE}, embedded in pincal):")
+    print(
+        f"  {data.n_configurations} poses of a TX60 with the paper's Table 2 errors plus tracker noise "
+        f"({DEFAULT_NOISE.describe()}); {len(identification)} identify, {len(validation)} validate (seed 0)"
+    )
+    result, out = run_and_write(args, poe, identification, validation, robot_name="tx60", urdf=None)
+    print("paper (real TX60 data, IGWO+LM): validation ACPE 0.237 mm, ACAE 0.063 deg")
+    print(f"results in {out}/ (report.json, calibrated.urdf, plots); view them with: pincal view {out}")
+    if args.view:
+        from .view import serve_folder
+
+        return serve_folder(out, port=args.port)
+    return 0
+
+
+# ---------------------------------------------------------------------- calibrate
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Calibrate a robot from a measurement file and write the result folder."""
+    from ..measurements import read_measurements
+
+    if args.validation and args.split is not None:
+        raise InputError("give --validation or --split, not both")
+    poe, label = poe_from_arguments(args)
+    data = read_measurements(args.data, poe)
+    inputs: list[str | Path] = [args.data]
+    if args.validation:
+        identification, validation = data, read_measurements(args.validation, poe)
+        inputs.append(args.validation)
+    elif args.split is not None:
+        identification, validation = data.split(args.split, seed=args.seed)
+    else:
+        identification, validation = data, None
+    if args.urdf:
+        inputs.append(args.urdf)
+    robot_name, urdf = (None, args.urdf) if args.urdf else (label, None)
+    run_and_write(args, poe, identification, validation, robot_name=robot_name, urdf=urdf, inputs=tuple(inputs))
+    return 0
+
+
+# ---------------------------------------------------------------------- simulate
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Write a simulated measurement campaign as CSV (its header comment says it is simulated)."""
+    import numpy as np
+
+    from ..measurements import write_measurements
+    from ..simulation import (
+        TX60_CAMPAIGN_BOX,
+        TX60_CAMPAIGN_JOINT_RANGE_DEG,
+        TrackerNoise,
+        random_truth,
+        simulate_campaign,
+        table2_truth,
+    )
+
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise InputError(f"{out}: exists; use --force to replace it")
+    if out.is_dir():
+        raise InputError(f"{out}: is a folder; give a CSV file name")
+    if args.poses < 2:
+        raise InputError(f"--poses {args.poses}: need at least 2 configurations")
+    for option in ("noise_mm", "noise_deg", "error_mm", "error_mrad", "outliers"):
+        if not getattr(args, option) >= 0:
+            raise InputError(f"--{option.replace('_', '-')} {getattr(args, option)}: must be zero or positive")
+    if args.outliers > args.poses:
+        raise InputError(f"--outliers {args.outliers}: more than the {args.poses} rows")
+    poe, label = poe_from_arguments(args)
+    truth_name = args.truth or ("table2" if poe.n_joints == 6 else "random")
+    if truth_name == "table2":
+        truth = table2_truth(poe)
+        truth_text = "nominal plus the errors of Qiao et al. (2024) Table 2 (method.md section 12)"
+    else:
+        truth, _ = random_truth(poe, args.seed, angle_rad=args.error_mrad * 1e-3, length_m=args.error_mm * 1e-3)
+        truth_text = (
+            f"nominal plus uniform random errors up to {args.error_mrad:g} mrad and {args.error_mm:g} mm (poe42)"
+        )
+    is_tx60 = not args.urdf and label == "tx60"
+    limits = np.radians(TX60_CAMPAIGN_JOINT_RANGE_DEG)
+    campaign = simulate_campaign(
+        poe,
+        truth,
+        n_poses=args.poses,
+        seed=args.seed,
+        noise=TrackerNoise(args.noise_mm * 1e-3, float(np.radians(args.noise_deg))),
+        workspace=TX60_CAMPAIGN_BOX if is_tx60 else None,
+        joint_bounds=(-limits, limits) if is_tx60 else None,
+        orientation=not args.position_only,
+        n_outliers=args.outliers,
+        label=f"written by pincal simulate for {label}",
+    )
+    comment = "\n".join(
+        [
+            f"simulated data, not real measurements: {campaign.description}",
+            f"robot: {label}, chain {poe.base_frame} -> {poe.tool_frame}; rows in the base frame {poe.base_frame}",
+            f"truth: {truth_text}",
+            "columns: joints [deg], tool position [mm]" + ("" if args.position_only else ", orientation quaternion"),
+        ]
+    )
+    write_measurements(
+        out,
+        campaign.measurements,
+        joint_unit="deg",
+        length_unit="mm",
+        orientation=None if args.position_only else "quaternion",
+        comment=comment,
+        joint_kinds=poe.joint_kinds,
+    )
+    _info(args, f"wrote {out}: {len(campaign.measurements)} simulated rows ({campaign.description})")
+    return 0
+
+
+# ---------------------------------------------------------------------- parsers
+def _add_method_arguments(parser: argparse.ArgumentParser) -> None:
+    from ..error_model import ERROR_MODELS
+    from ..identification import METHODS
+
+    parser.add_argument("--method", default="igwo+lm", choices=METHODS, help="identification method (default: igwo+lm)")
+    parser.add_argument(
+        "--error-model",
+        default="poe42",
+        choices=sorted(ERROR_MODELS),
+        help="poe42: the paper's 6n+6 twist coordinates; revolute: every estimate exactly a URDF (default: poe42)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the global stage and of --split (default: 0)")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``demo``, ``calibrate`` and ``simulate``."""
+    demo = sub.add_parser(
+        "demo",
+        help="calibrate the embedded SIMULATED TX60 campaign (IGWO+LM, 110/50 split) and write the results",
+    )
+    add_output_arguments(demo, DEFAULT_DEMO_FOLDER)
+    demo.add_argument("--view", action="store_true", help="then open the Meshcat view (until Ctrl-C)")
+    demo.add_argument("--port", type=int, default=None, help="web port of the view (default: a free one)")
+    demo.set_defaults(func=cmd_demo, method="igwo+lm", error_model="poe42", seed=0)
+
+    cal = sub.add_parser("calibrate", help="calibrate a robot from a measurement CSV and write a result folder")
+    add_robot_arguments(cal)
+    cal.add_argument("--data", required=True, metavar="D.csv", help="measurements (format: README, Measurement files)")
+    cal.add_argument("--validation", metavar="V.csv", help="validation measurements (not used for fitting)")
+    cal.add_argument(
+        "--split",
+        type=int,
+        metavar="N",
+        help="identify on N configurations of --data drawn with --seed, validate on the rest",
+    )
+    _add_method_arguments(cal)
+    cal.add_argument(
+        "--frame",
+        default="base",
+        choices=("base", "tracker"),
+        help="frame of the measurements: the robot's base frame, or the tracker's own (registration estimated)",
+    )
+    cal.add_argument(
+        "--tool-point",
+        nargs=3,
+        type=float,
+        action="append",
+        metavar=("X", "Y", "Z"),
+        help="measured point of target 0, 1, ... in the tool frame [mm], once per target (default: the tool origin)",
+    )
+    cal.add_argument("--outliers", choices=("reject",), help="reject rows whose residual is far above the median")
+    add_output_arguments(cal)
+    cal.set_defaults(func=cmd_calibrate)
+
+    sim = sub.add_parser("simulate", help="write a SIMULATED measurement campaign as CSV")
+    add_robot_arguments(sim)
+    sim.add_argument("--out", required=True, metavar="D.csv", help="CSV file to write")
+    sim.add_argument("--poses", type=int, default=160, help="configurations (default: 160)")
+    sim.add_argument("--seed", type=int, default=0, help="seed of poses, noise and random errors (default: 0)")
+    sim.add_argument(
+        "--truth",
+        choices=("table2", "random"),
+        help="errors of the simulated robot: the paper's Table 2 (6 joints; the default for 6 joints) or random",
+    )
+    sim.add_argument("--error-mm", type=float, default=1.0, help="bound of random length errors [mm] (default: 1)")
+    sim.add_argument("--error-mrad", type=float, default=1.0, help="bound of random angle errors [mrad] (default: 1)")
+    sim.add_argument("--noise-mm", type=float, default=0.01, help="tracker noise per axis [mm] (default: 0.01)")
+    sim.add_argument("--noise-deg", type=float, default=0.003, help="orientation noise per axis [deg] (default: 0.003)")
+    sim.add_argument("--position-only", action="store_true", help="positions only (no orientation columns)")
+    sim.add_argument("--outliers", type=int, default=0, help="rows given a gross 5 mm error (default: 0)")
+    sim.add_argument("--force", action="store_true", help="replace an existing file")
+    sim.add_argument("--quiet", action="store_true", help="no message on stderr")
+    sim.set_defaults(func=cmd_simulate)

@@ -1,0 +1,269 @@
+"""A meshcat server bound to 127.0.0.1 only, with a page that carries a title and a legend.
+
+meshcat's own bridge (``meshcat.servers.zmqserver.ZMQWebSocketBridge``) binds its ZeroMQ
+socket to the host it is given but opens its web port with ``app.listen(port)``, which listens
+on every interface. :class:`MeshcatServer` runs the same bridge in a background thread with both
+sockets on the loopback address and free ports, and adds the page ``/pincal/``: meshcat's viewer
+under a title and a legend (:mod:`pincal.visualization` fills them). The page loads three.js from
+meshcat's bundled ``main.min.js``, so it works without internet.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import html
+import io
+import threading
+from typing import Any
+
+from .exceptions import InputError
+
+
+class MeshcatServer:
+    """meshcat's web/ZeroMQ bridge on 127.0.0.1 only, run in a background thread.
+
+    ``with MeshcatServer() as server:`` starts it; :attr:`url` is the page to open. The web
+    port is ``port`` (default: a free one); the ZeroMQ port is always a free one. Both sockets
+    are bound to the loopback address, so the view is not reachable from other machines.
+
+    Args:
+        port: web port, or None for a free one.
+    """
+
+    HOST = "127.0.0.1"
+
+    def __init__(self, port: int | None = None) -> None:
+        self._requested_port = port
+        self._thread: threading.Thread | None = None
+        self._bridge: Any = None
+        self._error: BaseException | None = None
+        self._ready = threading.Event()
+        self._clients: list[Any] = []
+        self.page_title = "pincal"
+        self.legend_html = ""
+
+    # ------------------------------------------------------------------ life cycle
+    def start(self) -> MeshcatServer:
+        """Start the server thread and wait until both sockets listen."""
+        if self._thread is not None:
+            return self
+        self._thread = threading.Thread(target=self._run, name="pincal-meshcat", daemon=True)
+        self._thread.start()
+        self._ready.wait(timeout=30)
+        if self._error is not None:
+            error, self._error = self._error, None
+            self._thread.join(timeout=5)
+            self._thread = None
+            if isinstance(error, OSError):
+                raise InputError(f"cannot start the view on port {self._requested_port}: {error.strerror or error}")
+            raise error
+        if self._bridge is None:  # pragma: no cover - the thread hung
+            raise RuntimeError("the meshcat server did not start within 30 s")
+        return self
+
+    def close(self) -> None:
+        """Stop the server and free its ports."""
+        thread, bridge = self._thread, self._bridge
+        if thread is None or bridge is None:
+            return
+        for client in self._clients:
+            client.window.zmq_socket.close(linger=0)
+        self._clients.clear()
+        bridge.ioloop.add_callback(bridge.ioloop.stop)
+        thread.join(timeout=10)
+        self._thread = self._bridge = None
+
+    def __enter__(self) -> MeshcatServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ addresses
+    @property
+    def port(self) -> int:
+        """The web port."""
+        return int(self._require().fileserver_port)
+
+    @property
+    def url(self) -> str:
+        """The pincal page (title, legend and meshcat's viewer)."""
+        return f"http://{self.HOST}:{self.port}/pincal/"
+
+    @property
+    def meshcat_url(self) -> str:
+        """Meshcat's own page (the viewer without pincal's title and legend)."""
+        return f"http://{self.HOST}:{self.port}/static/"
+
+    @property
+    def zmq_url(self) -> str:
+        """The ZeroMQ address that :class:`meshcat.Visualizer` clients connect to."""
+        return str(self._require().zmq_url)
+
+    def visualizer(self) -> Any:
+        """A :class:`meshcat.Visualizer` connected to this server (meshcat's URL print suppressed)."""
+        meshcat = import_meshcat()
+        with contextlib.redirect_stdout(io.StringIO()):
+            client = meshcat.Visualizer(zmq_url=self.zmq_url)
+        self._clients.append(client)
+        return client
+
+    # ------------------------------------------------------------------ inspection
+    def scene_objects(self) -> dict[str, dict[str, Any]]:
+        """Every object the server holds, by path (``"pincal/nominal/visuals/..."``), decoded.
+
+        Each value is meshcat's ``set_object`` message (``object``, ``geometries``,
+        ``materials``), so tests can check colours, opacities and vertex counts without a browser.
+        """
+        import umsgpack
+
+        out: dict[str, dict[str, Any]] = {}
+
+        def walk(node: Any, path: str) -> None:
+            if node.object is not None:
+                out[path] = umsgpack.unpackb(node.object)["object"]
+            for name, child in list(node.items()):
+                walk(child, f"{path}/{name}" if path else name)
+
+        walk(self._require().tree, "")
+        return out
+
+    def scene_properties(self, path: str) -> dict[str, Any]:
+        """The properties set on a path (e.g. ``{"visible": False}``), last value of each."""
+        import umsgpack
+
+        node: Any = self._require().tree
+        for part in path.strip("/").split("/"):
+            if part not in node:
+                return {}
+            node = node[part]
+        props: dict[str, Any] = {}
+        for raw in node.properties:
+            message = umsgpack.unpackb(raw)
+            props[message["property"]] = message["value"]
+        return props
+
+    # ------------------------------------------------------------------ internals
+    def _require(self) -> Any:
+        if self._bridge is None:
+            raise RuntimeError("the meshcat server is not running; call start()")
+        return self._bridge
+
+    def _run(self) -> None:
+        loop = asyncio.new_event_loop()
+        asyncio.set_event_loop(loop)
+        try:
+            bridge = _local_bridge(self, self._requested_port or 0)
+        except BaseException as exc:  # reported by start()
+            self._error = exc
+            self._ready.set()
+            loop.close()
+            return
+        self._bridge = bridge
+        self._ready.set()
+        try:
+            bridge.run()
+        finally:
+            bridge.http_server.stop()
+            bridge.zmq_stream.close()
+            bridge.zmq_socket.close(linger=0)
+            loop.close()
+
+
+def import_meshcat() -> Any:
+    """Import meshcat (and its server) without its DeprecationWarning about pyzmq's old event loop."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=DeprecationWarning, module=r"meshcat\..*")
+        warnings.filterwarnings("ignore", message=r".*zmq\.eventloop\.ioloop is deprecated.*")
+        import meshcat
+        import meshcat.servers.zmqserver  # noqa: F401
+    return meshcat
+
+
+def _local_bridge(server: MeshcatServer, port: int) -> Any:
+    """Meshcat's ``ZMQWebSocketBridge`` with both sockets on 127.0.0.1 and the ``/pincal/`` page."""
+    import tornado.httpserver
+    import tornado.netutil
+    import tornado.web
+    import zmq
+
+    zmqserver: Any = import_meshcat().servers.zmqserver
+
+    class PageHandler(tornado.web.RequestHandler):
+        def get(self) -> None:
+            self.set_header("Cache-Control", "no-store")
+            self.write(_page(server.page_title, server.legend_html))
+
+    class QuietWebSocket(zmqserver.WebSocketHandler):
+        """meshcat's handler without its "opened:"/"closed:" lines on stderr."""
+
+        def open(self) -> None:
+            self.bridge.websocket_pool.add(self)
+            self.bridge.send_scene(self)
+
+        def on_close(self) -> None:
+            self.bridge.websocket_pool.discard(self)
+
+    class LocalBridge(zmqserver.ZMQWebSocketBridge):
+        def make_app(self) -> Any:
+            static = {"path": zmqserver.VIEWER_ROOT, "default_filename": zmqserver.VIEWER_HTML}
+            app = tornado.web.Application(
+                [
+                    (r"/static/(.*)", zmqserver.StaticFileHandlerNoCache, static),
+                    (r"/pincal/?", PageHandler),
+                    (r"/", QuietWebSocket, {"bridge": self}),
+                ],
+                log_function=lambda handler: None,  # no access log on stderr
+            )
+
+            # meshcat calls app.listen(port), which binds every interface: bind loopback only.
+            def listen(port: int, **kwargs: Any) -> Any:
+                sockets = tornado.netutil.bind_sockets(port, address=MeshcatServer.HOST)
+                http_server = tornado.httpserver.HTTPServer(app, **kwargs)
+                http_server.add_sockets(sockets)
+                self.http_server = http_server
+                self.bound_port = sockets[0].getsockname()[1]
+                return http_server
+
+            app.listen = listen  # type: ignore[method-assign,assignment]
+            return app
+
+        def setup_zmq(self, url: str) -> Any:
+            socket, stream, _ = super().setup_zmq(url)
+            return socket, stream, socket.getsockopt(zmq.LAST_ENDPOINT).decode()
+
+    bridge = LocalBridge(zmq_url=f"tcp://{MeshcatServer.HOST}:*", host=MeshcatServer.HOST, port=port)
+    bridge.fileserver_port = bridge.bound_port
+    bridge.web_url = f"http://{MeshcatServer.HOST}:{bridge.bound_port}/static/"
+    return bridge
+
+
+def _page(title: str, legend_html: str) -> str:
+    return f"""<!DOCTYPE html>
+<html>
+<head>
+<meta charset="utf-8">
+<title>{html.escape(title)}</title>
+<style>
+body {{ margin: 0; }}
+#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+#pincal-legend {{ position: absolute; top: 8px; left: 8px; max-width: 30em; padding: 6px 10px;
+  background: rgba(255, 255, 255, 0.85); border-radius: 4px; font: 13px sans-serif; pointer-events: none; }}
+#pincal-legend .swatch {{ display: inline-block; width: 11px; height: 11px; margin-right: 5px; }}
+#pincal-legend .simulated {{ color: #b00; font-weight: bold; }}
+</style>
+</head>
+<body>
+<div id="meshcat-pane"></div>
+<div id="pincal-legend">{legend_html}</div>
+<script src="/static/main.min.js"></script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+viewer.connect();
+</script>
+</body>
+</html>
+"""

@@ -1,0 +1,307 @@
+"""`pincal demo`, `calibrate`, `simulate`, `view`: outputs, exit codes, whole-or-nothing folders."""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pincal.cli import main
+from pincal.commands.calibrate import ProgressBar
+from pincal.datasets import default_data_path, load_default
+from pincal.measurements import read_measurements
+
+STATS_KEYS = {"acpe_mm", "acae_deg", "max_mm", "rms_mm", "n"}
+
+
+def one_error_line(capsys, *expected: str) -> str:
+    """The captured stderr is one line holding every expected text (no traceback)."""
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    for text in expected:
+        assert text in err, err
+    return err
+
+
+def digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def demo_folder(tmp_path_factory):
+    """`pincal demo --out DIR` (quiet), run once for the module."""
+    out = tmp_path_factory.mktemp("cli") / "demo"
+    assert main(["demo", "--out", str(out), "--quiet"]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory):
+    """A small simulated TX60 campaign written by `pincal simulate`."""
+    path = tmp_path_factory.mktemp("sim") / "campaign.csv"
+    assert main(["simulate", "tx60", "--out", str(path), "--poses", "40", "--seed", "3", "--quiet"]) == 0
+    return path
+
+
+def test_demo_prints_the_table_and_says_simulated(tmp_path, capsys):
+    """The demo prints the SIMULATED label and the paper-style table; the progress bar goes to stderr."""
+    assert main(["demo", "--out", str(tmp_path / "d")]) == 0
+    captured = capsys.readouterr()
+    assert captured.out.startswith("pincal demo: SIMULATED data, not real measurements")
+    assert "110 identification / 50 validation rows (SIMULATED data)" in captured.out
+    assert "nominal model" in captured.out and "lm *" in captured.out and "valid ACPE [mm]" in captured.out
+    assert "igwo  [" in captured.err and "iterations, best fitness (eq. 13)" in captured.err
+    assert f"wrote {tmp_path / 'd'}/" in captured.err
+
+
+def test_demo_folder_holds_every_output(demo_folder):
+    """report.json, the calibrated URDF and its sidecar, the rows used and the plots are written."""
+    names = {p.name for p in demo_folder.iterdir()}
+    expected = {"report.json", "calibrated.urdf", "identification.csv", "validation.csv", "convergence.png"}
+    expected |= {f"{k}_{s}.png" for k in ("pose_errors", "histograms") for s in ("identification", "validation")}
+    assert expected <= names
+    report = json.loads((demo_folder / "report.json").read_text())
+    assert report["files"]["calibrated_urdf"] == "calibrated.urdf"
+    if report["files"]["sidecar"] is not None:
+        assert (demo_folder / report["files"]["sidecar"]).is_file()
+    assert not [p for p in demo_folder.parent.iterdir() if p.name.startswith(".")]  # no temporary folder left
+
+
+def test_report_schema(demo_folder):
+    """report.json has the documented keys: stats per set, method, parameters, timings, versions."""
+    report = json.loads((demo_folder / "report.json").read_text())
+    for part in ("identification", "validation"):
+        for when in ("before", "after"):
+            assert STATS_KEYS <= set(report[part][when])
+    assert report["validation"]["after"]["acpe_mm"] < 0.05 < report["validation"]["before"]["acpe_mm"]
+    assert report["method"] == "igwo+lm" and report["error_model"] == "poe42" and report["n_parameters"] == 42
+    assert {"O1", "O2", "O3", "O4", "O5"} <= set(report["observability"])
+    assert len(report["parameters"]["values"]) == 42 and len(report["parameters"]["units"]) == 42
+    assert {"lm-probe", "igwo", "lm", "total"} <= set(report["timing_s"])
+    assert report["pincal_version"] and report["pinocchio_version"]
+    assert report["data"]["simulated"] is True
+    assert report["robot"]["name"] == "tx60"
+
+
+def test_saved_rows_read_back_as_simulated(demo_folder):
+    """The rows written into the folder keep their SIMULATED label and values."""
+    poe, data = load_default()
+    identification, _ = data.split(110, seed=0)
+    saved = read_measurements(demo_folder / "identification.csv", poe)
+    assert saved.is_simulated and len(saved) == 110
+    np.testing.assert_allclose(saved.positions, identification.positions, atol=1e-15)
+    np.testing.assert_allclose(saved.joints, identification.joints, atol=1e-15)
+
+
+def test_existing_folder_needs_force_and_force_replaces_it_whole(demo_folder, capsys):
+    """Without --force exit 2; with --force the folder is replaced; a non-result folder never is."""
+    assert main(["demo", "--out", str(demo_folder), "--quiet"]) == 2
+    one_error_line(capsys, str(demo_folder), "use --force")
+    (demo_folder / "stale.txt").write_text("old")
+    assert main(["demo", "--out", str(demo_folder), "--quiet", "--force"]) == 0
+    assert not (demo_folder / "stale.txt").exists() and (demo_folder / "report.json").is_file()
+    other = demo_folder.parent / "not-a-result"
+    other.mkdir()
+    (other / "precious.txt").write_text("keep")
+    assert main(["demo", "--out", str(other), "--quiet", "--force"]) == 2
+    one_error_line(capsys, "not a pincal result folder")
+    assert (other / "precious.txt").read_text() == "keep"
+
+
+def test_failure_leaves_no_folder(tmp_path, monkeypatch, capsys):
+    """An error while writing leaves neither the output folder nor a temporary one."""
+    import pincal.plots
+
+    def broken(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(pincal.plots, "write_result_plots", broken)
+    with pytest.raises(OSError, match="disk full"):
+        main(["demo", "--out", str(tmp_path / "out"), "--quiet"])
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_calibrate_with_split_and_validation_file(campaign, tmp_path, capsys):
+    """`pincal calibrate` on simulated CSVs: --split and --validation; inputs are not modified."""
+    before = digest(campaign)
+    out = tmp_path / "split"
+    argv = ["calibrate", "tx60", "--data", str(campaign), "--split", "30", "--method", "lm", "--out", str(out)]
+    assert main([*argv, "--quiet"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["identification"]["after"]["n"] == 30 and report["validation"]["after"]["n"] == 10
+    assert report["method"] == "lm" and report["data"]["simulated"] is True
+    assert digest(campaign) == before
+    assert "10 validation rows (SIMULATED data)" in capsys.readouterr().out
+
+    out2 = tmp_path / "valfile"
+    argv = ["calibrate", "--data", str(campaign), "--validation", str(campaign), "--error-model", "revolute"]
+    assert main([*argv, "--method", "lm", "--out", str(out2), "--quiet"]) == 0
+    report = json.loads((out2 / "report.json").read_text())
+    assert report["error_model"] == "revolute" and report["validation"]["after"]["n"] == 40
+
+
+def test_calibrate_from_a_urdf_file(campaign, tmp_path):
+    """--urdf with --tool-frame/--base-frame records the URDF path in the report."""
+    from pincal.robots import robot_urdf_path
+
+    urdf = robot_urdf_path("tx60")
+    out = tmp_path / "urdf"
+    argv = ["calibrate", "--urdf", str(urdf), "--tool-frame", "flange", "--base-frame", "shoulder"]
+    assert main([*argv, "--data", str(campaign), "--method", "lm", "--out", str(out), "--quiet"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["robot"]["urdf"] == str(urdf.resolve()) and report["robot"]["name"] is None
+
+
+def test_bad_data_exits_2_naming_file_line_and_column(campaign, tmp_path, capsys):
+    """A bad cell: exit 2, one line with file, line and column; no output folder, input untouched."""
+    bad = tmp_path / "bad.csv"
+    lines = campaign.read_text().splitlines()
+    header = next(i for i, line in enumerate(lines) if not line.startswith("#"))
+    cells = lines[header + 3].split(",")
+    cells[2] = "abc"
+    lines[header + 3] = ",".join(cells)
+    bad.write_text("\n".join(lines) + "\n")
+    before = digest(bad)
+    out = tmp_path / "out"
+    assert main(["calibrate", "--data", str(bad), "--out", str(out), "--quiet"]) == 2
+    one_error_line(capsys, f"{bad}, line {header + 4}, column 'q3[deg]'", "'abc' is not a number")
+    assert not out.exists() and digest(bad) == before
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["calibrate", "--data", "/nonexistent.csv", "--out", "OUT"], "/nonexistent.csv"),
+        (["calibrate", "--data", "CAMPAIGN", "--split", "30", "--validation", "CAMPAIGN", "--out", "OUT"], "not both"),
+        (["calibrate", "--data", "CAMPAIGN", "--split", "400", "--out", "OUT"], "n_identification = 400"),
+        (["simulate", "ur5", "--poses", "1", "--out", "NEW"], "--poses 1: need at least 2 configurations"),
+        (["simulate", "--out", "CAMPAIGN"], "exists; use --force"),
+        (["simulate", "--noise-mm", "-1", "--out", "NEW"], "--noise-mm -1"),
+        (["view"], "give a result folder, or a robot and --data"),
+        (["view", "/nonexistent-folder"], "is not a result folder"),
+    ],
+)
+def test_bad_arguments_exit_2_with_one_line(argv, message, campaign, tmp_path, capsys):
+    """Bad input anywhere: exit 2 and one line naming the problem."""
+    subst = {"CAMPAIGN": str(campaign), "OUT": str(tmp_path / "out"), "NEW": str(tmp_path / "new.csv")}
+    assert main([subst.get(a, a) for a in argv]) == 2
+    one_error_line(capsys, message)
+    assert not (tmp_path / "out").exists() and not (tmp_path / "new.csv").exists()
+
+
+def test_input_inside_the_output_folder_is_refused(tmp_path, capsys):
+    """--force never replaces a folder that holds one of the inputs."""
+    folder = tmp_path / "result"
+    folder.mkdir()
+    (folder / "report.json").write_text("{}")
+    data = folder / "data.csv"
+    data.write_bytes(default_data_path().read_bytes())
+    assert main(["calibrate", "--data", str(data), "--out", str(folder), "--force", "--quiet"]) == 2
+    one_error_line(capsys, "lies inside the output folder")
+    assert data.is_file()
+
+
+def test_simulate_writes_a_labelled_campaign_equal_to_the_embedded_one(tmp_path):
+    """`pincal simulate tx60` with defaults reproduces the embedded data; its comment starts 'simulated'."""
+    path = tmp_path / "tx60.csv"
+    assert main(["simulate", "--out", str(path), "--quiet"]) == 0
+    assert path.read_text().startswith("# simulated data, not real measurements")
+    poe, embedded = load_default()
+    data = read_measurements(path, poe)
+    assert data.is_simulated and len(data) == 160
+    np.testing.assert_allclose(data.positions, embedded.positions, atol=1e-12)
+    np.testing.assert_allclose(data.joints, embedded.joints, atol=1e-12)
+    assert default_data_path().read_text() != path.read_text()  # same rows, its own comment
+
+
+def test_simulate_other_robots_position_only(tmp_path):
+    """A 6-joint UR5 with random errors, position only, with outliers."""
+    path = tmp_path / "ur5.csv"
+    argv = ["simulate", "ur5", "--truth", "random", "--poses", "20", "--position-only", "--outliers", "2"]
+    assert main([*argv, "--out", str(path), "--quiet"]) == 0
+    text = path.read_text()
+    assert "2 outliers of 5 mm" in text and "qx" not in text.splitlines()[-21]
+
+
+def test_progress_bar_writes_one_line_off_a_terminal():
+    """Off a terminal the bar writes one final line for the global stage and nothing for LM."""
+    stream = io.StringIO()
+    bar = ProgressBar(stream)
+    bar("lm", 1, 100, 1.0)
+    for k in range(1, 21):
+        bar("igwo", k, 100, 10.0 / k)
+    bar.close()
+    lines = stream.getvalue().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("igwo  [######") and "20/100 iterations" in lines[0]
+
+
+def test_quiet_writes_nothing_on_stderr(tmp_path, capsys):
+    """--quiet: no progress bar and no messages; the table is still printed."""
+    assert main(["demo", "--out", str(tmp_path / "q"), "--quiet"]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == "" and "nominal model" in captured.out
+
+
+def test_view_command_serves_for_a_duration(demo_folder, capsys):
+    """`pincal view DIR --duration` prints the localhost URL and exits 0."""
+    assert main(["view", str(demo_folder), "--duration", "0.2", "--pose", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "errors magnified x200 (SIMULATED data)" in out and "open http://127.0.0.1:" in out
+
+
+def test_view_of_a_data_set_against_a_robot(campaign, capsys):
+    """`pincal view tx60 --data D.csv` shows the nominal model alone."""
+    assert main(["view", "tx60", "--data", str(campaign), "--duration", "0.1"]) == 0
+    assert "pincal: nominal model, errors magnified" in capsys.readouterr().out
+    assert main(["view", "tx60", "--data", str(campaign), "--pose", "41", "--duration", "0.1"]) == 2
+    one_error_line(capsys, "--pose 41: the data hold 40 configurations")
+
+
+def test_demo_view_serves_the_written_folder(tmp_path, monkeypatch, capsys):
+    """`pincal demo --view` serves the view of the folder it has just written."""
+    import pincal.commands.view as view_command
+
+    served = {}
+
+    def fake_serve(scene, urdf, port=None, pose=0, duration=None):
+        served.update(scene=scene, urdf=urdf, port=port)
+        return 0
+
+    monkeypatch.setattr(view_command, "serve", fake_serve)
+    assert main(["demo", "--out", str(tmp_path / "v"), "--quiet", "--view", "--port", "7999"]) == 0
+    assert served["port"] == 7999 and served["scene"].calibrated is not None
+    assert served["scene"].n_configurations == 160 and Path(served["urdf"]).name == "tx60.urdf"
+
+
+def test_calibrate_tracker_frame_data_with_outliers(tmp_path):
+    """--frame tracker estimates the registration; --outliers reject lists the gross rows."""
+    from dataclasses import replace
+
+    from pincal import lie
+    from pincal.measurements import write_measurements
+
+    path = tmp_path / "base.csv"
+    argv = ["simulate", "--poses", "60", "--seed", "5", "--outliers", "3", "--out", str(path), "--quiet"]
+    assert main(argv) == 0
+    poe, _ = load_default()
+    data = read_measurements(path, poe)
+    T_tb = lie.exp6(np.array([1.5, -0.4, 0.2, 0.1, 0.05, 2.0]))  # tracker 1.5 m away, turned 2 rad
+    moved = replace(data, positions=lie.act(T_tb, data.positions), rotations=T_tb[:3, :3] @ data.rotations)
+    tracker_csv = tmp_path / "tracker.csv"
+    write_measurements(tracker_csv, moved, joint_unit="deg", length_unit="mm", comment="simulated, tracker frame")
+    out = tmp_path / "out"
+    argv = ["calibrate", "--data", str(tracker_csv), "--frame", "tracker", "--outliers", "reject", "--method", "lm"]
+    assert main([*argv, "--out", str(out), "--quiet"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["frame"] == "tracker" and report["outliers"]["n_rejected"] == 3
+    np.testing.assert_allclose(report["tracker_from_base"], T_tb, atol=1e-3)
+    assert report["identification"]["after"]["acpe_mm"] < 0.05
+    from pincal.commands.view import scene_of_folder
+
+    scene, _ = scene_of_folder(out)  # the view re-expresses the tracker rows in the base frame
+    errors = np.linalg.norm(scene.predicted_calibrated - scene.measured, axis=1)
+    assert np.median(errors) < 1e-4
