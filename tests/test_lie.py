@@ -193,4 +193,3 @@ def test_batched_shapes_broadcast():
     assert lie.log6(T).shape == (2, 3, 4, 6)
     assert lie.left_jacobian6(xi).shape == (2, 3, 4, 6, 6)
     assert lie.adjoint(T).shape == (2, 3, 4, 6, 6)
-
