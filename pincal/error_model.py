@@ -234,46 +234,45 @@ class RevoluteErrors(ErrorModel):
         tilt = [("tilt_b", ANGLE), ("tilt_c", ANGLE)]
         return tilt if self.nominal.joint_kinds[k] == PRISMATIC else tilt + [("shift_b", LENGTH), ("shift_c", LENGTH)]
 
+    def _blocks4(self, p: Array) -> Array:
+        """``(..., n, 4)`` per-joint ``(alpha, beta, gamma, eta)`` (zeros where a prismatic joint has none)."""
+        if not hasattr(self, "_gather"):
+            gather = np.full((self.nominal.n_joints, 4), self.n_params)  # index of an appended zero
+            for k, block in enumerate(self.blocks[:-1]):
+                gather[k, : block.stop - block.start] = np.arange(block.start, block.stop)
+            self._gather = gather
+        padded = np.concatenate([p, np.zeros(p.shape[:-1] + (1,))], axis=-1)
+        return padded[..., self._gather]
+
+    def _axes_and_points(self, p: Array) -> tuple[Array, Array, Array, Array]:
+        """Unnormalised direction u, its norm, unit axis and line point, each ``(..., n, 3)``."""
+        blk = self._blocks4(p)
+        u = self._axes + blk[..., 0:1] * self._b + blk[..., 1:2] * self._c
+        norm = np.linalg.norm(u, axis=-1, keepdims=True)
+        q = self._points + blk[..., 2:3] * self._b + blk[..., 3:4] * self._c
+        return u, norm, u / norm, q
+
     def twists(self, p: ArrayLike) -> Array:
-        """Unit-axis twists of the tilted and shifted joint axes."""
+        """Unit-axis twists of the tilted and shifted joint axes (all joints at once)."""
         p = self._check(p)
-        out = np.empty(p.shape[:-1] + (self.nominal.n_joints, 6))
-        for k in range(self.nominal.n_joints):
-            block = p[..., self.blocks[k]]
-            u = self._axes[k] + block[..., 0:1] * self._b[k] + block[..., 1:2] * self._c[k]
-            axis = u / np.linalg.norm(u, axis=-1, keepdims=True)
-            if self._prismatic[k]:
-                out[..., k, :3], out[..., k, 3:] = axis, 0.0
-                continue
-            q = self._points[k] + block[..., 2:3] * self._b[k] + block[..., 3:4] * self._c[k]
-            out[..., k, :3] = lie.cross(q, axis) + self._pitch[k] * axis
-            out[..., k, 3:] = axis
-        return out
+        _, _, axis, q = self._axes_and_points(p)
+        v = lie.cross(q, axis) + self._pitch[:, None] * axis
+        prismatic = self._prismatic[:, None]
+        return np.concatenate([np.where(prismatic, axis, v), np.where(prismatic, 0.0, axis)], axis=-1)
 
     def twist_jacobians(self, p: ArrayLike) -> list[Array]:
         """Analytic ``d xi / d (alpha, beta[, gamma, eta])`` per joint."""
         p = self._check(p)
-        out = []
-        for k in range(self.nominal.n_joints):
-            block = p[self.blocks[k]]
-            b, c = self._b[k], self._c[k]
-            u = self._axes[k] + block[0] * b + block[1] * c
-            norm = np.linalg.norm(u)
-            axis = u / norm
-            d_axis = [(e - axis * (axis @ e)) / norm for e in (b, c)]
-            if self._prismatic[k]:
-                out.append(np.vstack([np.column_stack(d_axis), np.zeros((3, 2))]))
-                continue
-            q = self._points[k] + block[2] * b + block[3] * c
-            h = self._pitch[k]
-            J = np.zeros((6, 4))
-            for j, da in enumerate(d_axis):
-                J[:3, j] = lie.cross(q, da) + h * da
-                J[3:, j] = da
-            J[:3, 2] = lie.cross(b, axis)
-            J[:3, 3] = lie.cross(c, axis)
-            out.append(J)
-        return out
+        _, norm, axis, q = self._axes_and_points(p)
+        J = np.zeros((self.nominal.n_joints, 6, 4))
+        for j, e in enumerate((self._b, self._c)):
+            # d(u/|u|) = (e - axis (axis . e)) / |u| for u = axis0 + alpha b + beta c
+            da = (e - axis * np.sum(axis * e, axis=-1, keepdims=True)) / norm
+            J[:, :3, j] = np.where(self._prismatic[:, None], da, lie.cross(q, da) + self._pitch[:, None] * da)
+            J[:, 3:, j] = np.where(self._prismatic[:, None], 0.0, da)
+        J[:, :3, 2] = lie.cross(self._b, axis)
+        J[:, :3, 3] = lie.cross(self._c, axis)
+        return [J[k, :, :2] if self._prismatic[k] else J[k] for k in range(self.nominal.n_joints)]
 
     def joint_parameters(self, twists: ArrayLike) -> Array:
         """Exact inverse for twists that are pure revolute (same pitch) or prismatic joints."""

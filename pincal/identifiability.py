@@ -38,7 +38,10 @@ def priority_order(problem: CalibrationProblem) -> Array:
 
 
 def observable_parameters(
-    problem: CalibrationProblem, p: ArrayLike | None = None, tolerance: float = DEFAULT_TOLERANCE
+    problem: CalibrationProblem,
+    p: ArrayLike | None = None,
+    tolerance: float = DEFAULT_TOLERANCE,
+    jacobian: Array | None = None,
 ) -> Array:
     """Boolean mask of the parameters the data can identify (True = free).
 
@@ -47,9 +50,12 @@ def observable_parameters(
         p: where to linearise (default the start, ``problem.zero()``).
         tolerance: distance of a unit column to the span of the kept ones below which it is
             unobservable.
+        jacobian: the problem's Jacobian at ``p`` if already computed.
     """
-    p = problem.zero() if p is None else np.asarray(p, dtype=float)
-    _, J = problem.jacobian(p)
+    if jacobian is None:
+        p = problem.zero() if p is None else np.asarray(p, dtype=float)
+        _, jacobian = problem.jacobian(p)
+    J = jacobian
     norms = np.linalg.norm(J, axis=0)
     scale = norms.max() if norms.size else 1.0
     order = priority_order(problem)

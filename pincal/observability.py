@@ -136,3 +136,14 @@ def observability(problem: JacobianSource, p: ArrayLike | None = None, scaling: 
     J = scaled_jacobian(problem, p, scaling)
     s = np.linalg.svd(J, compute_uv=False)
     return indices_from_singular_values(s, len(problem.measurements), scaling)
+
+
+def observability_of_jacobian(J: ArrayLike, n_poses: int, scaling: str = "unit") -> ObservabilityIndices:
+    """O1..O5 of an identification Jacobian already at hand (its columns scaled as ``scaling`` says)."""
+    if scaling not in SCALINGS:
+        raise InputError(f"unknown column scaling {scaling!r}; choose one of {', '.join(SCALINGS)}")
+    J = np.asarray(J, dtype=float)
+    if scaling == "unit":
+        norms = np.linalg.norm(J, axis=0)
+        J = J / np.where(norms > 0, norms, 1.0)
+    return indices_from_singular_values(np.linalg.svd(J, compute_uv=False), n_poses, scaling)

@@ -65,7 +65,11 @@ class Uncertainty:
 
 
 def parameter_uncertainty(
-    free: FreeParameters, q: ArrayLike, n_workspace: int = 1000, rng: np.random.Generator | int | None = 0
+    free: FreeParameters,
+    q: ArrayLike,
+    n_workspace: int = 1000,
+    rng: np.random.Generator | int | None = 0,
+    jacobian: tuple[Array, Array] | None = None,
 ) -> Uncertainty:
     """Covariance of the free parameters at ``q`` and the position accuracy it predicts.
 
@@ -74,9 +78,10 @@ def parameter_uncertainty(
         q: the estimate (free parameters).
         n_workspace: configurations for the workspace prediction.
         rng: generator or seed for those configurations.
+        jacobian: ``(r, J)`` of ``free`` at ``q`` if already computed (e.g. by the last LM step).
     """
     problem = free.problem
-    r, J = free.jacobian(q)
+    r, J = free.jacobian(q) if jacobian is None else jacobian
     m, n = J.shape
     dof = max(m - n, 1)
     sigma0_sq = float(r @ r) / dof

@@ -195,3 +195,22 @@ def test_unknown_error_model_name(tx60):
     """An unknown error-model name lists the valid ones."""
     with pytest.raises(InputError, match="poe42, revolute"):
         make_error_model("dh", tx60)
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_jacobian_on_a_chain_with_prismatic_helical_and_continuous_joints(name):
+    """Both models' Jacobians match central differences on every joint type (1e-6 relative)."""
+    from test_poe import build_mixed_chain
+
+    poe = PoeModel.from_pinocchio(build_mixed_chain(), "tool")
+    rng = np.random.default_rng(11)
+    em = make_error_model(name, poe)
+    problem = CalibrationProblem(em, measurement_set(poe, configurations(poe, rng), rng, orientation=True))
+    p = rng.normal(scale=2e-3, size=em.n_params)
+    r, J = problem.jacobian(p)
+    J_fd = finite_difference_jacobian(problem, p)
+    rel = np.linalg.norm(J - J_fd, axis=0) / np.linalg.norm(J_fd, axis=0)
+    assert rel.max() <= 1e-6, (em.param_names[int(rel.argmax())], rel.max())
+    if name == "revolute":
+        assert em.n_params == 5 * 4 + 2 * 2 + 6
+        np.testing.assert_allclose(em.parameters_of(em.poe(p)), p, atol=1e-12)

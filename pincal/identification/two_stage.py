@@ -40,7 +40,7 @@ from ..identifiability import DEFAULT_TOLERANCE, FreeParameters, observable_para
 from ..lie import Array
 from ..measurements import MeasurementSet
 from ..metrics import ErrorStats, error_stats
-from ..observability import observability
+from ..observability import observability_of_jacobian
 from ..poe import PoeModel
 from ..residuals import CalibrationProblem, Weighting
 from ..tracker import align_to_nominal, initial_registration, rebase
@@ -260,8 +260,9 @@ def calibrate(
 
     problem = build(measurements)
     validation_problem = None if validation is None else build(validation)
+    _, J0 = problem.jacobian(problem.zero())
     free_mask = (
-        observable_parameters(problem, tolerance=s.observability_tolerance)
+        observable_parameters(problem, tolerance=s.observability_tolerance, jacobian=J0)
         if s.fix_unobservable
         else np.ones(problem.n_params, dtype=bool)
     )
@@ -271,6 +272,7 @@ def calibrate(
         keep, rejected = _reject_outliers(build, measurements, free_mask, s)
         identification = measurements.subset(keep)
         problem = build(identification)
+        _, J0 = problem.jacobian(problem.zero())
     free = FreeParameters(problem, free_mask)
     run = _Stages(free, validation_problem)
     zero = free.zero()
@@ -278,15 +280,18 @@ def calibrate(
     global_name = method.split("+")[0] if method != "lm" else None
     refine = method == "lm" or method.endswith("+lm")
     candidates: list[tuple[str, Array]] = []
+    solved: dict[str, LmResult] = {}  # LM runs, whose final Jacobian the uncertainty reuses
     if global_name is None:
         res = run.lm("lm", zero, s.lm, progress)
         candidates.append(("lm", res.x))
+        solved["lm"] = res
     else:
         initial = [zero]
         lower, upper = s.box.bounds(free.param_units)
         if refine and s.seed_with_lm:
             probe = run.lm("lm-probe", zero, s.lm, progress)
             candidates.append(("lm-probe", probe.x))
+            solved["lm-probe"] = probe
             initial.append(probe.x)
             # The probe must fit in the box: widen the box where the probe lies outside it.
             upper = np.maximum(upper, 1.5 * np.abs(probe.x))
@@ -303,6 +308,7 @@ def calibrate(
         if refine:
             res = run.lm("lm", found.x, s.lm, progress)
             candidates.append(("lm", res.x))
+            solved["lm"] = res
         else:
             candidates.append((global_name, found.x))
 
@@ -312,7 +318,9 @@ def calibrate(
     p_final = free.expand(q_final)
     uncertainty = None
     if s.uncertainty_samples:
-        uncertainty = parameter_uncertainty(free, q_final, s.uncertainty_samples, rng=seed)
+        last = solved.get(chosen)
+        at_solution = None if last is None else (last.residuals, last.jacobian)
+        uncertainty = parameter_uncertainty(free, q_final, s.uncertainty_samples, rng=seed, jacobian=at_solution)
     if tracker0 is not None:
         p_final = _align_gauge(problem, p_final, poe)
     ident_before, valid_before = run.stats(zero)
@@ -332,7 +340,7 @@ def calibrate(
         identification_after=ident_after,
         validation_before=valid_before,
         validation_after=valid_after,
-        observability=observability(free),
+        observability=observability_of_jacobian(J0[:, free_mask], len(identification)),
         identification=identification,
         validation=validation,
         total_time_s=time.perf_counter() - start,
