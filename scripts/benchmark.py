@@ -47,7 +47,9 @@ def median_time(fn, repeats: int, *args, **kwargs):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--sizes", default=",".join(str(n) for n in SIZES), help="pose counts, comma separated")
     args = parser.parse_args()
+    sizes = [int(n) for n in args.sizes.split(",")]
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
         f"numpy {np.__version__}, scipy {scipy.__version__}"
@@ -55,11 +57,11 @@ def main() -> None:
     nominal = tx60()
     limits = np.radians(TX60_CAMPAIGN_JOINT_RANGE_DEG)
     big = simulate_campaign(
-        nominal, table2_truth(nominal), max(SIZES), seed=7, workspace=TX60_CAMPAIGN_BOX, joint_bounds=(-limits, limits)
+        nominal, table2_truth(nominal), max(sizes), seed=7, workspace=TX60_CAMPAIGN_BOX, joint_bounds=(-limits, limits)
     ).measurements
     em = Poe42(nominal)
     rows_lm, rows_stage = [], []
-    for n in SIZES:
+    for n in sizes:
         mset = big.subset(np.arange(n))
         problem = CalibrationProblem(em, mset)
         x0 = em.zero()

@@ -100,7 +100,7 @@ def part3(seeds: int, budget: tuple[int, int]):
     nominal, mset = load_default()
     ident, _ = mset.split(110, seed=0)
     problem = CalibrationProblem(Poe42(nominal), ident)
-    lower, upper = SearchBox().bounds(problem.error_model)
+    lower, upper = SearchBox().bounds(problem.param_units)
     n_wolves, n_iter = budget
     rows = []
     finals = {}
@@ -114,9 +114,7 @@ def part3(seeds: int, budget: tuple[int, int]):
     ]:
         settings = PackSettings(n_wolves=n_wolves, n_iterations=n_iter, c_variant=c_variant, inertia=inertia)
         f = [
-            cls(settings, seed=s)
-            .minimize(problem.fitness, lower, upper, np.zeros((1, problem.error_model.n_params)))
-            .fitness
+            cls(settings, seed=s).minimize(problem.fitness, lower, upper, problem.zero()[None]).fitness
             for s in range(seeds)
         ]
         finals[label] = np.array(f)
@@ -146,7 +144,7 @@ def main() -> None:
     for offset in [5.0, 10.0, 20.0, 45.0][: 1 if args.quick else 4]:
         part1(nominal, max(3, seeds // 2), offset, f"Part 2 (offsets {offset:g} deg)")
         print()
-    part3(seeds, (30, 100))
+    part3(seeds, (10, 10) if args.quick else (30, 100))
 
 
 if __name__ == "__main__":

@@ -16,9 +16,10 @@ by the paper and chosen here: velocities start at zero and are clamped to the bo
 positions are clipped to the box.
 
 The inertia. The paper prints :math:`w = 0.5 + \mathrm{rand}()`, uniform in [0.5, 1.5]: its
-mean is 1, so the velocity is undamped on average and the pack never contracts. Measured on
-the embedded data (``scripts/benchmark_global.py``) that pack does not improve on the nominal
-model at all within 100 iterations. ``inertia="eberhart-shi"`` (the default) uses the random
+mean is 1, so the velocity is undamped on average and the pack hardly contracts. Measured on
+the embedded data (``scripts/benchmark_global.py``, 30 wolves x 100 iterations, 20 seeds) that
+pack ends at a mean eq. 13 fitness of 66.2 from the nominal model's 66.6, where the damped
+inertia below reaches 20.9. ``inertia="eberhart-shi"`` (the default) uses the random
 inertia of Eberhart and Shi (2001), :math:`w = 0.5 + \mathrm{rand}()/2` in [0.5, 1], which the
 paper's formula most likely lost a "/2" of; ``inertia="paper"`` keeps the printed formula.
 """
