@@ -24,14 +24,16 @@ from .exceptions import (
     ShapeError,
     UnsupportedJoint,
 )
-from .export import ExportReport, export_urdf, load_calibrated
+from .export import ExportReport, export_urdf
 from .identification import CalibrationSettings, IdentificationResult, SearchBox, calibrate
-from .measurements import DataError, MeasurementSet, read_measurements, write_measurements
+from .measurement_files import DataError, read_measurements, write_measurements
+from .measurements import MeasurementSet
 from .metrics import ErrorStats, evaluate
 from .observability import ObservabilityIndices, observability
 from .poe import PoeModel, poe_forward
 from .residuals import CalibrationProblem, Weighting
 from .robots import known_robots, load_robot, load_urdf, robot_urdf_path
+from .sidecar import load_calibrated
 from .simulation import TrackerNoise, simulate_campaign
 
 __all__ = [

@@ -18,14 +18,15 @@ gains and pitches). For fewer than 6 joints the equivalent
 adapts per target (Nielsen's rule, :func:`solve_ik`). Joint limits are not enforced: a
 solution outside them, or a target the arm cannot reach, is reported per target.
 
-The targets CSV read by :func:`read_targets` and the CSV written by
-:meth:`Compensation.write_csv` are described in the README ("The calibrated robot out").
+The CSV written by :meth:`Compensation.write_csv` is described in the README ("The calibrated
+robot out"). The targets CSV and its reader ``read_targets`` (with ``Targets``) moved to
+:mod:`pincal.measurement_files`, beside the measurement files whose rules it follows; they stay
+importable from here.
 """
 
 from __future__ import annotations
 
 import os
-import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,19 +39,23 @@ from numpy.typing import ArrayLike
 from . import lie
 from .error_model import chain_products
 from .exceptions import InputError, ShapeError
-from .export import models_of, write_files_atomically
+from .export import models_of
+from .files import require_folder, write_files_atomically
 from .lie import Array
-from .measurements import (
-    ANGLE_UNITS,
-    JOINT_LIMIT_TOL,
-    LENGTH_UNITS,
-    QUATERNION_NORM_TOL,
-    DataError,
-    csv_cells,
-    quaternion_to_matrix,
-    read_csv_lines,
-)
+from .measurement_files import ANGLE_UNITS, JOINT_LIMIT_TOL, LENGTH_UNITS, Targets, read_targets
 from .poe import PRISMATIC, PoeModel
+
+__all__ = [
+    "Compensation",
+    "CompensationSettings",
+    "Targets",
+    "as_poses",
+    "compensate",
+    "pose_errors_to",
+    "read_targets",
+    "solve_ik",
+    "tool_jacobian",
+]
 
 
 @dataclass(frozen=True)
@@ -183,8 +188,7 @@ class Compensation:
         path = Path(path)
         if path.exists() and not overwrite:
             raise InputError(f"{path} exists; remove it or allow overwriting (--force)")
-        if not path.parent.is_dir():
-            raise InputError(f"{path}: cannot write, the folder {str(path.parent)!r} does not exist")
+        require_folder(path)
         units = [length_unit if kind == PRISMATIC else joint_unit for kind in self.joint_kinds]
         scales = np.array([LENGTH_UNITS[u] if u in LENGTH_UNITS else ANGLE_UNITS[u] for u in units])
         labels = [f"q{i + 1}" for i in range(len(units))]
@@ -433,128 +437,3 @@ def compensate(
 
 def _is_pose_list(targets: Any) -> bool:
     return isinstance(targets, Sequence) and len(targets) > 0 and all(isinstance(t, pin.SE3) for t in targets)
-
-
-# ---------------------------------------------------------------------- targets CSV
-_UNIT = re.compile(r"(?P<name>[^\[\]]*?)\s*(?:\[\s*(?P<unit>[^\[\]]*?)\s*\])?")
-_POSE = ("x", "y", "z", "qx", "qy", "qz", "qw")
-
-
-@dataclass(frozen=True)
-class Targets:
-    """Targets read from a CSV file: either joint values or tool poses (the other is None).
-
-    Attributes:
-        joints: ``(N, n)`` program joint values [rad or m], or None.
-        poses: ``(N, 4, 4)`` tool poses in the base frame [m], or None.
-        rows: ``(N,)`` line number of each row in the file.
-    """
-
-    joints: Array | None
-    poses: Array | None
-    rows: np.ndarray
-
-    @property
-    def values(self) -> Array:
-        """What :func:`compensate` takes: the joints or the poses."""
-        return self.joints if self.joints is not None else self.poses  # type: ignore[return-value]
-
-
-def read_targets(path: str | os.PathLike[str], poe: PoeModel) -> Targets:
-    """Read a targets CSV: joint columns ``q1..qn`` (or joint names), or ``x, y, z, qx, qy, qz, qw``.
-
-    As in the measurement files: ``#`` lines are comments, blank lines are skipped, the first
-    other line is the header, a bracket suffix gives the unit (``q1[deg]``, ``x[mm]``; none
-    means SI), columns may come in any order. Joint values must lie inside the limits (within
-    1e-9); quaternions must have norm 1 within 1e-6 (they are normalised).
-
-    Raises:
-        DataError: one line naming the file, the line and the column of the first problem.
-    """
-    where = str(path)
-    lines = read_csv_lines(where)
-    numbered = [(k, t) for k, t in enumerate(lines, start=1) if t.strip() and not t.lstrip().startswith("#")]
-    joint_labels = [f"q{i + 1}" for i in range(poe.n_joints)]
-    expected = f"joint columns {', '.join(joint_labels)} or pose columns {', '.join(_POSE)}"
-    if not numbered:
-        raise DataError(where, f"no header row; expected {expected}")
-    header_line, header_text = numbered[0]
-    columns: list[tuple[str, str, int, float]] = []  # (header, role, slot, scale)
-    for k, cell in enumerate(csv_cells(where, header_line, header_text), start=1):
-        header = cell.strip()
-        m = _UNIT.fullmatch(header)
-        name, unit = (m["name"], m["unit"]) if m else (header, None)
-        if name in joint_labels or name in poe.joint_names:
-            slot = joint_labels.index(name) if name in joint_labels else poe.joint_names.index(name)
-            prismatic = poe.joint_kinds[slot] == PRISMATIC
-            role, units = "joint", LENGTH_UNITS if prismatic else ANGLE_UNITS
-        elif name in _POSE:
-            slot = _POSE.index(name)
-            role, units = "pose", (LENGTH_UNITS if slot < 3 else {})
-        else:
-            raise DataError(where, f"unknown column (header cell {k}); expected {expected}", header_line, header)
-        if unit is not None and unit not in units:
-            accepted = ", ".join(units) if units else "none (a quaternion takes no unit)"
-            raise DataError(where, f"unit {unit!r}; expected {accepted}", header_line, header)
-        if any(c[1] == role and c[2] == slot for c in columns):
-            raise DataError(where, "duplicate column", header_line, header)
-        columns.append((header, role, slot, 1.0 if unit is None else units[unit]))
-    roles = {c[1] for c in columns}
-    role = roles.pop() if len(roles) == 1 else "mixed"
-    if role == "mixed" or len(columns) != (poe.n_joints if role == "joint" else len(_POSE)):
-        given = ", ".join(c[0] for c in columns)
-        raise DataError(where, f"columns {given}: expected either all {expected}", header_line)
-
-    data = numbered[1:]
-    if not data:
-        raise DataError(where, "the header has no data rows after it", header_line)
-    values = np.empty((len(data), len(columns)))
-    bounded = _bounded(poe)
-    for r, (line_no, text) in enumerate(data):
-        cells = csv_cells(where, line_no, text)
-        if len(cells) != len(columns):
-            raise DataError(where, f"{len(cells)} cells, expected {len(columns)}", line_no)
-        for (header, _, slot, scale), cell in zip(columns, cells, strict=True):
-            values[r, slot] = _number(cell.strip(), where, line_no, header) * scale
-            if role == "joint" and bounded[slot]:
-                _check_limit(poe, slot, values[r, slot], cell.strip(), where, line_no, header, scale)
-    rows = np.array([line_no for line_no, _ in data])
-    if role == "joint":
-        return Targets(joints=values, poses=None, rows=rows)
-    q = values[:, 3:]
-    norms = np.linalg.norm(q, axis=1)
-    bad = np.abs(norms - 1) > QUATERNION_NORM_TOL
-    if np.any(bad):
-        r = int(np.flatnonzero(bad)[0])
-        quaternion = [c[0] for c in columns if c[2] >= 3]
-        raise DataError(where, f"quaternion norm {norms[r]:.9g} is not 1 (within 1e-6)", int(rows[r]), quaternion)
-    poses = np.tile(np.eye(4), (len(values), 1, 1))
-    poses[:, :3, :3] = quaternion_to_matrix(q / norms[:, None])
-    poses[:, :3, 3] = values[:, :3]
-    return Targets(joints=None, poses=poses, rows=rows)
-
-
-def _number(cell: str, where: str, line: int, header: str) -> float:
-    try:
-        if "_" in cell:
-            raise ValueError(cell)
-        value = float(cell)
-    except ValueError:
-        raise DataError(where, f"{cell!r} is not a number", line, header) from None
-    if not np.isfinite(value):
-        raise DataError(where, f"{cell!r} is not a finite number", line, header)
-    return value
-
-
-def _check_limit(
-    poe: PoeModel, k: int, value: float, cell: str, where: str, line: int, header: str, scale: float
-) -> None:
-    lo, hi = float(poe.lower[k]), float(poe.upper[k])
-    if lo - JOINT_LIMIT_TOL <= value <= hi + JOINT_LIMIT_TOL:
-        return
-    raise DataError(
-        where,
-        f"{cell} is outside the limits [{lo / scale:.6g}, {hi / scale:.6g}] of joint {poe.joint_names[k]!r}",
-        line,
-        header,
-    )

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .measurements import MeasurementSet, read_measurements, write_measurements
+from .measurement_files import read_measurements, write_measurements
+from .measurements import MeasurementSet
 from .poe import PoeModel
 from .robots import load_robot
 from .simulation import (

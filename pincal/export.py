@@ -8,57 +8,72 @@ frame is the one nearest the original (:meth:`PoeModel.calibrated_joint_frames`:
 rotation that carries the old axis onto the new one, the old origin projected onto the new
 axis line), so visuals and inertias stay where they were.
 
-A URDF joint is a pure revolute (unit axis, zero pitch) or prismatic joint; the paper's
-42-parameter model has per-joint gains :math:`|\omega_i| \ne 1` and pitches
-:math:`h_i = \hat\omega_i\cdot v_i / |\omega_i| \ne 0` that it cannot hold. The URDF then gets
-the nearest joint, the same screw-axis line with unit speed and no pitch,
-
-.. math:: \xi_i = (v_i, \omega_i) \;\mapsto\; \xi_i' = \big(v_i/g_i - h_i\hat\omega_i,\ \hat\omega_i\big),
-          \qquad g_i = |\omega_i|,\ \hat\omega_i = \omega_i / g_i,
-
-and the sidecar JSON keeps :math:`g_i` and :math:`h_i`, from which
-:math:`\xi_i = g_i(v_i' + h_i\hat\omega_i', \hat\omega_i')` exactly (:func:`load_calibrated`).
-For a prismatic joint, :math:`g_i = |v_i|` and the sidecar keeps the rotation per unit travel
-:math:`\omega_i / g_i` in the joint frame. The sidecar format is described in the README
-("The calibrated robot out").
-
 yourdfpy reads the structure (which link each joint hangs from) and checks that the output
 parses. Its writer is not used: it re-serialises every origin through Euler angles, drops
 comments and rewrites ``package://`` mesh paths to absolute ones.
+
+The parts of the export live in their own modules: :mod:`pincal.urdf_text` edits the URDF's
+text and formats its numbers (``rpy_from_matrix``, ``matrix_from_rpy``); :mod:`pincal.sidecar`
+holds what a URDF cannot hold (joint gains and pitches: ``JointResidue``,
+``nearest_urdf_model``, ``apply_residues``), the sidecar JSON, ``load_calibrated`` and
+``default_sidecar_path``; :mod:`pincal.files` writes the files whole or not at all
+(``write_files_atomically``). Their public names stay importable from here.
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
-import re
-import stat
-import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import ArrayLike
 
 from . import lie
 from .exceptions import InputError, PincalError
-from .lie import Array
+from .files import require_folder, write_files_atomically
 from .metrics import ErrorStats, error_stats
-from .poe import PRISMATIC, PoeModel
+from .poe import PoeModel
 from .robots import load_urdf
+from .sidecar import (
+    ROUND_TRIP_TOL,
+    SIDECAR_FORMAT,
+    SIDECAR_SUFFIX,
+    SIDECAR_VERSION,
+    JointResidue,
+    _load_checked,
+    _sidecar_dict,
+    apply_residues,
+    default_sidecar_path,
+    load_calibrated,
+    nearest_urdf_model,
+)
+from .urdf_text import _read_text, matrix_from_rpy, rpy_from_matrix
 
-#: ``"format"`` and ``"format_version"`` of the sidecar JSON this version writes and reads.
-SIDECAR_FORMAT = "pincal-calibration-sidecar"
-SIDECAR_VERSION = 1
-#: The sidecar of ``robot.urdf`` is ``robot.calibration.json`` unless named otherwise.
-SIDECAR_SUFFIX = ".calibration.json"
-#: Reloaded files must reproduce the model within this [m and rad] (the export checks itself).
-ROUND_TRIP_TOL = 1e-9
+__all__ = [
+    "ROUND_TRIP_TOL",
+    "SIDECAR_FORMAT",
+    "SIDECAR_SUFFIX",
+    "SIDECAR_VERSION",
+    "ExportError",
+    "ExportReport",
+    "JointResidue",
+    "apply_residues",
+    "default_sidecar_path",
+    "export_urdf",
+    "load_calibrated",
+    "matrix_from_rpy",
+    "model_deviation",
+    "models_of",
+    "nearest_urdf_model",
+    "rpy_from_matrix",
+    "write_files_atomically",
+]
+
 #: A new origin closer than this [m, rad] to the old one keeps the old text.
 _UNCHANGED_TOL = 1e-14
 
@@ -89,123 +104,12 @@ def models_of(result: Any) -> tuple[PoeModel, PoeModel, str | None]:
     return calibrated, source, getattr(error_model, "name", None)
 
 
-# ---------------------------------------------------------------------- what a URDF can hold
-@dataclass(frozen=True)
-class JointResidue:
-    r"""The part of a calibrated joint twist that a URDF joint cannot hold (one sidecar entry).
-
-    Attributes:
-        name: the joint.
-        kind: ``"revolute"`` or ``"prismatic"``.
-        gain: :math:`|\omega|` (revolute) or :math:`|v|` (prismatic): the joint moves by
-            ``gain * q`` for a joint value ``q``; 1 in a URDF.
-        pitch_m_per_rad: revolute: :math:`\hat\omega\cdot v / |\omega|` [m/rad]; 0 in a URDF.
-        rotation_rad_per_m: prismatic: :math:`\omega / |v|` in the joint frame [rad/m]
-            (zeros for a revolute joint).
-    """
-
-    name: str
-    kind: str
-    gain: float
-    pitch_m_per_rad: float
-    rotation_rad_per_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-
-def nearest_urdf_model(poe: PoeModel) -> tuple[PoeModel, tuple[JointResidue, ...]]:
-    r"""The nearest model a URDF can hold, and per joint what it leaves out.
-
-    Revolute joint: :math:`\xi' = (v/g - h\hat\omega, \hat\omega)` with :math:`g = |\omega|`,
-    :math:`h = \hat\omega\cdot v/g` (same screw-axis line, unit speed, no pitch). Prismatic
-    joint: :math:`\xi' = (v/g, 0)` with :math:`g = |v|`. The tool :math:`g_{SH}` is kept, so
-    the zero configuration is exact. :func:`apply_residues` inverts this.
-    """
-    twists = np.empty_like(poe.twists)
-    raw = []
-    for k, (v, w) in enumerate(zip(poe.twists[:, :3], poe.twists[:, 3:], strict=True)):
-        if poe.joint_kinds[k] == PRISMATIC:
-            gain = float(np.linalg.norm(v))
-            twists[k] = np.concatenate([v / gain, np.zeros(3)])
-            raw.append((gain, 0.0, w / gain))
-        else:
-            gain = float(np.linalg.norm(w))
-            axis = w / gain
-            pitch = float(axis @ v) / gain
-            twists[k] = np.concatenate([v / gain - pitch * axis, axis])
-            raw.append((gain, pitch, np.zeros(3)))
-    urdf_poe = poe.replace_kinematics(twists, poe.tool)
-    frames = urdf_poe.calibrated_joint_frames()
-    residues = tuple(
-        JointResidue(
-            name=poe.joint_names[k],
-            kind=poe.joint_kinds[k],
-            gain=gain,
-            pitch_m_per_rad=pitch,
-            rotation_rad_per_m=tuple(float(x) for x in frames[k, :3, :3].T @ rotation),  # type: ignore[arg-type]
-        )
-        for k, (gain, pitch, rotation) in enumerate(raw)
-    )
-    return urdf_poe, residues
-
-
-def apply_residues(urdf_poe: PoeModel, residues: tuple[JointResidue, ...]) -> PoeModel:
-    r"""The exact model from a URDF's model and its residues: :math:`\xi = g(v' + h\hat\omega', \hat\omega')`.
-
-    A prismatic joint becomes :math:`g(\hat d', R\rho)` with :math:`R` its joint frame's
-    rotation in {S} (``urdf_poe.joint_frames``) and :math:`\rho` the stored rotation per metre.
-    """
-    twists = np.empty_like(urdf_poe.twists)
-    for k, r in enumerate(residues):
-        v, w = urdf_poe.twists[k, :3], urdf_poe.twists[k, 3:]
-        if r.kind == PRISMATIC:
-            rotation = urdf_poe.joint_frames[k, :3, :3] @ np.asarray(r.rotation_rad_per_m)
-            twists[k] = r.gain * np.concatenate([v, rotation])
-        else:
-            twists[k] = r.gain * np.concatenate([v + r.pitch_m_per_rad * w, w])
-    return urdf_poe.replace_kinematics(twists, urdf_poe.tool)
-
-
 def model_deviation(a: PoeModel, b: PoeModel, n_samples: int = 1000, seed: int = 0) -> ErrorStats:
     """Tool pose differences of two models of one chain on random configurations inside ``a``'s limits."""
     Q = a.random_configurations(n_samples, rng=seed)
     Ta, Tb = a.forward(Q), b.forward(Q)
     dphi = lie.log3(Ta[:, :3, :3] @ np.swapaxes(Tb[:, :3, :3], -1, -2))
     return error_stats(Ta[:, :3, 3] - Tb[:, :3, 3], dphi)
-
-
-# ---------------------------------------------------------------------- URDF numbers
-def rpy_from_matrix(R: Array) -> Array:
-    r"""URDF roll, pitch, yaw of a rotation, :math:`R = R_z(y) R_y(p) R_x(r)`, accurate at gimbal lock.
-
-    Pitch is :math:`\mathrm{atan2}(-R_{20}, \sqrt{R_{00}^2 + R_{10}^2})` (exact near
-    :math:`\pm\pi/2`, where an arcsine is not), yaw :math:`\mathrm{atan2}(R_{10}, R_{00})`, and roll
-    is read from :math:`R_y(p)^T R_z(y)^T R`, which makes up for whatever yaw the ill-conditioned
-    first column gave: the three angles rebuild ``R`` to a few ulps for every pitch.
-    """
-    R = np.asarray(R, dtype=float)
-    pitch = math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
-    yaw = math.atan2(R[1, 0], R[0, 0])
-    M = _rot("y", pitch).T @ _rot("z", yaw).T @ R
-    roll = math.atan2(M[2, 1], M[1, 1])
-    return np.array([roll, pitch, yaw])
-
-
-def matrix_from_rpy(rpy: ArrayLike) -> Array:
-    """:math:`R_z(y) R_y(p) R_x(r)`, the URDF convention (as Pinocchio's ``rpy.rpyToMatrix``)."""
-    r, p, y = (float(a) for a in np.asarray(rpy, dtype=float).reshape(3))
-    return _rot("z", y) @ _rot("y", p) @ _rot("x", r)
-
-
-def _rot(axis: str, angle: float) -> Array:
-    c, s = math.cos(angle), math.sin(angle)
-    i, j = {"x": (1, 2), "y": (2, 0), "z": (0, 1)}[axis]
-    R = np.eye(3)
-    R[i, i], R[i, j], R[j, i], R[j, j] = c, -s, s, c
-    return R
-
-
-def _number(x: float) -> str:
-    """Shortest text that reads back to the same double (``repr``), without a negative zero."""
-    return repr(float(x) + 0.0)
 
 
 # ---------------------------------------------------------------------- the export
@@ -362,12 +266,6 @@ def export_urdf(
     )
 
 
-def default_sidecar_path(urdf: str | os.PathLike[str]) -> Path:
-    """``robot.urdf`` -> ``robot.calibration.json`` in the same folder."""
-    urdf = Path(urdf)
-    return urdf.with_name(urdf.stem + SIDECAR_SUFFIX)
-
-
 def _check_outputs(outputs: list[Path], inputs: list[Path], overwrite: bool) -> None:
     if len({out.resolve() for out in outputs}) < len(outputs):
         raise InputError(f"the outputs {', '.join(map(str, outputs))} must be different files")
@@ -377,8 +275,7 @@ def _check_outputs(outputs: list[Path], inputs: list[Path], overwrite: bool) -> 
                 raise InputError(f"{out}: the output would replace the input {source}; choose another file")
         if out.exists() and not overwrite:
             raise InputError(f"{out} exists; remove it or allow overwriting (--force)")
-        if not out.parent.is_dir():
-            raise InputError(f"{out}: cannot write, the folder {str(out.parent)!r} does not exist")
+        require_folder(out)
 
 
 def _same_chain(calibrated: PoeModel, model_in: pin.Model, urdf_in: Path) -> PoeModel:
@@ -488,275 +385,3 @@ def _same_origin(old: pin.SE3 | None, new: pin.SE3) -> bool:
     old = old if old is not None else pin.SE3.Identity()
     delta = pin.log6(old.inverse() * new).vector
     return bool(np.abs(delta).max() < _UNCHANGED_TOL)
-
-
-# ---------------------------------------------------------------------- editing the URDF text
-_HIDDEN = re.compile(r"<!--.*?-->|<!\[CDATA\[.*?\]\]>|<\?.*?\?>", re.S)
-_START_TAG = re.compile(
-    r"""<(?P<name>joint|origin)(?P<attrs>(?:\s+[\w:.-]+\s*=\s*(?:"[^"]*"|'[^']*'))*)(?P<space>\s*)(?P<end>/?>)"""
-)
-
-
-@dataclass(frozen=True)
-class _UrdfText:
-    """A URDF's text with the position of every top-level joint's ``<origin>`` start tag.
-
-    Attributes:
-        text: the file as read.
-        origin_tags: joint name -> ``(start, end)`` of its ``<origin ...>`` tag, or of the
-            joint's own start tag when it has no origin (an identity origin).
-        has_origin: joint name -> whether it has an ``<origin>`` element.
-        origins: joint name -> the origin as written.
-    """
-
-    text: str
-    origin_tags: dict[str, tuple[int, int]]
-    has_origin: dict[str, bool]
-    origins: dict[str, pin.SE3]
-
-    def with_origins(self, origins: Mapping[str, pin.SE3], note: str) -> str:
-        """The text with these joints' origins rewritten and ``note`` as a comment after the XML declaration."""
-        edits = []
-        for name, M in origins.items():
-            start, end = self.origin_tags[name]
-            values = {"xyz": _numbers(M.translation), "rpy": _numbers(rpy_from_matrix(M.rotation))}
-            tag = self.text[start:end]
-            if self.has_origin[name]:
-                edits.append((start, end, _set_attributes(tag, values)))
-            else:
-                edits.append((end, end, f'<origin xyz="{values["xyz"]}" rpy="{values["rpy"]}"/>'))
-        text = self.text
-        for start, end, new in sorted(edits, reverse=True):
-            text = text[:start] + new + text[end:]
-        declaration = re.match(r"\s*<\?xml[^>]*\?>[ \t]*\r?\n?", text)
-        cut = declaration.end() if declaration else 0
-        newline = "\r\n" if "\r\n" in text else "\n"
-        return text[:cut] + f"<!-- {note.replace('--', '- -')} -->" + newline + text[cut:]
-
-
-def _numbers(values: Array) -> str:
-    return " ".join(_number(x) for x in values)
-
-
-def _set_attributes(tag: str, values: Mapping[str, str]) -> str:
-    """``tag`` with the values of its ``xyz``/``rpy`` attributes replaced (added when missing)."""
-    for name, value in values.items():
-        pattern = re.compile(rf"""(\s{name}\s*=\s*)(["'])[^"']*\2""")
-        match = pattern.search(tag)
-        if match:
-            tag = tag[: match.start()] + f"{match[1]}{match[2]}{value}{match[2]}" + tag[match.end() :]
-        else:
-            tag = tag.replace("<origin", f'<origin {name}="{value}"', 1)
-    return tag
-
-
-def _read_text(path: Path) -> _UrdfText:
-    """Read a URDF and locate each top-level joint's ``<origin>`` in its text (lxml finds the elements)."""
-    from lxml import etree
-
-    raw = path.read_bytes()
-    try:
-        text = raw.decode("utf-8-sig")
-        root = etree.fromstring(raw, etree.XMLParser(resolve_entities=False, no_network=True))
-    except (UnicodeDecodeError, etree.XMLSyntaxError) as exc:
-        raise InputError(f"{path}: not a UTF-8 XML file ({exc})") from exc
-    masked = _HIDDEN.sub(lambda m: re.sub(r"[^\n]", " ", m[0]), text)
-    tags = list(_START_TAG.finditer(masked))
-    elements = list(root.iter("joint", "origin"))
-    lines = [masked.count("\n", 0, m.end()) + 1 for m in tags]
-    if [m["name"] for m in tags] != [e.tag for e in elements] or lines != [e.sourceline for e in elements]:
-        raise InputError(f"{path}: cannot match the <joint> and <origin> tags of the text to its XML elements")
-    span = {id(e): (m.start(), m.end()) for e, m in zip(elements, tags, strict=True)}
-    origin_tags, has_origin, origins = {}, {}, {}
-    for joint in root.findall("joint"):
-        name = joint.get("name")
-        origin = joint.find("origin")
-        has_origin[name] = origin is not None
-        origin_tags[name] = span[id(origin if origin is not None else joint)]
-        if origin is None:
-            origins[name] = pin.SE3.Identity()
-            continue
-        xyz = [float(x) for x in origin.get("xyz", "0 0 0").split()]
-        rpy = [float(x) for x in origin.get("rpy", "0 0 0").split()]
-        origins[name] = pin.SE3(matrix_from_rpy(rpy), np.array(xyz))
-    return _UrdfText(text, origin_tags, has_origin, origins)
-
-
-# ---------------------------------------------------------------------- sidecar
-def _sidecar_dict(
-    urdf_name: str,
-    calibrated: PoeModel,
-    em_name: str | None,
-    residues: tuple[JointResidue, ...],
-    urdf_poe: PoeModel,
-    urdf_only: ErrorStats,
-) -> dict[str, Any]:
-    from . import __version__
-
-    joints = []
-    for k, r in enumerate(residues):
-        entry: dict[str, Any] = {"name": r.name, "type": r.kind, "gain": r.gain}
-        if r.kind == PRISMATIC:
-            entry["rotation_rad_per_m"] = list(r.rotation_rad_per_m)
-        else:
-            entry["pitch_m_per_rad"] = r.pitch_m_per_rad
-        entry["urdf_twist"] = [float(x) for x in urdf_poe.twists[k]]
-        joints.append(entry)
-    return {
-        "format": SIDECAR_FORMAT,
-        "format_version": SIDECAR_VERSION,
-        "written_by": f"pincal {__version__}",
-        "about": (
-            "What the URDF cannot hold of a calibrated POE model. pincal.load_calibrated(urdf, sidecar) applies it: "
-            "revolute joint twist = gain * (v + pitch_m_per_rad * w, w), prismatic joint twist = gain * (v, R rho), "
-            "with (v, w) the joint's unit twist in the URDF (base frame, zero configuration), R its joint frame "
-            "and rho = rotation_rad_per_m; the joint moves by gain * q for a joint value q."
-        ),
-        "urdf": urdf_name,
-        "error_model": em_name,
-        "base_frame": calibrated.base_frame,
-        "tool_frame": calibrated.tool_frame,
-        "units": {
-            "gain": "1 (joint motion per unit joint value)",
-            "pitch_m_per_rad": "m/rad",
-            "rotation_rad_per_m": "rad/m, in the joint frame",
-            "urdf_twist": "(v, w) in Pinocchio order, base frame, SI; checked against the URDF to 1e-9",
-            "urdf_only_deviation": "mm and deg",
-        },
-        "joints": joints,
-        "urdf_only_deviation": urdf_only.to_dict(),
-    }
-
-
-def _residues_from(data: Any, where: str, poe: PoeModel) -> tuple[JointResidue, ...]:
-    """Parse and check the sidecar's joints against the URDF's chain."""
-    try:
-        entries = list(data["joints"])
-        if [e["name"] for e in entries] != list(poe.joint_names):
-            raise InputError(
-                f"{where}: its joints {[e['name'] for e in entries]} are not the URDF chain's {list(poe.joint_names)}"
-            )
-        residues = []
-        for k, e in enumerate(entries):
-            prismatic = e["type"] == PRISMATIC
-            rotation = tuple(float(x) for x in e["rotation_rad_per_m"]) if prismatic else (0.0, 0.0, 0.0)
-            residue = JointResidue(
-                name=e["name"],
-                kind=e["type"],
-                gain=float(e["gain"]),
-                pitch_m_per_rad=0.0 if prismatic else float(e["pitch_m_per_rad"]),
-                rotation_rad_per_m=rotation,  # type: ignore[arg-type]
-            )
-            if residue.kind != poe.joint_kinds[k] or len(rotation) != 3 or not math.isfinite(residue.gain):
-                raise InputError(f"{where}: joint {residue.name!r}: type or values do not fit the URDF's joint")
-            gap = float(np.abs(np.asarray(e["urdf_twist"], dtype=float) - poe.twists[k]).max())
-            if gap > ROUND_TRIP_TOL:
-                raise InputError(
-                    f"{where}: joint {residue.name!r} of the URDF differs by {gap:.3g} from the one this sidecar "
-                    "was written for; export the URDF and sidecar again"
-                )
-            residues.append(residue)
-    except (KeyError, TypeError, ValueError) as exc:
-        if isinstance(exc, InputError):
-            raise
-        raise InputError(f"{where}: not a pincal sidecar ({type(exc).__name__}: {exc})") from exc
-    return tuple(residues)
-
-
-def _load_checked(urdf: Path, data: Any, where: str) -> PoeModel:
-    """The exact model of a URDF and its parsed sidecar ``data``."""
-    if not isinstance(data, dict) or data.get("format") != SIDECAR_FORMAT:
-        raise InputError(f'{where}: not a pincal sidecar (no "format": {SIDECAR_FORMAT!r})')
-    version = data.get("format_version")
-    if version != SIDECAR_VERSION:
-        raise InputError(f"{where}: sidecar format version {version!r}; this pincal reads version {SIDECAR_VERSION}")
-    try:
-        tool, base = str(data["tool_frame"]), data["base_frame"]
-    except KeyError as exc:
-        raise InputError(f"{where}: the sidecar lacks {exc}") from exc
-    poe = PoeModel.from_pinocchio(load_urdf(urdf), tool, None if base is None else str(base))
-    return apply_residues(poe, _residues_from(data, where, poe))
-
-
-def load_calibrated(
-    urdf: str | os.PathLike[str],
-    sidecar: str | os.PathLike[str] | None = None,
-    *,
-    tool_frame: str | None = None,
-    base_frame: str | None = None,
-) -> PoeModel:
-    """The calibrated model of an exported URDF, with its sidecar's gains and pitches applied.
-
-    Args:
-        urdf: a URDF written by :func:`export_urdf` (or any URDF).
-        sidecar: its sidecar JSON; default ``<urdf stem>.calibration.json`` beside it, if that
-            exists. Without a sidecar the URDF's own chain is returned.
-        tool_frame: tool frame {H}; required without a sidecar (the sidecar names it).
-        base_frame: base frame {S} without a sidecar (default the root frame).
-
-    Returns:
-        The exact calibrated model (its ``model`` is the URDF's Pinocchio model).
-
-    Raises:
-        InputError: a missing file, a sidecar that is not pincal's or belongs to another URDF
-            (its recorded URDF twists differ by more than 1e-9), frames that contradict the sidecar.
-    """
-    urdf = Path(urdf)
-    path = Path(sidecar) if sidecar is not None else default_sidecar_path(urdf)
-    if sidecar is None and not path.is_file():
-        if tool_frame is None:
-            raise InputError(f"{urdf}: no sidecar {path.name} beside it; give tool_frame to load the URDF alone")
-        return PoeModel.from_pinocchio(load_urdf(urdf), tool_frame, base_frame)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such sidecar file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: not a JSON sidecar ({exc})") from exc
-    for given, key in ((tool_frame, "tool_frame"), (base_frame, "base_frame")):
-        if given is not None and isinstance(data, dict) and given != data.get(key):
-            raise InputError(f"{path}: the sidecar's {key} is {data.get(key)!r}, not {given!r}")
-    return _load_checked(urdf, data, str(path))
-
-
-# ---------------------------------------------------------------------- writing files
-def write_files_atomically(files: Mapping[Path, bytes], check: Callable[[dict[Path, Path]], Any] | None = None) -> Any:
-    """Write several files whole or not at all: temporary files in their folders, ``check``, then renames.
-
-    Args:
-        files: path -> content.
-        check: optional ``check({path: temporary path}) -> value`` run before anything is
-            renamed (e.g. reload and verify); an exception there leaves no file behind.
-
-    Returns:
-        What ``check`` returned (None without one).
-
-    Raises:
-        InputError: a file cannot be written.
-    """
-    staged: dict[Path, Path] = {}
-    try:
-        for path, content in files.items():
-            try:
-                mode = stat.S_IMODE(path.stat().st_mode)
-            except OSError:
-                umask = os.umask(0)
-                os.umask(umask)
-                mode = 0o666 & ~umask
-            fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-            staged[path] = Path(name)
-            with os.fdopen(fd, "wb") as f:
-                f.write(content)
-                f.flush()
-                os.fsync(f.fileno())
-            os.chmod(name, mode)
-        value = check(staged) if check is not None else None
-        for path, tmp in staged.items():
-            os.replace(tmp, path)
-        return value
-    except OSError as exc:
-        raise InputError(f"cannot write {', '.join(map(str, files))}: {exc.strerror or exc}") from exc
-    finally:
-        for tmp in staged.values():
-            with contextlib.suppress(OSError):
-                tmp.unlink()

@@ -4,7 +4,8 @@ A command that writes several files (``pincal calibrate``, ``pincal demo``) writ
 temporary folder next to the destination and renames it into place only when every file is
 there: a failure or an interrupt leaves no partial folder, and an existing folder is replaced
 only when asked (``force``) and only if it looks like a pincal result (empty, or holding a
-``report.json``), so that a mistyped ``--out`` cannot delete unrelated files.
+``report.json``), so that a mistyped ``--out`` cannot delete unrelated files. Single files
+written whole or not at all: :mod:`pincal.files`.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from .exceptions import InputError
+from .files import current_umask
 
 #: The file whose presence marks a folder as a pincal result that ``--force`` may replace.
 RESULT_MARKER = "report.json"
@@ -78,7 +80,7 @@ def output_folder(path: str | Path, force: bool = False, inputs: Iterable[str | 
     try:
         yield tmp
         # mkdtemp/mkstemp make 0700/0600: give the folder and its files the usual modes.
-        mask = _umask()
+        mask = current_umask()
         os.chmod(tmp, 0o777 & ~mask)
         for item in tmp.rglob("*"):
             os.chmod(item, (0o777 if item.is_dir() else 0o666) & ~mask)
@@ -97,9 +99,3 @@ def output_folder(path: str | Path, force: bool = False, inputs: Iterable[str | 
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask

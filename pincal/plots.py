@@ -5,8 +5,6 @@ Every axis says its unit; every figure whose data are simulated says so in its t
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -19,6 +17,7 @@ import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
+from .files import replaced_on_success  # noqa: E402
 from .identification.result import IdentificationResult  # noqa: E402
 from .measurements import MeasurementSet  # noqa: E402
 from .metrics import per_pose_errors, pose_errors  # noqa: E402
@@ -28,17 +27,14 @@ CALIBRATED_COLOUR = "#1b9e77"
 
 
 def save_figure(fig: Figure, path: str | Path) -> Path:
-    """Write a figure as PNG whole or not at all (temporary file, then rename)."""
+    """Write a figure as PNG whole or not at all (temporary file, then rename), and close it."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
-        os.replace(tmp, path)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    # savefig takes the format from the temporary name's suffix
+    with replaced_on_success(path, prefix="tmp", suffix=".png") as tmp:
+        try:
+            fig.savefig(tmp, dpi=110, bbox_inches="tight")
+        finally:
+            plt.close(fig)
     return path
 
 

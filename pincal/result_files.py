@@ -4,46 +4,38 @@ A result folder (written by ``pincal calibrate`` / ``pincal demo``) holds ``repo
 dict of :meth:`IdentificationResult.report` plus where the robot came from), the calibrated
 URDF and plots. :func:`load_calibration` rebuilds the nominal and calibrated models from the
 report alone, so that later commands (export, compensate, view) work from the folder.
+
+``write_text_atomic`` and ``write_json_atomic`` moved to :mod:`pincal.files` (writing files
+whole or not at all); they stay importable from here.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from .error_model import ErrorModel, make_error_model
 from .exceptions import InputError
+from .files import write_json_atomic, write_text_atomic
 from .identification.result import IdentificationResult
 from .lie import Array
 from .poe import PoeModel
 from .robots import load_robot, load_urdf
 
+__all__ = [
+    "REPORT_FILE",
+    "LoadedCalibration",
+    "load_calibration",
+    "report_with_source",
+    "save_report",
+    "write_json_atomic",
+    "write_text_atomic",
+]
+
 REPORT_FILE = "report.json"
-
-
-def write_json_atomic(data: Any, path: str | Path) -> Path:
-    """Write JSON to ``path`` whole or not at all (temporary file in the same folder, then rename)."""
-    return write_text_atomic(json.dumps(data, indent=1, allow_nan=False) + "\n", path)
-
-
-def write_text_atomic(text: str, path: str | Path) -> Path:
-    """Write text to ``path`` whole or not at all (temporary file in the same folder, then rename)."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
 
 
 def report_with_source(

@@ -26,3 +26,67 @@ def test_errors_share_one_root():
     for name in ["ChainError", "FrameNotFound", "InputError", "JointNotFound", "RobotNotFound", "UnsupportedJoint"]:
         cls = getattr(pincal, name)
         assert issubclass(cls, pincal.PincalError) and issubclass(cls, ValueError)
+
+
+def test_moved_names_stay_importable_from_their_old_modules():
+    """Names moved to files, urdf_text, sidecar and measurement_files are the same objects at their old paths."""
+    moved = {
+        "pincal.export": {
+            "pincal.files": ["write_files_atomically"],
+            "pincal.urdf_text": ["matrix_from_rpy", "rpy_from_matrix"],
+            "pincal.sidecar": [
+                "ROUND_TRIP_TOL",
+                "SIDECAR_FORMAT",
+                "SIDECAR_SUFFIX",
+                "SIDECAR_VERSION",
+                "JointResidue",
+                "apply_residues",
+                "default_sidecar_path",
+                "load_calibrated",
+                "nearest_urdf_model",
+            ],
+        },
+        "pincal.result_files": {"pincal.files": ["write_json_atomic", "write_text_atomic"]},
+        "pincal.measurements": {
+            "pincal.measurement_files": [
+                "ANGLE_UNITS",
+                "JOINT_LIMIT_TOL",
+                "LENGTH_UNITS",
+                "QUATERNION_NORM_TOL",
+                "DataError",
+                "csv_cells",
+                "matrix_to_quaternion",
+                "quaternion_to_matrix",
+                "read_csv_lines",
+                "read_measurements",
+                "write_measurements",
+            ]
+        },
+        "pincal.compensation": {"pincal.measurement_files": ["Targets", "read_targets"]},
+    }
+    for old_name, homes in moved.items():
+        old = importlib.import_module(old_name)
+        for home_name, names in homes.items():
+            home = importlib.import_module(home_name)
+            for name in names:
+                assert getattr(old, name) is getattr(home, name), f"{old_name}.{name}"
+                assert name in old.__all__, f"{old_name}.__all__ lacks {name}"
+
+
+def test_atomic_writers_give_normal_permissions(tmp_path):
+    """Files written whole-or-nothing get a new file's mode (not mkstemp's 0600) or keep the old file's."""
+    import os
+    import stat
+
+    from pincal.files import current_umask, replaced_on_success, write_json_atomic
+
+    new = tmp_path / "new.json"
+    write_json_atomic({"a": 1}, new)
+    assert stat.S_IMODE(new.stat().st_mode) == 0o666 & ~current_umask()
+    old = tmp_path / "old.txt"
+    old.write_text("x")
+    os.chmod(old, 0o640)
+    with replaced_on_success(old) as tmp:
+        tmp.write_text("y")
+    assert old.read_text() == "y" and stat.S_IMODE(old.stat().st_mode) == 0o640
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["new.json", "old.txt"]  # no temporary file left

@@ -157,10 +157,11 @@ def write_result_folder(
         urdf: the nominal robot's URDF file, or None with ``robot_name``.
         inputs: files the command read (never inside ``out``).
     """
-    from ..measurements import write_measurements
+    from ..files import write_json_atomic
+    from ..measurement_files import write_measurements
     from ..output import output_folder
     from ..plots import write_result_plots
-    from ..result_files import REPORT_FILE, report_with_source, write_json_atomic
+    from ..result_files import REPORT_FILE, report_with_source
     from ..robots import robot_urdf_path
 
     urdf_in = Path(urdf) if urdf is not None else robot_urdf_path(str(robot_name))
@@ -227,7 +228,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------- calibrate
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Calibrate a robot from a measurement file and write the result folder."""
-    from ..measurements import read_measurements
+    from ..measurement_files import read_measurements
 
     if args.validation and args.split is not None:
         raise InputError("give --validation or --split, not both")
@@ -253,7 +254,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """Write a simulated measurement campaign as CSV (its header comment says it is simulated)."""
     import numpy as np
 
-    from ..measurements import write_measurements
+    from ..measurement_files import write_measurements
     from ..simulation import (
         TX60_CAMPAIGN_BOX,
         TX60_CAMPAIGN_JOINT_RANGE_DEG,

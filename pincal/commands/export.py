@@ -22,7 +22,8 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 def cmd_compensate(args: argparse.Namespace) -> int:
     """Compensate a program's targets with the calibrated model of a result folder; exit 1 if some fail."""
-    from ..compensation import compensate, read_targets
+    from ..compensation import compensate
+    from ..measurement_files import read_targets
     from ..result_files import load_calibration
 
     out, targets_path = Path(args.out), Path(args.targets)

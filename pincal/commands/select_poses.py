@@ -14,9 +14,9 @@ from .common import add_robot_arguments, poe_from_arguments
 
 def cmd_select_poses(args: argparse.Namespace) -> int:
     """Select poses and write them as a joint CSV (degrees, mm for prismatic joints)."""
-    from ..compensation import read_targets
+    from ..files import write_text_atomic
+    from ..measurement_files import read_targets
     from ..pose_selection import select_poses
-    from ..result_files import write_text_atomic
 
     out = Path(args.out)
     if out.exists() and not args.force:

@@ -34,7 +34,7 @@ def scene_of_folder(
     """
     import numpy as np
 
-    from ..measurements import read_measurements
+    from ..measurement_files import read_measurements
     from ..result_files import load_calibration
     from ..visualization import build_scene
     from .calibrate import IDENTIFICATION_CSV, VALIDATION_CSV
@@ -119,7 +119,7 @@ def serve_folder(folder: str | Path, port: int | None = None) -> int:
 
 def cmd_view(args: argparse.Namespace) -> int:
     """Open the Meshcat view of a result folder or of a data set."""
-    from ..measurements import read_measurements
+    from ..measurement_files import read_measurements
     from ..robots import robot_urdf_path
     from ..visualization import build_scene
 
