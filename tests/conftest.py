@@ -41,3 +41,13 @@ def pinocchio_tool_poses(poe: PoeModel, model: pin.Model, Q: np.ndarray) -> np.n
 def tx60() -> PoeModel:
     """The packaged TX60 between 'shoulder' and 'flange'."""
     return cached_poe("tx60")
+
+
+@pytest.fixture(scope="session")
+def demo_folder(tmp_path_factory):
+    """`pincal demo --out DIR --quiet`, run once for the whole test session (SIMULATED data)."""
+    from pincal.cli import main
+
+    out = tmp_path_factory.mktemp("demo") / "demo"
+    assert main(["demo", "--out", str(out), "--quiet"]) == 0
+    return out

@@ -106,16 +106,6 @@ def colour_counts(image: np.ndarray) -> dict[str, int]:
 
 
 @pytest.fixture(scope="module")
-def demo_folder(tmp_path_factory):
-    """``pincal demo`` written into a temporary folder."""
-    from pincal.cli import main
-
-    out = tmp_path_factory.mktemp("browser") / "demo"
-    assert main(["demo", "--out", str(out), "--quiet"]) == 0
-    return out
-
-
-@pytest.fixture(scope="module")
 def view(demo_folder):
     """The view of the demo folder, served in this process, and the number of its meshes."""
     from pincal.commands.view import scene_of_folder

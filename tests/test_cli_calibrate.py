@@ -32,14 +32,6 @@ def digest(path: Path) -> str:
 
 
 @pytest.fixture(scope="module")
-def demo_folder(tmp_path_factory):
-    """`pincal demo --out DIR` (quiet), run once for the module."""
-    out = tmp_path_factory.mktemp("cli") / "demo"
-    assert main(["demo", "--out", str(out), "--quiet"]) == 0
-    return out
-
-
-@pytest.fixture(scope="module")
 def campaign(tmp_path_factory):
     """A small simulated TX60 campaign written by `pincal simulate`."""
     path = tmp_path_factory.mktemp("sim") / "campaign.csv"

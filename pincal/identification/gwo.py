@@ -106,6 +106,7 @@ class GreyWolfOptimizer:
     def __init__(self, settings: PackSettings | None = None, seed: int | None = 0) -> None:
         self.settings = settings or PackSettings()
         self.seed = seed
+        self._span = np.zeros(0)
 
     # The part subclasses replace --------------------------------------------------------
     def _move(self, X: Array, V: Array, leaders: Array, a: float, rng: np.random.Generator) -> tuple[Array, Array]:
@@ -149,6 +150,7 @@ class GreyWolfOptimizer:
         if lower.shape != upper.shape or lower.ndim != 1 or np.any(upper <= lower):
             raise InputError("the search box needs (B,) corners with upper > lower")
         s = self.settings
+        self._span = upper - lower  # the box width, which IGWO's velocities are clamped to
         rng = np.random.default_rng(self.seed)
         X = rng.uniform(lower, upper, size=(s.n_wolves, len(lower)))
         if initial is not None:

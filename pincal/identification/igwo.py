@@ -27,10 +27,9 @@ paper's formula most likely lost a "/2" of; ``inertia="paper"`` keeps the printe
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike
 
 from ..lie import Array
-from .gwo import Fitness, GreyWolfOptimizer, OptimizerResult, PackSettings, Progress
+from .gwo import GreyWolfOptimizer, PackSettings
 
 
 class ImprovedGreyWolfOptimizer(GreyWolfOptimizer):
@@ -52,7 +51,6 @@ class ImprovedGreyWolfOptimizer(GreyWolfOptimizer):
     ) -> None:
         super().__init__(settings, seed)
         self.c = np.asarray(c, dtype=float)
-        self._span: Array | None = None
 
     def _move(self, X: Array, V: Array, leaders: Array, a: float, rng: np.random.Generator) -> tuple[Array, Array]:
         P, B = X.shape
@@ -61,21 +59,8 @@ class ImprovedGreyWolfOptimizer(GreyWolfOptimizer):
         targets = self._leader_targets(X, leaders, a, rng, inertia=w)  # (3, P, B)
         r = rng.random((3, P, B))
         V = w * (V + np.einsum("l,lpb->pb", self.c, r * (targets - X[None])))
-        if self._span is not None:
-            V = np.clip(V, -self._span, self._span)
+        V = np.clip(V, -self._span, self._span)
         return X + V, V
-
-    def minimize(
-        self,
-        fitness: Fitness,
-        lower: ArrayLike,
-        upper: ArrayLike,
-        initial: ArrayLike | None = None,
-        progress: Progress | None = None,
-    ) -> OptimizerResult:
-        """Minimise over the box; see :meth:`GreyWolfOptimizer.minimize`."""
-        self._span = np.asarray(upper, dtype=float) - np.asarray(lower, dtype=float)
-        return super().minimize(fitness, lower, upper, initial, progress)
 
 
 __all__ = ["ImprovedGreyWolfOptimizer", "PackSettings"]
