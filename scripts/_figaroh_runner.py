@@ -61,7 +61,7 @@ from figaroh.tools.load_robot import load_robot as figaroh_load_robot
 import pincal
 from pincal import lie
 
-# The benchmark's measurement noise (benchmark_peer.NOISE), used as FIGAROH's measurement_std.
+# The benchmark's measurement noise, used as FIGAROH's measurement_std (benchmark_peer.py sets them).
 SIGMA_POSITION_M = 5e-5
 SIGMA_ORIENTATION_RAD = float(np.radians(0.01))
 N_ERROR_CONFIGURATIONS = 1000

@@ -8,9 +8,9 @@ against the noise-free truth, in about 0.4 s per solve.
 
 Here, per seed: a random truth, a random tracker placement (any rotation, 1-3 m away), a marker
 at a random point 50-100 mm from the tool origin given to pincal as the tool origin (unknown),
-100 random poses inside the joint limits, Gaussian noise 0.05 mm per axis (and 0.01 deg per axis
-on orientations for full-pose rows, the order of a 6-DoF tracker probe; the peer states only the
-0.05 mm). pincal calibrates in the tracker frame (``frame="tracker"``), residuals weighted by those
+100 random poses inside the joint limits, Gaussian noise 0.05 mm per axis (and, by default,
+0.01 deg per axis on orientations for full-pose rows, the order of a 6-DoF tracker probe; the peer
+states only the 0.05 mm: ``--orientation-noise-deg 0`` reads it as noise on positions alone). pincal calibrates in the tracker frame (``frame="tracker"``), residuals weighted by those
 sigmas. Model error: mean distance between the calibrated and the true
 prediction of the marker, in the tracker frame, over 1000 noise-free random configurations.
 Time: the whole ``pincal.calibrate`` call.
@@ -38,9 +38,18 @@ from pincal.tables import format_table
 
 PEER = {"position": 0.054, "pose": 0.020, "time_s": 0.4}
 NOISE = TrackerNoise(sigma_position_m=5e-5, sigma_orientation_rad=float(np.radians(0.01)))
-SETTINGS = CalibrationSettings(
-    weighting=Weighting(sigma_position_m=NOISE.sigma_position_m, sigma_orientation_rad=NOISE.sigma_orientation_rad)
-)
+
+
+def settings_for(noise: TrackerNoise) -> CalibrationSettings:
+    """Residuals divided by the measurement sigmas (an orientation sigma of 0 is weighed as 1e-6 rad)."""
+    return CalibrationSettings(
+        weighting=Weighting(
+            sigma_position_m=noise.sigma_position_m, sigma_orientation_rad=max(noise.sigma_orientation_rad, 1e-6)
+        )
+    )
+
+
+SETTINGS = settings_for(NOISE)
 
 
 def make_case(seed: int, full_pose: bool):
@@ -83,13 +92,25 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--peer", action="store_true", help="also run FIGAROH on the same data (if installed)")
+    parser.add_argument(
+        "--orientation-noise-deg",
+        type=float,
+        default=0.01,
+        help="noise per axis on full-pose orientations [deg] (the peer states only its 0.05 mm; default 0.01)",
+    )
     args = parser.parse_args()
+    global NOISE, SETTINGS
+    NOISE = TrackerNoise(sigma_position_m=5e-5, sigma_orientation_rad=float(np.radians(args.orientation_noise_deg)))
+    SETTINGS = settings_for(NOISE)
     peer = None
     if args.peer:
         if importlib.util.find_spec("figaroh") is None:
             print("FIGAROH is not installed (pip install figaroh): comparing with its published numbers only")
         else:
             import _figaroh_runner as peer  # type: ignore[import-not-found]
+
+            peer.SIGMA_POSITION_M = NOISE.sigma_position_m
+            peer.SIGMA_ORIENTATION_RAD = max(NOISE.sigma_orientation_rad, 1e-6)
     rows = []
     for full_pose in (False, True):
         for error_model in ("revolute", "poe42"):
@@ -152,8 +173,8 @@ def main() -> None:
                 "speed vs peer's 0.4 s",
             ],
             rows,
-            title=f"UR10, joint placements +-2 mm / +-0.3 deg, unknown tracker and marker, 100 poses, noise 0.05 mm; "
-            f"{args.seeds} seeds; SIMULATED",
+            title=f"UR10, joint placements +-2 mm / +-0.3 deg, unknown tracker and marker, 100 poses, noise 0.05 mm "
+            f"(full-pose orientations {args.orientation_noise_deg:g} deg); {args.seeds} seeds; SIMULATED",
         )
     )
 
