@@ -10,9 +10,10 @@ Here, per seed: a random truth, a random tracker placement (any rotation, 1-3 m 
 at a random point 50-100 mm from the tool origin given to pincal as the tool origin (unknown),
 100 random poses inside the joint limits, Gaussian noise 0.05 mm per axis (and, by default,
 0.01 deg per axis on orientations for full-pose rows, the order of a 6-DoF tracker probe; the peer
-states only the 0.05 mm: ``--orientation-noise-deg 0`` reads it as noise on positions alone). pincal calibrates in the tracker frame (``frame="tracker"``), residuals weighted by those
-sigmas. Model error: mean distance between the calibrated and the true
-prediction of the marker, in the tracker frame, over 1000 noise-free random configurations.
+states only the 0.05 mm: ``--orientation-noise-deg 0`` reads it as noise on positions alone).
+pincal calibrates in the tracker frame (``frame="tracker"``), residuals weighted by those sigmas.
+Model error: mean distance between the calibrated and the true prediction of the marker, in the
+tracker frame, over 1000 noise-free random configurations.
 Time: the whole ``pincal.calibrate`` call.
 
 If the peer is installed (``pip install figaroh``), ``--peer`` runs it on the same data in the same
