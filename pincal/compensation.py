@@ -228,7 +228,7 @@ def tool_jacobian(poe: PoeModel, Q: ArrayLike) -> Array:
     gives :math:`\dot p = v_i + \omega_i \times p` and :math:`\omega_i` (base frame).
     """
     Q = np.asarray(Q, dtype=float)
-    _, prefix = chain_products(poe.twists, Q)
+    prefix = chain_products(poe.twists, Q)
     columns = np.einsum("nkab,kb->nka", lie.adjoint(prefix[:, :-1]), poe.twists)  # (N, n, 6)
     p = (prefix[:, -1] @ poe.tool_matrix)[:, None, :3, 3]
     J = np.empty((len(Q), 6, poe.n_joints))

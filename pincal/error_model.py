@@ -316,12 +316,12 @@ def make_error_model(name: str, nominal: PoeModel) -> ErrorModel:
     return ERROR_MODELS[name](nominal)
 
 
-def chain_products(twists: Array, Q: Array) -> tuple[Array, Array]:
-    r"""Joint exponentials and their prefix products for one parameter set.
+def chain_products(twists: Array, Q: Array) -> Array:
+    r"""Prefix products of the joint exponentials for one parameter set.
 
     Returns:
-        ``E`` ``(N, n, 4, 4)`` with :math:`E_{i} = \exp(\hat\xi_i\theta_i)` and ``prefix``
-        ``(N, n + 1, 4, 4)`` with ``prefix[:, i]`` :math:`= \prod_{k<i} E_k` (``prefix[:, 0] = I``).
+        ``(N, n + 1, 4, 4)`` with ``prefix[:, i]`` :math:`= \prod_{k<i} \exp(\hat\xi_k\theta_k)`
+        (``prefix[:, 0] = I``, ``prefix[:, n]`` the chain without the tool).
     """
     N, n = Q.shape
     E = lie.exp6(twists[None] * Q[:, :, None])
@@ -329,7 +329,7 @@ def chain_products(twists: Array, Q: Array) -> tuple[Array, Array]:
     prefix[:, 0] = np.eye(4)
     for i in range(n):
         prefix[:, i + 1] = prefix[:, i] @ E[:, i]
-    return E, prefix
+    return prefix
 
 
 def spatial_jacobian(error_model: ErrorModel, p: ArrayLike, Q: ArrayLike) -> tuple[Array, Array]:
@@ -347,7 +347,7 @@ def spatial_jacobian(error_model: ErrorModel, p: ArrayLike, Q: ArrayLike) -> tup
     p = error_model._check(p)
     Q = np.asarray(Q, dtype=float)
     twists = error_model.twists(p)
-    _, prefix = chain_products(twists, Q)
+    prefix = chain_products(twists, Q)
     T = prefix[:, -1] @ error_model.tool(p)
     J = np.empty((len(Q), 6, error_model.n_params))
     X = twists[None] * Q[:, :, None]  # (N, n, 6): xi_i theta_i

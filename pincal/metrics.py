@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .lie import Array
+from .lie import Array, act, log3
 from .measurements import MeasurementSet
 from .poe import PoeModel
 
@@ -81,8 +81,6 @@ def pose_errors(
         tool_points: ``(K, 3)`` measured point per target in the tool frame [m]; default the
             tool origin.
     """
-    from .lie import act, log3
-
     T = poe.forward(measurements.joints)
     assert measurements.targets is not None
     points = np.zeros((int(measurements.targets.max()) + 1, 3)) if tool_points is None else np.asarray(tool_points)

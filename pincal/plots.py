@@ -20,7 +20,7 @@ from matplotlib.ticker import MaxNLocator  # noqa: E402
 from .files import replaced_on_success  # noqa: E402
 from .identification.result import IdentificationResult  # noqa: E402
 from .measurements import MeasurementSet  # noqa: E402
-from .metrics import per_pose_errors, pose_errors  # noqa: E402
+from .metrics import per_pose_errors  # noqa: E402
 
 NOMINAL_COLOUR = "#d95f02"
 CALIBRATED_COLOUR = "#1b9e77"
@@ -42,33 +42,16 @@ def _label(mset: MeasurementSet, name: str) -> str:
     return f"{name} set, {len(mset)} rows" + (" (SIMULATED data)" if mset.is_simulated else "")
 
 
-def _in_base_frame(mset: MeasurementSet, tracker_from_base: np.ndarray | None) -> MeasurementSet:
-    """Rows measured in the tracker's frame, re-expressed in the base frame by ``T_TB^-1``."""
-    if tracker_from_base is None:
-        return mset
-    from dataclasses import replace
-
-    from . import lie
-
-    base_from_tracker = lie.inverse(np.asarray(tracker_from_base, dtype=float))
-    positions = lie.act(base_from_tracker, mset.positions)
-    rotations = None if mset.rotations is None else base_from_tracker[:3, :3] @ mset.rotations
-    return replace(mset, positions=positions, rotations=rotations)
-
-
 def _before_after(result: IdentificationResult, mset: MeasurementSet) -> tuple[tuple, tuple]:
     """Per-row errors of the nominal and the calibrated model, as the report counts them.
 
-    The nominal model is taken with the start values of the target points and of the tracker
-    registration (``result.problem``), the calibrated one with their estimates.
+    Both are evaluated by the result's calibration problem on these rows: the nominal model with
+    the start values of the target points and of the tracker registration, the calibrated one
+    with their estimates.
     """
-    problem = getattr(result, "problem", None)
-    start_points = getattr(problem, "tool_points", None)
-    start_tracker = getattr(problem, "tracker0", None)
-    final_points = getattr(result, "tool_points", None)
-    final_tracker = getattr(result, "tracker", None)
-    before = per_pose_errors(*pose_errors(result.nominal, _in_base_frame(mset, start_tracker), start_points))
-    after = per_pose_errors(*pose_errors(result.model, _in_base_frame(mset, final_tracker), final_points))
+    problem = result.problem.with_measurements(mset)
+    before = per_pose_errors(*problem.errors(problem.zero()))
+    after = per_pose_errors(*problem.errors(result.full_parameters))
     return before, after
 
 

@@ -156,6 +156,12 @@ class CalibrationProblem:
         #: ``"rad"`` or ``"m"`` per parameter.
         self.param_units: tuple[str, ...] = tuple(units)
 
+    def with_measurements(self, measurements: MeasurementSet) -> CalibrationProblem:
+        """The same problem (error model, weighting, target points, tracker start) on other rows."""
+        return CalibrationProblem(
+            self.error_model, measurements, self.weighting, self.tool_points, self.estimate_points, self.tracker0
+        )
+
     # ------------------------------------------------------------------ sizes
     @property
     def has_orientation(self) -> bool:

@@ -7,7 +7,12 @@ from pincal import lie
 from pincal.error_model import Poe42, RevoluteErrors
 from pincal.exceptions import InputError
 from pincal.measurements import MeasurementSet
-from pincal.observability import indices_from_singular_values, observability, scaled_jacobian
+from pincal.observability import (
+    indices_from_singular_values,
+    observability,
+    observability_of_jacobian,
+    scaled_jacobian,
+)
 from pincal.residuals import CalibrationProblem
 
 
@@ -40,19 +45,25 @@ def test_rank_deficient_set_reports_zero_indices(tx60):
 
 
 def test_unit_scaling_ignores_parameter_units(tx60):
-    """With 'unit' scaling the indices do not change when residual units change; 'none' does change."""
+    """With 'unit' scaling, rescaling a parameter's unit (a Jacobian column) leaves O1..O5 unchanged; 'none' not."""
     rng = np.random.default_rng(1)
     Q = tx60.random_configurations(50, rng)
     T = tx60.forward(Q)
-    mset = MeasurementSet(Q, T[:, :3, 3], lie.exp3(np.zeros((50, 3))) @ T[:, :3, :3])
+    mset = MeasurementSet(Q, T[:, :3, 3], T[:, :3, :3])
     problem = CalibrationProblem(RevoluteErrors(tx60), mset)
-    J = scaled_jacobian(problem, scaling="unit")
-    np.testing.assert_allclose(np.linalg.norm(J, axis=0), 1.0)
-    unit = observability(problem)
-    none = observability(problem, scaling="none")
-    assert unit.scaling == "unit" and none.scaling == "none"
-    assert unit.rank == none.rank == 30
-    assert not np.isclose(unit.O1, none.O1)
+    J = scaled_jacobian(problem, scaling="none")
+    np.testing.assert_allclose(np.linalg.norm(scaled_jacobian(problem), axis=0), 1.0)
+    units = 10.0 ** rng.uniform(-3, 3, J.shape[1])  # e.g. mm instead of m, mrad instead of rad
+    for name in ("O1", "O2", "O3", "O4", "O5"):
+        a = getattr(observability_of_jacobian(J, 50), name)
+        b = getattr(observability_of_jacobian(J * units, 50), name)
+        assert b == pytest.approx(a, rel=1e-9), name
+        assert getattr(observability_of_jacobian(J * units, 50, "none"), name) != pytest.approx(
+            getattr(observability_of_jacobian(J, 50, "none"), name), rel=1e-3
+        )
+    unit, none = observability(problem), observability(problem, scaling="none")
+    assert unit.scaling == "unit" and none.scaling == "none" and unit.rank == none.rank == 30
+    assert unit.O1 == pytest.approx(observability_of_jacobian(J, 50).O1, rel=1e-12)
     with pytest.raises(InputError, match="unit, none"):
         observability(problem, scaling="max")
 

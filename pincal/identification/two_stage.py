@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -164,21 +164,23 @@ class RejectedRow:
 
 
 def _reject_outliers(
-    build: Callable[[MeasurementSet], CalibrationProblem],
-    measurements: MeasurementSet,
-    free_mask: Array,
-    settings: CalibrationSettings,
+    full: CalibrationProblem, free_mask: Array, settings: CalibrationSettings
 ) -> tuple[Array, list[RejectedRow]]:
     """Iterative rejection: fit by LM, drop rows whose weighted residual exceeds the threshold, repeat.
 
+    Args:
+        full: the problem on every row.
+        free_mask: the parameters to fit.
+        settings: threshold, rounds and LM settings.
+
     Returns the mask of kept rows and the rejected rows of the last round.
     """
+    measurements = full.measurements
     keep = np.ones(len(measurements), dtype=bool)
-    full = build(measurements)
     q = FreeParameters(full, free_mask).zero()
     norms = np.zeros(len(measurements))
     for _ in range(settings.max_outlier_rounds):
-        free = FreeParameters(build(measurements.subset(keep)), free_mask)
+        free = FreeParameters(full.with_measurements(measurements.subset(keep)), free_mask)
         q = levenberg_marquardt(free.jacobian, free.residuals, q, settings.lm).x
         norms = np.linalg.norm(full.weighted_errors(free.expand(q)), axis=1)
         threshold = settings.outlier_threshold * float(np.median(norms[keep]))
@@ -255,11 +257,8 @@ def calibrate(
         tracker0, registered = initial_registration(poe, measurements, points, estimate)
         points = registered if estimate else points
 
-    def build(rows: MeasurementSet) -> CalibrationProblem:
-        return CalibrationProblem(em, rows, s.weighting, points, estimate, tracker0)
-
-    problem = build(measurements)
-    validation_problem = None if validation is None else build(validation)
+    problem = CalibrationProblem(em, measurements, s.weighting, points, estimate, tracker0)
+    validation_problem = None if validation is None else problem.with_measurements(validation)
     _, J0 = problem.jacobian(problem.zero())
     free_mask = (
         observable_parameters(problem, tolerance=s.observability_tolerance, jacobian=J0)
@@ -269,9 +268,9 @@ def calibrate(
     rejected: list[RejectedRow] = []
     identification = measurements
     if outliers == "reject":
-        keep, rejected = _reject_outliers(build, measurements, free_mask, s)
+        keep, rejected = _reject_outliers(problem, free_mask, s)
         identification = measurements.subset(keep)
-        problem = build(identification)
+        problem = problem.with_measurements(identification)
         _, J0 = problem.jacobian(problem.zero())
     free = FreeParameters(problem, free_mask)
     run = _Stages(free, validation_problem)
