@@ -44,11 +44,16 @@ QUATERNION_NORM_TOL = 1e-6
 #: Joint values may exceed the model's limits by this much [rad or m] (rounding in the file).
 JOINT_LIMIT_TOL = 1e-9
 
+#: Measured joint values beyond a limit by at most this share of the joint's range are accepted
+#: (with a warning): URDF limits are nominal, real encoders read a little past them.
+LIMIT_SLACK = 0.02
+
 _POSITION = ("x", "y", "z")
 _QUATERNION = ("qx", "qy", "qz", "qw")
 _ROTVEC = ("rx", "ry", "rz")
 _POSE = _POSITION + _QUATERNION  # the pose columns of a targets file
 _JOINT_INDEX = re.compile(r"q([1-9][0-9]*)")
+_LABEL = re.compile(r"[A-Za-z0-9_.\-]{1,64}")
 _COLUMN = re.compile(r"(?P<name>[^\[\]]*?)\s*(?:\[\s*(?P<unit>[^\[\]]*?)\s*\])?")
 
 
@@ -89,7 +94,7 @@ class _Column:
     scale: float = 1.0
 
 
-def read_measurements(path: str | os.PathLike[str], poe: PoeModel) -> MeasurementSet:
+def read_measurements(path: str | os.PathLike[str], poe: PoeModel, *, check_limits: bool = True) -> MeasurementSet:
     """Read a measurement CSV file (format in the README, "Measurement files").
 
     Lines starting with ``#`` are comments, blank lines are skipped, the first other line is
@@ -101,8 +106,11 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel) -> Measuremen
     Args:
         path: the CSV file (UTF-8).
         poe: the chain the joint columns belong to: its joint names, kinds (for the units of
-            the joint columns) and limits (joint values outside them are rejected; continuous
-            joints are not checked).
+            the joint columns) and limits (continuous joints are not checked).
+        check_limits: check the joint values against the model's limits. URDF limits are
+            nominal and encoders read a little beyond them: a value beyond a limit by at most
+            :data:`LIMIT_SLACK` of the joint's range is accepted and named in the set's
+            ``warnings``; further beyond (a unit error, most likely) is an error.
 
     Returns:
         The rows in file order, in SI units; ``rows`` holds their line numbers, ``source`` the
@@ -113,6 +121,7 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel) -> Measuremen
         DataError: (an :class:`~pincal.exceptions.InputError`) anything the file gets wrong,
             in one line naming the file, the line and the column.
     """
+    from .diagnostics import Diagnostic
     from .measurements import MeasurementSet  # not at the top: pincal.measurements re-exports this module
 
     where = str(path)
@@ -138,8 +147,10 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel) -> Measuremen
     N, n = len(data), poe.n_joints
     joints, positions = np.empty((N, n)), np.empty((N, 3))
     quaternions, rotvecs = np.full((N, 4), np.nan), np.full((N, 3), np.nan)
-    targets, weights = np.zeros(N, dtype=int), np.ones(N)
-    bounded = _bounded_joints(poe)
+    targets: list[str] = ["0"] * N
+    weights = np.ones(N)
+    bounded = _bounded_joints(poe) if check_limits else [False] * n
+    beyond: list[str] = []  # accepted values just beyond a limit, described
     quaternion_headers = [c.header for c in sorted(_of_role(columns, "quaternion"), key=lambda c: c.slot)]
     seen: dict[tuple[float, ...], int] = {}
     for r, (line_no, text) in enumerate(data):
@@ -150,19 +161,21 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel) -> Measuremen
                 f"{len(cells)} cells, expected {len(columns)} (one per column of the header on line {header_line})",
                 line=line_no,
             )
-        values = []
+        values: list[float | str] = []
         for col, cell in zip(columns, cells, strict=True):
             cell = cell.strip()
             if col.role == "target":
                 targets[r] = _parse_target(cell, where, line_no, col)
-                values.append(float(targets[r]))
+                values.append(targets[r])
                 continue
             value = _parse_cell(cell, where, line_no, col) * col.scale
             values.append(value)
             if col.role == "joint":
                 if bounded[col.slot]:
                     unit = col.unit or ("rad" if poe.joint_kinds[col.slot] == REVOLUTE else "m")
-                    _check_limit(poe, col.slot, value, cell, where, line_no, col.header, col.scale, unit)
+                    note = _check_measured_limit(poe, col.slot, value, cell, where, line_no, col, unit)
+                    if note:
+                        beyond.append(note)
                 joints[r, col.slot] = value
             elif col.role == "position":
                 positions[r, col.slot] = value
@@ -195,6 +208,20 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel) -> Measuremen
         rotations = quaternion_to_matrix(quaternions)
     elif any(c.role == "rotvec" for c in columns):
         rotations = lie.exp3(rotvecs)
+    warnings = ()
+    if beyond:
+        shown = "; ".join(beyond[:5]) + (f"; and {len(beyond) - 5} more" if len(beyond) > 5 else "")
+        warnings = (
+            Diagnostic(
+                code="joints-beyond-limits",
+                message=(
+                    f"{where}: {len(beyond)} joint value{'s' if len(beyond) > 1 else ''} slightly beyond the URDF "
+                    f"limits, accepted as measured (within {LIMIT_SLACK:.0%} of the joint's range)"
+                ),
+                evidence=shown,
+                fix="check the encoder readings or widen the URDF limits; --no-limit-check turns the check off",
+            ),
+        )
     return MeasurementSet(
         joints=joints,
         positions=positions,
@@ -204,6 +231,7 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel) -> Measuremen
         joint_names=poe.joint_names,
         source=f"simulated, read from {where}: {simulated[0]}" if simulated else where,
         rows=np.array([line_no for line_no, _ in data], dtype=int),
+        warnings=warnings,
     )
 
 
@@ -401,11 +429,24 @@ def _parse_cell(cell: str, where: str, line: int, col: _Column) -> float:
     return _parse_number(cell, where, line, col.header)
 
 
-def _parse_target(cell: str, where: str, line: int, col: _Column) -> int:
-    value = _parse_cell(cell, where, line, col)  # "3" and "3.0" are both reflector 3
-    if not value.is_integer() or value < 0:
-        raise DataError(where, f"{cell!r}: expected an integer reflector id >= 0", line=line, columns=col.header)
-    return int(value)
+def _parse_target(cell: str, where: str, line: int, col: _Column) -> str:
+    """A reflector's label: an integer (``3`` and ``3.0`` are both ``"3"``) or a name such as ``SMR1``."""
+    if not cell:
+        raise DataError(where, "empty cell, expected a reflector label (e.g. 1 or SMR1)", line=line, columns=col.header)
+    try:
+        value = float(cell) if cell.isascii() else math.nan
+    except ValueError:
+        value = math.nan
+    if math.isfinite(value) and value.is_integer():
+        return str(int(value))
+    if not math.isnan(value) or not _LABEL.fullmatch(cell):
+        raise DataError(
+            where,
+            f"{cell!r}: expected a reflector label, an integer or a name of letters, digits, '_', '-' or '.'",
+            line=line,
+            columns=col.header,
+        )
+    return cell
 
 
 def _bounded_joints(poe: PoeModel) -> list[bool]:
@@ -431,6 +472,29 @@ def _check_limit(
         f"of joint {poe.joint_names[k]!r}",
         line=line,
         columns=header,
+    )
+
+
+def _check_measured_limit(
+    poe: PoeModel, k: int, value: float, cell: str, where: str, line: int, col: _Column, unit: str
+) -> str:
+    """A measured value of joint ``k`` against its limits: ``""`` inside, a note just beyond, an error far beyond."""
+    lo, hi = float(poe.lower[k]), float(poe.upper[k])
+    if lo - JOINT_LIMIT_TOL <= value <= hi + JOINT_LIMIT_TOL:
+        return ""
+    slack = LIMIT_SLACK * (hi - lo) if np.isfinite(hi - lo) else 0.0
+    over = (lo - value) if value < lo else (value - hi)
+    limit = lo if value < lo else hi
+    name = poe.joint_names[k]
+    if over <= slack:
+        return f"line {line}, joint {name!r}: {cell} {unit} beyond the limit {limit / col.scale:.6g} {unit}"
+    raise DataError(
+        where,
+        f"{cell} {unit} is outside the limits [{lo / col.scale:.6g}, {hi / col.scale:.6g}] {unit} of joint {name!r} "
+        f"by more than {LIMIT_SLACK:.0%} of its range; a unit error? (the column's unit is {unit}; "
+        "give e.g. a [deg] or [mm] suffix in the header), or turn the check off (--no-limit-check)",
+        line=line,
+        columns=col.header,
     )
 
 
@@ -582,7 +646,7 @@ def write_measurements(
     """Write a measurement CSV file that :func:`read_measurements` reads back.
 
     The header is ``q1..qn``, ``x, y, z``, then ``qx, qy, qz, qw`` or ``rx, ry, rz``, then
-    ``target`` (only if a target is not 0) and ``weight`` (only if a weight is not 1); columns
+    ``target`` (the reflector labels, unless the set names none) and ``weight`` (only if a weight is not 1); columns
     not in SI carry their unit (``q1[deg]``, ``x[mm]``). Numbers are written with ``repr``, so
     reading the file gives back the same values up to the unit conversion (~1e-16 relative).
     The file is written to a temporary file in the same folder, then renamed over ``path``:
@@ -635,10 +699,10 @@ def write_measurements(
         blocks.append(lie.log3(mset.rotations))
     values = np.concatenate(blocks, axis=1) / np.array(scales)
     cells = [[repr(float(v)) for v in row] for row in values]
-    if np.any(mset.targets != 0):
+    if mset.target_labels != ("0",):
         header.append("target")
         for row, target in zip(cells, np.asarray(mset.targets).tolist(), strict=True):
-            row.append(str(target))
+            row.append(mset.target_labels[target])
     if np.any(mset.weights != 1):
         header.append("weight")
         for row, weight in zip(cells, np.asarray(mset.weights).tolist(), strict=True):

@@ -17,11 +17,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .diagnostics import Diagnostic
 from .exceptions import InputError, ShapeError
 from .lie import Array
 from .measurement_files import (
@@ -66,12 +68,18 @@ class MeasurementSet:
         joints: ``(N, n)`` joint values [rad or m], chain order.
         positions: ``(N, 3)`` measured tool origin (or reflector point) [m].
         rotations: ``(N, 3, 3)`` measured tool orientation, or ``None`` for position-only data.
-        targets: ``(N,)`` integer reflector id per row (0 when the file has no ``target`` column).
+        targets: ``(N,)`` reflector of each row, as an index into ``target_labels``. Given without
+            ``target_labels``, the values themselves are the labels (any integers, gaps allowed,
+            or names such as ``"SMR1"``) and are replaced by indices into the sorted labels.
         weights: ``(N,)`` per-row weights multiplying the row's residual (1 by default).
         joint_names: the chain's joint names, in column order.
         source: where the rows came from (a file path, or a label starting with "simulated").
         rows: ``(N,)`` file line number of each row (1-based, header and comments counted);
             ``arange(1, N + 1)`` for sets built in memory.
+        target_labels: the reflectors' labels as given (``"1"``, ``"SMR1"``), in natural sort
+            order; ``("0",)`` for a set that names no reflector.
+        warnings: what reading the set found suspect but accepted (e.g. joint values just
+            outside the URDF limits); a calibration reports them.
     """
 
     joints: Array
@@ -82,6 +90,8 @@ class MeasurementSet:
     joint_names: tuple[str, ...] = ()
     source: str = "in memory"
     rows: np.ndarray | None = None
+    target_labels: tuple[str, ...] = ()
+    warnings: tuple[Diagnostic, ...] = ()
 
     def __post_init__(self) -> None:
         joints = np.asarray(self.joints, dtype=float)
@@ -101,15 +111,10 @@ class MeasurementSet:
                 raise ShapeError("rotations", f"({N}, 3, 3)", rotations.shape)
             _require_finite("rotations", rotations)
             object.__setattr__(self, "rotations", rotations)
-        targets = np.zeros(N, dtype=int) if self.targets is None else np.asarray(self.targets)
-        if targets.shape != (N,):
-            raise ShapeError("targets", f"({N},)", targets.shape)
-        if N and not np.issubdtype(targets.dtype, np.integer):
-            raise InputError(f"targets must be integers (reflector ids), got an array of dtype {targets.dtype}")
-        if np.any(targets < 0):
-            k = int(np.flatnonzero(targets < 0)[0])
-            raise InputError(f"targets must be >= 0, row {k} has target {int(targets[k])}")
-        object.__setattr__(self, "targets", targets.astype(int))
+        targets, labels = _target_indices(self.targets, self.target_labels, N)
+        object.__setattr__(self, "targets", targets)
+        object.__setattr__(self, "target_labels", labels)
+        object.__setattr__(self, "warnings", tuple(self.warnings))
         weights = np.ones(N) if self.weights is None else np.asarray(self.weights, dtype=float)
         if weights.shape != (N,):
             raise ShapeError("weights", f"({N},)", weights.shape)
@@ -135,8 +140,30 @@ class MeasurementSet:
 
     @property
     def n_targets(self) -> int:
-        """Number of distinct reflectors (targets) in the set."""
+        """Number of distinct reflectors (targets) measured in the set."""
         return int(len(np.unique(np.asarray(self.targets))))
+
+    @property
+    def used_labels(self) -> tuple[str, ...]:
+        """Labels of the reflectors the rows measure, in label order."""
+        used = set(np.asarray(self.targets).tolist())
+        return tuple(label for k, label in enumerate(self.target_labels) if k in used)
+
+    def target_index(self, labels: tuple[str, ...] | list[str]) -> np.ndarray:
+        """``(N,)`` index of each row's reflector in ``labels`` (e.g. the labels a calibration fitted).
+
+        Raises:
+            InputError: a row measures a reflector that ``labels`` does not name.
+        """
+        position = {label: k for k, label in enumerate(labels)}
+        missing = [label for label in self.used_labels if label not in position]
+        if missing:
+            raise InputError(
+                f"{self.source}: reflector(s) {', '.join(map(repr, missing))} not among the calibrated ones "
+                f"({', '.join(map(repr, labels))}); their points in the tool frame are unknown"
+            )
+        lookup = np.array([position.get(label, -1) for label in self.target_labels], dtype=int)
+        return lookup[np.asarray(self.targets)]
 
     @property
     def is_simulated(self) -> bool:
@@ -266,6 +293,47 @@ class MeasurementSet:
 # ---------------------------------------------------------------------- helpers
 def _is_int(value: object) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def natural_key(label: str) -> tuple[tuple[int, int | str], ...]:
+    """Sort key that orders ``SMR2`` before ``SMR10`` and ``-1`` before ``2`` before ``10``."""
+    if re.fullmatch(r"-?\d+", label):
+        return ((0, int(label)),)
+    return tuple((0, int(part)) if part.isdigit() else (1, part) for part in re.split(r"(\d+)", label) if part)
+
+
+def _target_indices(targets: object, labels: tuple[str, ...], N: int) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Dense indices into the labels, and the labels, of the ``targets`` argument of a set."""
+    if targets is None:
+        if labels and len(labels) != 1:
+            raise InputError(f"target_labels {labels!r} given without targets")
+        return np.zeros(N, dtype=int), tuple(labels) or ("0",)
+    values = np.asarray(targets)
+    if values.shape != (N,):
+        raise ShapeError("targets", f"({N},)", values.shape)
+    if labels:
+        labels = tuple(str(label) for label in labels)
+        if len(set(labels)) != len(labels):
+            raise InputError(f"target_labels {labels!r}: labels must be distinct")
+        if N and not np.issubdtype(values.dtype, np.integer):
+            raise InputError(f"with target_labels, targets are indices into them; got an array of dtype {values.dtype}")
+        if N and (values.min() < 0 or values.max() >= len(labels)):
+            k = int(np.flatnonzero((values < 0) | (values >= len(labels)))[0])
+            raise InputError(f"row {k}: target index {int(values[k])} outside the {len(labels)} target_labels")
+        return values.astype(int), labels
+    if N and values.dtype.kind == "f":
+        if not np.all(np.isfinite(values)) or not np.all(values == np.round(values)):
+            raise InputError("numeric targets must be integers (reflector labels such as 1, 2, 3)")
+        values = values.astype(np.int64)
+    if N and values.dtype.kind not in "iu" + "UO":
+        raise InputError(f"targets must be integers or names (reflector labels), got an array of dtype {values.dtype}")
+    text = [str(v).strip() for v in values.tolist()]
+    if any(not t for t in text):
+        k = next(i for i, t in enumerate(text) if not t)
+        raise InputError(f"row {k}: empty target label")
+    unique = tuple(sorted(set(text), key=natural_key)) or ("0",)
+    position = {label: k for k, label in enumerate(unique)}
+    return np.array([position[t] for t in text], dtype=int), unique
 
 
 def _require_finite(what: str, values: Array) -> None:

@@ -71,7 +71,10 @@ def error_stats(dp: ArrayLike, dphi: ArrayLike | None = None) -> ErrorStats:
 
 
 def pose_errors(
-    poe: PoeModel, measurements: MeasurementSet, tool_points: ArrayLike | None = None
+    poe: PoeModel,
+    measurements: MeasurementSet,
+    tool_points: ArrayLike | None = None,
+    target_labels: tuple[str, ...] | None = None,
 ) -> tuple[Array, Array | None]:
     """Errors of a model on a measurement set: ``dp (N, 3)`` [m] and ``dphi (N, 3)`` [rad] or None.
 
@@ -80,11 +83,14 @@ def pose_errors(
         measurements: rows in the model's base frame.
         tool_points: ``(K, 3)`` measured point per target in the tool frame [m]; default the
             tool origin.
+        target_labels: the reflector of each row of ``tool_points`` (e.g. a result's
+            ``target_labels``); default the set's own ``target_labels``.
     """
     T = poe.forward(measurements.joints)
-    assert measurements.targets is not None
-    points = np.zeros((int(measurements.targets.max()) + 1, 3)) if tool_points is None else np.asarray(tool_points)
-    dp = measurements.positions - act(T, points[measurements.targets])
+    labels = measurements.target_labels if target_labels is None else tuple(target_labels)
+    index = measurements.target_index(labels)
+    points = np.zeros((len(labels), 3)) if tool_points is None else np.asarray(tool_points, dtype=float)
+    dp = measurements.positions - act(T, points[index])
     if measurements.rotations is None:
         return dp, None
     return dp, log3(measurements.rotations @ np.swapaxes(T[:, :3, :3], -1, -2))
@@ -98,6 +104,11 @@ def per_pose_errors(dp: ArrayLike, dphi: ArrayLike | None = None) -> tuple[Array
     return pos_mm, np.degrees(np.linalg.norm(np.asarray(dphi, dtype=float), axis=-1))
 
 
-def evaluate(poe: PoeModel, measurements: MeasurementSet, tool_points: ArrayLike | None = None) -> ErrorStats:
-    """ACPE/ACAE (eqs. 14-15) with max and RMS of a model on a measurement set."""
-    return error_stats(*pose_errors(poe, measurements, tool_points))
+def evaluate(
+    poe: PoeModel,
+    measurements: MeasurementSet,
+    tool_points: ArrayLike | None = None,
+    target_labels: tuple[str, ...] | None = None,
+) -> ErrorStats:
+    """ACPE/ACAE (eqs. 14-15) with max and RMS of a model on a measurement set (arguments of :func:`pose_errors`)."""
+    return error_stats(*pose_errors(poe, measurements, tool_points, target_labels))

@@ -46,11 +46,12 @@ def _before_after(result: IdentificationResult, mset: MeasurementSet) -> tuple[t
     """Per-row errors of the nominal and the calibrated model, as the report counts them.
 
     Both are evaluated by the result's calibration problem on these rows: the nominal model with
-    the start values of the target points and of the tracker registration, the calibrated one
-    with their estimates.
+    the target points and tracker registration fitted to it, the calibrated one with their
+    joint estimates.
     """
     problem = result.problem.with_measurements(mset)
-    before = per_pose_errors(*problem.errors(problem.zero()))
+    nominal = result.nominal_parameters if result.nominal_parameters is not None else problem.zero()
+    before = per_pose_errors(*problem.errors(nominal))
     after = per_pose_errors(*problem.errors(result.full_parameters))
     return before, after
 

@@ -93,12 +93,14 @@ class CalibrationProblem:
         error_model: the parameterisation of the kinematic errors.
         measurements: the rows (base frame, or the tracker's frame when ``tracker`` is given).
         weighting: residual weighting (default eq. 13, k1 = 100 mm^2/rad^2).
-        tool_points: ``(K, 3)`` measured point per target id in the tool frame [m] (the start
-            value when estimated); default the tool origin for every target.
+        tool_points: ``(K, 3)`` measured point per target in the tool frame [m], in the order of
+            ``target_labels`` (the start value when estimated); default the tool origin.
         estimate_points: make the target points parameters.
         tracker: initial tracker-from-base transform :math:`T_{TB}^0` (4x4 or ``pin.SE3``): the
             measurements are in the tracker's frame and the transform is estimated; None for
             base-frame data.
+        target_labels: the reflectors the points belong to (default those the rows measure, in
+            label order); rows are matched to them by label.
     """
 
     def __init__(
@@ -109,6 +111,7 @@ class CalibrationProblem:
         tool_points: ArrayLike | None = None,
         estimate_points: bool = False,
         tracker: ArrayLike | pin.SE3 | None = None,
+        target_labels: tuple[str, ...] | None = None,
     ) -> None:
         n = error_model.nominal.n_joints
         if measurements.joints.shape[1] != n:
@@ -121,16 +124,23 @@ class CalibrationProblem:
         self.measurements = measurements
         self.weighting = weighting or Weighting()
         assert measurements.targets is not None and measurements.weights is not None
-        self.n_targets = int(measurements.targets.max()) + 1
+        #: Labels of the reflectors whose points the parameters hold, in order.
+        self.target_labels: tuple[str, ...] = (
+            measurements.used_labels if target_labels is None else tuple(target_labels)
+        )
+        self.n_targets = len(self.target_labels)
         points = np.zeros((self.n_targets, 3)) if tool_points is None else np.asarray(tool_points, dtype=float)
-        if points.ndim != 2 or points.shape[1] != 3 or len(points) < self.n_targets:
-            raise InputError(f"tool_points: expected ({self.n_targets}, 3) points [m], got shape {points.shape}")
+        if points.shape != (self.n_targets, 3):
+            raise InputError(
+                f"tool_points: expected ({self.n_targets}, 3) points [m], one per reflector "
+                f"{', '.join(self.target_labels)}, got shape {points.shape}"
+            )
         self.tool_points = points
         self.estimate_points = bool(estimate_points)
         if isinstance(tracker, pin.SE3):
             tracker = tracker.homogeneous
         self.tracker0: Array | None = None if tracker is None else np.array(tracker, dtype=float).reshape(4, 4)
-        self._targets = measurements.targets
+        self._targets = measurements.target_index(self.target_labels)
         self._row_weights = measurements.weights
         self.Q = measurements.joints
         if measurements.rotations is not None:
@@ -145,8 +155,8 @@ class CalibrationProblem:
         self.tracker_block = slice(self.n_kinematic + self.n_point_params, self.n_params)
         names, units = list(error_model.param_names), list(error_model.param_units)
         if self.estimate_points:
-            for k in range(len(points)):
-                names += [f"target_{k}.d{a} [m]" for a in "xyz"]
+            for label in self.target_labels:
+                names += [f"target_{label}.d{a} [m]" for a in "xyz"]
                 units += ["m"] * 3
         if self.tracker0 is not None:
             names += [f"tracker.dv{a} [m]" for a in "xyz"] + [f"tracker.dw{a} [rad]" for a in "xyz"]
@@ -159,7 +169,13 @@ class CalibrationProblem:
     def with_measurements(self, measurements: MeasurementSet) -> CalibrationProblem:
         """The same problem (error model, weighting, target points, tracker start) on other rows."""
         return CalibrationProblem(
-            self.error_model, measurements, self.weighting, self.tool_points, self.estimate_points, self.tracker0
+            self.error_model,
+            measurements,
+            self.weighting,
+            self.tool_points,
+            self.estimate_points,
+            self.tracker0,
+            self.target_labels,
         )
 
     # ------------------------------------------------------------------ sizes

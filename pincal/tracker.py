@@ -51,6 +51,25 @@ def kabsch(source: ArrayLike, target: ArrayLike, weights: ArrayLike | None = Non
     return X
 
 
+def point_estimates(nominal: PoeModel, measurements: MeasurementSet, tracker: ArrayLike | None = None) -> Array:
+    r"""Linear least-squares reflector points in the tool frame, one per label the rows measure.
+
+    With the model's tool poses :math:`(R_j, p_j)` held fixed and the tracker-from-base
+    transform :math:`X` (identity for base-frame rows), :math:`y_j = R_X (R_j t + p_j) + t_X`
+    is linear in the point :math:`t`, and its least-squares solution is the mean of
+    :math:`R_j^T (R_X^T (y_j - t_X) - p_j)` over the rows of that reflector.
+
+    Returns:
+        ``(K, 3)`` points [m] in the order of ``measurements.used_labels``.
+    """
+    X = np.eye(4) if tracker is None else np.asarray(tracker, dtype=float)
+    T = nominal.forward(measurements.joints)
+    R, p = T[:, :3, :3], T[:, :3, 3]
+    local = np.einsum("nji,nj->ni", R, (measurements.positions - X[:3, 3]) @ X[:3, :3] - p)
+    index = measurements.target_index(measurements.used_labels)
+    return np.array([local[index == k].mean(axis=0) for k in range(len(measurements.used_labels))])
+
+
 def initial_registration(
     nominal: PoeModel,
     measurements: MeasurementSet,
@@ -63,29 +82,25 @@ def initial_registration(
     Args:
         nominal: the nominal model.
         measurements: rows in the tracker's frame.
-        tool_points: ``(K, 3)`` first guess of the target points in the tool frame [m]
-            (default the tool origin).
+        tool_points: ``(K, 3)`` first guess of the target points in the tool frame [m], in the
+            order of ``measurements.used_labels`` (default the tool origin).
         estimate_points: refine the points by linear least squares between registrations.
         rounds: registration / point-estimation rounds.
 
     Returns:
         ``(T_TB, points)``: 4x4 transform and ``(K, 3)`` points [m].
     """
-    targets = measurements.targets
-    assert targets is not None
-    K = int(targets.max()) + 1
-    points = np.zeros((K, 3)) if tool_points is None else np.array(tool_points, dtype=float)
+    labels = measurements.used_labels
+    index = measurements.target_index(labels)
+    points = np.zeros((len(labels), 3)) if tool_points is None else np.array(tool_points, dtype=float)
     T = nominal.forward(measurements.joints)
-    R, p = T[:, :3, :3], T[:, :3, 3]
     y, w = measurements.positions, measurements.weights
     X = np.eye(4)
     for _ in range(rounds if estimate_points else 1):
-        X = kabsch(lie.act(T, points[targets]), y, w)
+        X = kabsch(lie.act(T, points[index]), y, w)
         if not estimate_points:
             break
-        # y = R_X (R t + p) + t_X  =>  t = R^T (R_X^T (y - t_X) - p), averaged per target.
-        local = np.einsum("nji,nj->ni", R, (y - X[:3, 3]) @ X[:3, :3] - p)
-        points = np.array([local[targets == k].mean(axis=0) for k in range(K)])
+        points = point_estimates(nominal, measurements, X)
     return X, points
 
 

@@ -180,6 +180,7 @@ def build_scene(
     tool_points: ArrayLike | None = None,
     factor: float | None = None,
     tracker_from_base: ArrayLike | None = None,
+    target_labels: tuple[str, ...] | None = None,
 ) -> CalibrationScene:
     """Compute what the view draws (no server, no browser).
 
@@ -194,6 +195,8 @@ def build_scene(
             model's mean position error.
         tracker_from_base: ``(4, 4)`` transform :math:`T_{TB}` for rows measured in the
             tracker's frame (``result.tracker``), or None for rows in the base frame.
+        target_labels: the reflector of each row of ``tool_points`` (``result.target_labels``);
+            default the reflectors the identification rows measure.
 
     Returns:
         The scene.
@@ -201,12 +204,12 @@ def build_scene(
     sets = [("identification", identification)] + ([("validation", validation)] if validation is not None else [])
     joints = np.vstack([m.joints for _, m in sets])
     positions = np.vstack([m.positions for _, m in sets])
-    targets = np.concatenate([np.asarray(m.targets) for _, m in sets])
+    labels = identification.used_labels if target_labels is None else tuple(target_labels)
+    targets = np.concatenate([m.target_index(labels) for _, m in sets])
     is_validation = np.concatenate([np.full(len(m), name == "validation") for name, m in sets])
-    n_targets = int(targets.max()) + 1 if len(targets) else 1
-    points = np.zeros((n_targets, 3)) if tool_points is None else np.asarray(tool_points, dtype=float).reshape(-1, 3)
-    if len(points) < n_targets:
-        raise InputError(f"tool points: {len(points)} given, the rows name {n_targets} targets")
+    points = np.zeros((len(labels), 3)) if tool_points is None else np.asarray(tool_points, dtype=float).reshape(-1, 3)
+    if len(points) != len(labels):
+        raise InputError(f"tool points: {len(points)} given, for the {len(labels)} reflectors {', '.join(labels)}")
 
     W = world_from_base(nominal)
 

@@ -218,9 +218,46 @@ def test_quaternion_is_normalised(tmp_path):
 
 
 def test_target_written_as_float_is_accepted(tmp_path):
-    """A target written as '2.0' (as a spreadsheet may) is reflector 2."""
+    """A target written as '2.0' (as a spreadsheet may) is reflector "2"."""
     lines = [f"{JOINTS},x,y,z,target", "0.1,0.2,0.3,0.4,0.5,0.6,1,2,3,2.0"]
-    np.testing.assert_array_equal(read_measurements(_csv(tmp_path, lines), cached_poe("tx60")).targets, [2])
+    back = read_measurements(_csv(tmp_path, lines), cached_poe("tx60"))
+    assert back.target_labels == ("2",)
+    np.testing.assert_array_equal(back.targets, [0])
+
+
+@pytest.mark.parametrize(
+    ("cells", "labels"),
+    [
+        (["1", "2", "3"], ("1", "2", "3")),
+        (["7", "100001", "3"], ("3", "7", "100001")),
+        (["SMR1", "SMR10", "SMR2"], ("SMR1", "SMR2", "SMR10")),
+    ],
+)
+def test_targets_are_labels_kept_as_given(tmp_path, cells, labels):
+    """Reflector ids are labels (1-based, gaps, names), in natural order, and written back as given."""
+    rows = [f"0.1,0.2,0.3,0.4,0.5,0.6,{k},2,3,{c}" for k, c in enumerate(cells)]
+    path = _csv(tmp_path, [f"{JOINTS},x,y,z,target", *rows])
+    back = read_measurements(path, cached_poe("tx60"))
+    assert back.target_labels == labels and back.n_targets == 3
+    assert [back.target_labels[t] for t in back.targets] == cells
+    write_measurements(tmp_path / "again.csv", back)
+    again = read_measurements(tmp_path / "again.csv", cached_poe("tx60"))
+    assert again.target_labels == labels
+    np.testing.assert_array_equal(again.targets, back.targets)
+
+
+def test_joint_values_just_beyond_limits_are_accepted_with_a_warning(tmp_path):
+    """A value beyond a limit by <= 2 % of the range is read, and named in the set's warnings; check_limits=False skips."""
+    lines = [f"{JOINTS},x,y,z", "3.2,0.2,0.3,0.4,0.5,0.6,1,2,3", "0.1,0.2,0.3,0.4,0.5,0.6,1,2,3"]
+    path = _csv(tmp_path, lines)
+    back = read_measurements(path, cached_poe("tx60"))
+    assert back.joints[0, 0] == 3.2
+    (warning,) = back.warnings
+    assert warning.code == "joints-beyond-limits" and "line 2, joint 'joint_1'" in warning.evidence
+    far = _csv(tmp_path, [f"{JOINTS},x,y,z", "4.5,0.2,0.3,0.4,0.5,0.6,1,2,3"])
+    with pytest.raises(DataError, match="a unit error"):
+        read_measurements(far, cached_poe("tx60"))
+    assert read_measurements(far, cached_poe("tx60"), check_limits=False).warnings == ()
 
 
 def test_joint_limits_tolerance(tmp_path):
@@ -347,8 +384,8 @@ def test_wrong_joint_count(tmp_path, joints, found):
         ("y[mm]", "inf", "'inf' is not a finite number"),
         ("z[mm]", "-Infinity", "'-Infinity' is not a finite number"),
         ("q3[deg]", "150", r"150 deg is outside the limits \[-142\.5, 142\.5\] deg of joint 'joint_3'"),
-        ("q1", "3.2", r"3\.2 rad is outside the limits \[-3\.14159, 3\.14159\] rad of joint 'joint_1'"),
-        ("q5", "-2.2", r"-2\.2 rad is outside the limits \[-2\.13803, 2\.31256\] rad of joint 'joint_5'"),
+        ("q1", "3.3", r"3\.3 rad is outside the limits \[-3\.14159, 3\.14159\] rad of joint 'joint_1' by more than 2%"),
+        ("q5", "-2.3", r"-2\.3 rad is outside the limits \[-2\.13803, 2\.31256\] rad of joint 'joint_5' by more"),
     ],
 )
 def test_bad_cell(tmp_path, column, value, problem):
@@ -407,9 +444,9 @@ def test_quaternion_not_unit(tmp_path):
 @pytest.mark.parametrize(
     ("column", "value", "problem"),
     [
-        ("target", "1.5", "'1.5': expected an integer reflector id >= 0"),
-        ("target", "-1", "'-1': expected an integer reflector id >= 0"),
-        ("target", "one", "'one' is not a number"),
+        ("target", "1.5", "'1.5': expected a reflector label, an integer or a name"),
+        ("target", "SMR 1", "'SMR 1': expected a reflector label, an integer or a name"),
+        ("target", "", "empty cell, expected a reflector label"),
         ("weight", "0", "'0': expected a positive weight"),
         ("weight", "-2.5", "'-2.5': expected a positive weight"),
         ("weight", "heavy", "'heavy' is not a number"),
@@ -417,7 +454,7 @@ def test_quaternion_not_unit(tmp_path):
     ],
 )
 def test_bad_target_or_weight(tmp_path, column, value, problem):
-    """Targets must be integers >= 0 and weights positive numbers; the error names line and column."""
+    """Targets must be labels (integers or names) and weights positive numbers; the error names line and column."""
     cells = {"target": "1", "weight": "1"} | {column: value}
     bad_row = f"0,0,0,0,0,0,1,2,3,{cells['weight']},{cells['target']}"
     path = _csv(tmp_path, [f"{JOINTS},x,y,z,weight,target", "0,0,0,0,0,0,1,2,3,1,0", bad_row])
@@ -490,12 +527,13 @@ def test_writer_failure_keeps_old_file(tmp_path, monkeypatch, failing):
 
 # ---------------------------------------------------------------------- the MeasurementSet itself
 def test_set_validation():
-    """Non-integer or negative targets and non-finite values are rejected with a clear message."""
+    """Non-integer numeric targets, indices outside the labels and non-finite values are rejected clearly."""
     Q, p = np.zeros((2, 6)), np.zeros((2, 3))
-    with pytest.raises(InputError, match="targets must be integers"):
-        MeasurementSet(Q, p, targets=[0.0, 1.0])
-    with pytest.raises(InputError, match="targets must be >= 0, row 1 has target -1"):
-        MeasurementSet(Q, p, targets=[0, -1])
+    with pytest.raises(InputError, match="numeric targets must be integers"):
+        MeasurementSet(Q, p, targets=[0.5, 1.0])
+    with pytest.raises(InputError, match="row 1: target index 2 outside the 2 target_labels"):
+        MeasurementSet(Q, p, targets=[0, 2], target_labels=("a", "b"))
+    assert MeasurementSet(Q, p, targets=[3, -1]).target_labels == ("-1", "3")
     with pytest.raises(InputError, match="joints must be finite; row 1"):
         MeasurementSet(np.array([[0.0] * 6, [np.nan] * 6]), p)
     with pytest.raises(InputError, match="positions must be finite; row 0"):

@@ -233,10 +233,11 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     if args.validation and args.split is not None:
         raise InputError("give --validation or --split, not both")
     poe, label = poe_from_arguments(args)
-    data = read_measurements(args.data, poe)
+    check = not args.no_limit_check
+    data = read_measurements(args.data, poe, check_limits=check)
     inputs: list[str | Path] = [args.data]
     if args.validation:
-        identification, validation = data, read_measurements(args.validation, poe)
+        identification, validation = data, read_measurements(args.validation, poe, check_limits=check)
         inputs.append(args.validation)
     elif args.split is not None:
         identification, validation = data.split(args.split, seed=args.seed)
@@ -370,7 +371,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=float,
         action="append",
         metavar=("X", "Y", "Z"),
-        help="measured point of target 0, 1, ... in the tool frame [mm], once per target (default: the tool origin)",
+        help="start value of a reflector's point in the tool frame [mm], once per reflector in the order of their "
+        "labels (1, 2, 3 or SMR1, SMR2, ...); default: a least-squares estimate on the nominal model",
+    )
+    cal.add_argument(
+        "--no-limit-check",
+        action="store_true",
+        help="accept joint values outside the URDF limits (by default values beyond a limit by up to 2%% of the "
+        "joint's range are accepted with a warning, further beyond are an error)",
     )
     cal.add_argument("--outliers", choices=("reject",), help="reject rows whose residual is far above the median")
     add_output_arguments(cal)

@@ -60,6 +60,7 @@ def scene_of_folder(
         tool_points=None if points is None else np.asarray(points, dtype=float),
         factor=factor,
         tracker_from_base=None if tracker is None else np.asarray(tracker, dtype=float),
+        target_labels=tuple(report["target_labels"]) if report.get("target_labels") else None,
     )
     return scene, loaded.urdf
 

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ..diagnostics import Diagnostic, format_warnings
 from ..error_model import ErrorModel
 from ..lie import Array
 from ..measurements import MeasurementSet
@@ -88,9 +89,11 @@ class IdentificationResult:
         weighting: residual weighting.
         stages: every stage run, in order.
         chosen: name of the stage whose estimate is the result.
-        identification_before: nominal model on the identification set.
+        identification_before: nominal model on the identification set, with the tracker frame
+            and reflector points fitted to it (kinematics held nominal).
         identification_after: calibrated model on the identification set.
-        validation_before: nominal model on the validation set (None without one).
+        validation_before: nominal model on the validation set, under that fitted frame and
+            those points (None without a validation set).
         validation_after: calibrated model on the validation set (None without one).
         observability: O1..O5 of the identification poses under the error model.
         identification: the identification measurements (without rejected outliers).
@@ -104,6 +107,10 @@ class IdentificationResult:
         tracker: the tracker-from-base transform (4x4), or None for base-frame data.
         rejected: rows rejected as outliers.
         uncertainty: parameter standard deviations and the predicted workspace accuracy.
+        target_labels: the reflectors' labels as in the data, one per row of ``tool_points``.
+        nominal_parameters: the whole parameter vector of the "before" model (kinematic errors
+            zero, tracker frame and points fitted).
+        warnings: what may be wrong with this result (:class:`~pincal.diagnostics.Diagnostic`).
     """
 
     model: PoeModel
@@ -131,6 +138,9 @@ class IdentificationResult:
     tracker: Array | None = None
     rejected: tuple[Any, ...] = ()
     uncertainty: Any = None
+    target_labels: tuple[str, ...] = ()
+    nominal_parameters: Array | None = None
+    warnings: tuple[Diagnostic, ...] = ()
 
     # ------------------------------------------------------------------ layouts
     def paper_table(self) -> Array:
@@ -194,6 +204,7 @@ class IdentificationResult:
             "observability": self.observability.to_dict(),
             "frame": self.frame,
             "fixed_parameters": list(self.fixed_parameters),
+            "target_labels": list(self.target_labels),
             "target_points_m": None if self.tool_points is None else self.tool_points.tolist(),
             "tracker_from_base": None if self.tracker is None else np.asarray(self.tracker).tolist(),
             "outliers": {
@@ -216,6 +227,7 @@ class IdentificationResult:
                 },
             },
             "timing_s": self.timing_s,
+            "warnings": [w.to_dict() for w in self.warnings],
         }
 
     def table(self) -> str:
@@ -226,7 +238,9 @@ class IdentificationResult:
                 return ["-", "-"]
             return [f"{s.acpe_mm:.4f}", "-" if s.acae_deg is None else f"{s.acae_deg:.4f}"]
 
-        rows = [["nominal model", *cells(self.identification_before), *cells(self.validation_before), "", ""]]
+        registered = self.problem is not None and self.problem.n_params > self.problem.n_kinematic
+        nominal = "nominal (frame/points fitted)" if registered else "nominal model"
+        rows = [[nominal, *cells(self.identification_before), *cells(self.validation_before), "", ""]]
         for s in self.stages:
             mark = " *" if s.name == self.chosen else ""
             row = [s.name + mark, *cells(s.identification), *cells(s.validation), f"{s.wall_time_s:.3f}", s.note]
@@ -242,7 +256,10 @@ class IdentificationResult:
         headers += ["time [s]", ""]
         footer = f"* the result ({self.chosen}); total {self.total_time_s:.3f} s"
         footer += f"; weighting: {self.weighting.describe()}"
-        return format_table(headers, rows, title=title) + "\n" + footer
+        text = format_table(headers, rows, title=title) + "\n" + footer
+        if self.warnings:
+            text += "\n" + format_warnings(self.warnings)
+        return text
 
     def paper_table_text(self, truth: Array | None = None) -> str:
         """The identified errors in the paper's Table 2 layout, optionally beside a known truth."""

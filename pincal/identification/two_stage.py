@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import lie
+from ..diagnostics import Diagnostic
 from ..error_model import make_error_model
 from ..exceptions import InputError
 from ..identifiability import DEFAULT_TOLERANCE, FreeParameters, observable_parameters
@@ -43,7 +44,7 @@ from ..metrics import ErrorStats, error_stats
 from ..observability import observability_of_jacobian
 from ..poe import PoeModel
 from ..residuals import CalibrationProblem, Weighting
-from ..tracker import align_to_nominal, initial_registration, rebase
+from ..tracker import align_to_nominal, initial_registration, point_estimates, rebase
 from ..uncertainty import parameter_uncertainty
 from .gwo import GreyWolfOptimizer, PackSettings, Progress
 from .igwo import ImprovedGreyWolfOptimizer
@@ -164,7 +165,7 @@ class RejectedRow:
 
 
 def _reject_outliers(
-    full: CalibrationProblem, free_mask: Array, settings: CalibrationSettings
+    full: CalibrationProblem, free_mask: Array, settings: CalibrationSettings, start: Array
 ) -> tuple[Array, list[RejectedRow]]:
     """Iterative rejection: fit by LM, drop rows whose weighted residual exceeds the threshold, repeat.
 
@@ -172,15 +173,16 @@ def _reject_outliers(
         full: the problem on every row.
         free_mask: the parameters to fit.
         settings: threshold, rounds and LM settings.
+        start: full parameter vector to start from (and to take the fixed values from).
 
     Returns the mask of kept rows and the rejected rows of the last round.
     """
     measurements = full.measurements
     keep = np.ones(len(measurements), dtype=bool)
-    q = FreeParameters(full, free_mask).zero()
+    q = FreeParameters(full, free_mask, start).zero()
     norms = np.zeros(len(measurements))
     for _ in range(settings.max_outlier_rounds):
-        free = FreeParameters(full.with_measurements(measurements.subset(keep)), free_mask)
+        free = FreeParameters(full.with_measurements(measurements.subset(keep)), free_mask, start)
         q = levenberg_marquardt(free.jacobian, free.residuals, q, settings.lm).x
         norms = np.linalg.norm(full.weighted_errors(free.expand(q)), axis=1)
         threshold = settings.outlier_threshold * float(np.median(norms[keep]))
@@ -188,7 +190,7 @@ def _reject_outliers(
         if np.array_equal(new_keep, keep):
             break
         keep = new_keep
-    dp, _ = full.errors(FreeParameters(full, free_mask).expand(q))
+    dp, _ = full.errors(FreeParameters(full, free_mask, start).expand(q))
     assert measurements.rows is not None
     rejected = [
         RejectedRow(int(measurements.rows[i]), int(i), float(np.linalg.norm(dp[i]) * 1e3), float(norms[i]))
@@ -256,10 +258,14 @@ def calibrate(
     if frame == "tracker":
         tracker0, registered = initial_registration(poe, measurements, points, estimate)
         points = registered if estimate else points
+    elif estimate and points is None:
+        points = point_estimates(poe, measurements)  # not the tool origin, where joint 6 is invisible
 
     problem = CalibrationProblem(em, measurements, s.weighting, points, estimate, tracker0)
     validation_problem = None if validation is None else problem.with_measurements(validation)
-    _, J0 = problem.jacobian(problem.zero())
+    # The start, and the honest "before": nominal kinematics with the frame and points fitted.
+    p_start = registered_nominal(problem, s.lm)
+    _, J0 = problem.jacobian(p_start)
     free_mask = (
         observable_parameters(problem, tolerance=s.observability_tolerance, jacobian=J0)
         if s.fix_unobservable
@@ -268,11 +274,12 @@ def calibrate(
     rejected: list[RejectedRow] = []
     identification = measurements
     if outliers == "reject":
-        keep, rejected = _reject_outliers(problem, free_mask, s)
+        keep, rejected = _reject_outliers(problem, free_mask, s, p_start)
         identification = measurements.subset(keep)
         problem = problem.with_measurements(identification)
-        _, J0 = problem.jacobian(problem.zero())
-    free = FreeParameters(problem, free_mask)
+        p_start = registered_nominal(problem, s.lm, p_start)
+        _, J0 = problem.jacobian(p_start)
+    free = FreeParameters(problem, free_mask, p_start)
     run = _Stages(free, validation_problem)
     zero = free.zero()
 
@@ -286,15 +293,15 @@ def calibrate(
         solved["lm"] = res
     else:
         initial = [zero]
-        lower, upper = s.box.bounds(free.param_units)
+        _, half = s.box.bounds(free.param_units)  # around the start (nominal kinematics, fitted frame/points)
         if refine and s.seed_with_lm:
             probe = run.lm("lm-probe", zero, s.lm, progress)
             candidates.append(("lm-probe", probe.x))
             solved["lm-probe"] = probe
             initial.append(probe.x)
             # The probe must fit in the box: widen the box where the probe lies outside it.
-            upper = np.maximum(upper, 1.5 * np.abs(probe.x))
-            lower = -upper
+            half = np.maximum(half, 1.5 * np.abs(probe.x - zero))
+        lower, upper = zero - half, zero + half
         # The early stop serves a pack that starts from the probe; a random pack needs its budget.
         pack = s.pack if len(initial) > 1 else dataclasses.replace(s.pack, patience=None)
         optimizer_cls = ImprovedGreyWolfOptimizer if global_name == "igwo" else GreyWolfOptimizer
@@ -323,6 +330,7 @@ def calibrate(
     if tracker0 is not None:
         p_final = _align_gauge(problem, p_final, poe)
     ident_before, valid_before = run.stats(zero)
+    warnings = _data_warnings(measurements, validation)
     ident_after = error_stats(*problem.errors(p_final))
     valid_after = None if validation_problem is None else error_stats(*validation_problem.errors(p_final))
     return IdentificationResult(
@@ -351,7 +359,40 @@ def calibrate(
         tracker=problem.tracker(p_final),
         rejected=tuple(rejected),
         uncertainty=uncertainty,
+        target_labels=problem.target_labels,
+        nominal_parameters=p_start,
+        warnings=warnings,
     )
+
+
+def _data_warnings(*sets: MeasurementSet | None) -> tuple[Diagnostic, ...]:
+    """What reading the measurement sets found suspect (each warning once)."""
+    seen: dict[Diagnostic, None] = {}
+    for mset in sets:
+        if mset is not None:
+            seen.update(dict.fromkeys(mset.warnings))
+    return tuple(seen)
+
+
+def registered_nominal(problem: CalibrationProblem, settings: LmSettings, start: Array | None = None) -> Array:
+    """The nominal kinematics with the tracker frame and reflector points fitted (kinematic errors zero).
+
+    The model a calibration is compared with: the nominal robot under its best registration and
+    reflector points, not under their first guess. Without such blocks, the start itself.
+
+    Args:
+        problem: the calibration problem.
+        settings: Levenberg-Marquardt stopping rules.
+        start: full parameter vector to start from (default ``problem.zero()``).
+    """
+    p0 = problem.zero() if start is None else np.array(start, dtype=float)
+    p0[problem.kinematic_block] = 0.0
+    mask = np.ones(problem.n_params, dtype=bool)
+    mask[problem.kinematic_block] = False
+    if not mask.any():
+        return p0
+    free = FreeParameters(problem, mask, p0)
+    return free.expand(levenberg_marquardt(free.jacobian, free.residuals, free.zero(), settings).x)
 
 
 def _align_gauge(problem: CalibrationProblem, p: Array, nominal: PoeModel) -> Array:
