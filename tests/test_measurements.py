@@ -247,7 +247,7 @@ def test_targets_are_labels_kept_as_given(tmp_path, cells, labels):
 
 
 def test_joint_values_just_beyond_limits_are_accepted_with_a_warning(tmp_path):
-    """A value beyond a limit by <= 2 % of the range is read, and named in the set's warnings; check_limits=False skips."""
+    """A value beyond a limit by <= 2 % of the range is read and named in warnings; check_limits=False skips."""
     lines = [f"{JOINTS},x,y,z", "3.2,0.2,0.3,0.4,0.5,0.6,1,2,3", "0.1,0.2,0.3,0.4,0.5,0.6,1,2,3"]
     path = _csv(tmp_path, lines)
     back = read_measurements(path, cached_poe("tx60"))
