@@ -7,7 +7,7 @@ parameters, m residuals and n free parameters, the covariance of the estimate is
 
 (:math:`\hat\sigma_0` is the a-posteriori standard deviation of unit weight: about 1 when the
 weighting gives the true measurement sigmas). The predicted accuracy over the workspace propagates
-:math:`C` to the position of the measured point (target 0) in the base frame at random
+:math:`C` to the position of the measured point (the first reflector) in the measurement frame at random
 configurations drawn uniformly inside the range of the identification data's joint values:
 :math:`\Sigma_x = J_x C J_x^T`, reported as the RMS 3-D error :math:`\sqrt{\mathrm{tr}\,\Sigma_x}`
 (mean and 95th percentile over the configurations, mm). It is the error the calibrated model
@@ -21,10 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import lie
-from .error_model import spatial_jacobian
 from .identifiability import FreeParameters
 from .lie import Array
+from .measurements import MeasurementSet
+from .residuals import CalibrationProblem, Weighting
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,15 +92,23 @@ def parameter_uncertainty(
     rng = np.random.default_rng(rng)
     Qd = problem.measurements.joints
     Q = rng.uniform(Qd.min(axis=0), Qd.max(axis=0), size=(n_workspace, Qd.shape[1]))
-    p = free.expand(q)
-    T, Js = spatial_jacobian(problem.error_model, problem.kinematic(p), Q)
-    point = problem.points(p)[0]
-    x = lie.act(T, point)
-    Jx = np.zeros((n_workspace, 3, problem.n_params))
-    Jx[:, :, problem.kinematic_block] = Js[:, :3] - lie.hat3(x) @ Js[:, 3:]
-    if problem.estimate_points:
-        Jx[:, :, problem.n_kinematic : problem.n_kinematic + 3] = T[:, :3, :3]
-    Jf = Jx[:, :, free.index]
+    # The prediction's sensitivity is the problem's own (the tracker block included, so that a
+    # base-frame error absorbed by the tracker frame is not counted): the Jacobian of position-only
+    # rows of the first reflector at these configurations, unweighted.
+    label = problem.target_labels[:1]
+    probe = MeasurementSet(Q, np.zeros((n_workspace, 3)), targets=np.zeros(n_workspace, dtype=int), target_labels=label)
+    workspace = CalibrationProblem(
+        problem.error_model,
+        probe,
+        Weighting(),
+        problem.tool_points,
+        problem.estimate_points,
+        problem.tracker0,
+        problem.target_labels,
+    )
+    _, Jw = workspace.jacobian(free.expand(q))
+    s_p, _ = Weighting().scales
+    Jf = (Jw[:, free.index] / s_p).reshape(n_workspace, 3, -1)
     trace = np.einsum("nib,bc,nic->n", Jf, cov, Jf)
     rms_mm = np.sqrt(np.clip(trace, 0.0, None)) * 1e3
     return Uncertainty(

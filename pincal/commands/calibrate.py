@@ -127,6 +127,7 @@ def run_and_write(
             frame=getattr(args, "frame", "base"),
             tool_points=None if not points else np.array(points, dtype=float) * 1e-3,
             outliers=getattr(args, "outliers", None),
+            prior=getattr(args, "prior", "auto"),
             progress=bar,
         )
     finally:
@@ -330,11 +331,37 @@ def _add_method_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--method", default="igwo+lm", choices=METHODS, help="identification method (default: igwo+lm)")
     parser.add_argument(
         "--error-model",
-        default="poe42",
-        choices=sorted(ERROR_MODELS),
-        help="poe42: the paper's 6n+6 twist coordinates; revolute: every estimate exactly a URDF (default: poe42)",
+        default="auto",
+        choices=["auto", *sorted(ERROR_MODELS)],
+        help="auto: whichever of poe42 and revolute predicts held-out configurations better (k-fold "
+        "cross-validation); poe42: the paper's 6n+6 twist coordinates; revolute: every estimate exactly a URDF "
+        "(default: auto)",
+    )
+    parser.add_argument(
+        "--prior",
+        default="auto",
+        type=_prior_argument,
+        metavar="auto|none|MM,MRAD",
+        help="prior toward the nominal model: auto (chosen by cross-validation among none, 10, 1 and 0.3 mm/mrad), "
+        "none (plain least squares, the paper's), or standard deviations 'MM,MRAD' of every length and angle "
+        "error (default: auto)",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the global stage and of --split (default: 0)")
+
+
+def _prior_argument(text: str) -> Any:
+    """``--prior``: ``auto``, ``none``, or ``MM,MRAD``."""
+    from ..identification.prior import Prior
+
+    if text in ("auto", "none"):
+        return None if text == "none" else "auto"
+    try:
+        length_mm, angle_mrad = (float(v) for v in text.split(","))
+        return Prior(angle_rad=angle_mrad * 1e-3, length_m=length_mm * 1e-3)
+    except (ValueError, InputError):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected auto, none, or two positive numbers 'MM,MRAD' (e.g. 1,1)"
+        ) from None
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -346,7 +373,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_output_arguments(demo, DEFAULT_DEMO_FOLDER)
     demo.add_argument("--view", action="store_true", help="then open the Meshcat view (until Ctrl-C)")
     demo.add_argument("--port", type=int, default=None, help="web port of the view (default: a free one)")
-    demo.set_defaults(func=cmd_demo, method="igwo+lm", error_model="poe42", seed=0)
+    demo.set_defaults(func=cmd_demo, method="igwo+lm", error_model="auto", prior="auto", seed=0)
 
     cal = sub.add_parser("calibrate", help="calibrate a robot from a measurement CSV and write a result folder")
     add_robot_arguments(cal)

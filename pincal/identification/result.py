@@ -111,6 +111,8 @@ class IdentificationResult:
         nominal_parameters: the whole parameter vector of the "before" model (kinematic errors
             zero, tracker frame and points fitted).
         warnings: what may be wrong with this result (:class:`~pincal.diagnostics.Diagnostic`).
+        selection: the cross-validated comparison of error models and priors, or None.
+        prior: the prior toward the nominal model of the fit, or None (plain least squares).
     """
 
     model: PoeModel
@@ -141,6 +143,8 @@ class IdentificationResult:
     target_labels: tuple[str, ...] = ()
     nominal_parameters: Array | None = None
     warnings: tuple[Diagnostic, ...] = ()
+    selection: Any = None
+    prior: Any = None
 
     # ------------------------------------------------------------------ layouts
     def paper_table(self) -> Array:
@@ -227,6 +231,8 @@ class IdentificationResult:
                 },
             },
             "timing_s": self.timing_s,
+            "prior": None if self.prior is None else self.prior.to_dict(),
+            "cross_validation": None if self.selection is None else self.selection.to_dict(),
             "warnings": [w.to_dict() for w in self.warnings],
         }
 
@@ -248,17 +254,36 @@ class IdentificationResult:
         n_id = len(self.identification)
         n_va = 0 if self.validation is None else len(self.validation)
         simulated = " (SIMULATED data)" if self.identification.is_simulated else ""
+        fit = "" if self.prior is None else f", {self.prior.describe()}"
+        if self.chosen == "nominal":
+            fit = ", kinematics kept nominal"
         title = (
-            f"pincal {self.method}, error model {self.error_model.name} ({self.error_model.n_params} parameters), "
-            f"{n_id} identification / {n_va} validation rows{simulated}"
+            f"pincal {self.method}, error model {self.error_model.name} ({self.error_model.n_params} parameters)"
+            f"{fit}, {n_id} identification / {n_va} validation rows{simulated}"
         )
         headers = ["stage", "ident ACPE [mm]", "ident ACAE [deg]", "valid ACPE [mm]", "valid ACAE [deg]"]
         headers += ["time [s]", ""]
         footer = f"* the result ({self.chosen}); total {self.total_time_s:.3f} s"
         footer += f"; weighting: {self.weighting.describe()}"
+        if self.selection is not None:
+            footer += "\n" + self.cross_validation_text()
         text = format_table(headers, rows, title=title) + "\n" + footer
         if self.warnings:
             text += "\n" + format_warnings(self.warnings)
+        return text
+
+    def cross_validation_text(self) -> str:
+        """One line: the cross-validated error of the chosen fit beside the nominal model's."""
+        if self.selection is None:
+            return "no cross-validation (too few configurations)"
+        chosen = self.selection.chosen_score
+        text = (
+            f"cross-validated RMS position error ({self.selection.n_folds} folds by configuration): "
+            f"{chosen.rms_mm:.4g} mm ({chosen.candidate.name})"
+        )
+        nominal = [s for s in self.selection.scores if s.candidate.nominal]
+        if nominal and not chosen.candidate.nominal:
+            text += f", nominal model {nominal[0].rms_mm:.4g} mm"
         return text
 
     def paper_table_text(self, truth: Array | None = None) -> str:

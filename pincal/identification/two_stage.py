@@ -46,10 +46,13 @@ from ..poe import PoeModel
 from ..residuals import CalibrationProblem, Weighting
 from ..tracker import align_to_nominal, initial_registration, point_estimates, rebase
 from ..uncertainty import parameter_uncertainty
+from . import checks
 from .gwo import GreyWolfOptimizer, PackSettings, Progress
 from .igwo import ImprovedGreyWolfOptimizer
 from .lm import LmResult, LmSettings, levenberg_marquardt
+from .prior import Prior, PriorParameters, residual_sigma
 from .result import IdentificationResult, StageResult
+from .selection import MIN_CONFIGURATIONS_FOR_CV, Candidate, Selection, default_candidates, problems_for, select_model
 
 METHODS = ("igwo+lm", "lm", "igwo", "gwo", "gwo+lm")
 
@@ -70,6 +73,13 @@ class SearchBox:
         """``(lower, upper)`` corners for parameters of the given units (``"rad"`` or ``"m"`` each)."""
         half = np.array([self.angle_rad if u == "rad" else self.length_m for u in units])
         return -half, half
+
+
+#: The priors ``prior="auto"`` compares: wide (manufacturing tolerances), then tighter.
+DEFAULT_PRIORS = (Prior(10e-3, 10e-3), Prior(1e-3, 1e-3), Prior(0.3e-3, 0.3e-3))
+
+#: Error models ``error_model="auto"`` compares, the paper's first.
+AUTO_ERROR_MODELS = ("poe42", "revolute")
 
 
 def _default_pack() -> PackSettings:
@@ -94,6 +104,10 @@ class CalibrationSettings:
             ever is, while a gross error far above the noise always is).
         max_outlier_rounds: fit-and-reject rounds at most.
         uncertainty_samples: configurations for the predicted workspace accuracy (0: skip).
+        cv_folds: folds of configurations for the cross-validated choice of error model and
+            prior (``error_model="auto"`` or ``prior="auto"``) and the cross-validated error.
+        priors: the priors toward the nominal model that ``prior="auto"`` compares (beside
+            plain least squares and the nominal model itself).
     """
 
     pack: PackSettings = field(default_factory=_default_pack)
@@ -106,6 +120,8 @@ class CalibrationSettings:
     outlier_threshold: float = 5.0
     max_outlier_rounds: int = 10
     uncertainty_samples: int = 250
+    cv_folds: int = 5
+    priors: tuple[Prior, ...] = DEFAULT_PRIORS
 
 
 class _Stages:
@@ -207,10 +223,11 @@ def calibrate(
     poe: PoeModel,
     measurements: MeasurementSet,
     method: str = "igwo+lm",
-    error_model: str = "poe42",
+    error_model: str = "auto",
     seed: int = 0,
     validation: MeasurementSet | None = None,
     *,
+    prior: Prior | str | None = "auto",
     settings: CalibrationSettings | None = None,
     frame: str = "base",
     tool_points: ArrayLike | None = None,
@@ -225,11 +242,16 @@ def calibrate(
         measurements: identification rows, in the model's base frame (``frame="base"``) or in
             the tracker's own frame (``frame="tracker"``).
         method: ``"igwo+lm"`` (default), ``"lm"``, ``"igwo"``, ``"gwo"`` or ``"gwo+lm"``.
-        error_model: ``"poe42"`` (the paper's 6n + 6 twist coordinates) or ``"revolute"``
-            (every estimate exactly a URDF).
+        error_model: ``"auto"`` (default: whichever of ``"poe42"`` and ``"revolute"`` predicts
+            held-out configurations better, by k-fold cross-validation), ``"poe42"`` (the
+            paper's 6n + 6 twist coordinates) or ``"revolute"`` (every estimate exactly a URDF).
         seed: seed of the global stage's random generator.
         validation: rows to validate on (not used for fitting; same frame), or None.
-        settings: pack, search box, LM, weighting, outlier and observability settings.
+        prior: ``"auto"`` (default: plain least squares or one of ``settings.priors``, by
+            cross-validation, the nominal model among the candidates), None (plain least
+            squares, the paper's), or a :class:`Prior` toward the nominal model.
+        settings: pack, search box, LM, weighting, outlier, observability and cross-validation
+            settings.
         frame: ``"base"``, or ``"tracker"``: the tracker-to-base transform is unknown and
             estimated (a closed-form registration first, then jointly with the kinematics).
         tool_points: ``(K, 3)`` measured point per target in the tool frame [m] (the start
@@ -251,7 +273,11 @@ def calibrate(
     if outliers not in OUTLIER_MODES:
         raise InputError(f"unknown outlier mode {outliers!r}; choose None or 'reject'")
     s = settings or CalibrationSettings()
-    em = make_error_model(error_model, poe)
+    auto_model, auto_prior = error_model == "auto", isinstance(prior, str)
+    if auto_prior and prior != "auto":
+        raise InputError(f"unknown prior {prior!r}; give 'auto', None (plain least squares) or a Prior")
+    names = AUTO_ERROR_MODELS if auto_model else (error_model,)
+    em = make_error_model(names[0], poe)
     estimate = (not measurements.has_orientation) if estimate_points is None else bool(estimate_points)
     points = None if tool_points is None else np.asarray(tool_points, dtype=float)
     tracker0 = None
@@ -262,15 +288,10 @@ def calibrate(
         points = point_estimates(poe, measurements)  # not the tool origin, where joint 6 is invisible
 
     problem = CalibrationProblem(em, measurements, s.weighting, points, estimate, tracker0)
-    validation_problem = None if validation is None else problem.with_measurements(validation)
     # The start, and the honest "before": nominal kinematics with the frame and points fitted.
     p_start = registered_nominal(problem, s.lm)
     _, J0 = problem.jacobian(p_start)
-    free_mask = (
-        observable_parameters(problem, tolerance=s.observability_tolerance, jacobian=J0)
-        if s.fix_unobservable
-        else np.ones(problem.n_params, dtype=bool)
-    )
+    free_mask = _free_mask(problem, s, J0)
     rejected: list[RejectedRow] = []
     identification = measurements
     if outliers == "reject":
@@ -278,8 +299,40 @@ def calibrate(
         identification = measurements.subset(keep)
         problem = problem.with_measurements(identification)
         p_start = registered_nominal(problem, s.lm, p_start)
-        _, J0 = problem.jacobian(p_start)
+
+    # Which error model and prior predict new configurations best (k-fold cross-validation).
+    warnings: list[Diagnostic] = list(_data_warnings(measurements, validation))
+    problems, starts = problems_for(problem, names, p_start)
+    priors: tuple[Prior | None, ...] = (None, *s.priors) if auto_prior else (prior,)  # type: ignore[assignment]
+    candidates = default_candidates(names, priors)
+    if not (auto_model or auto_prior):
+        candidates = [Candidate(names[0], priors[0]), candidates[-1]]  # the one asked for, beside the nominal
+    selection: Selection | None = None
+    if identification.n_configurations >= MIN_CONFIGURATIONS_FOR_CV and s.cv_folds >= 2:
+        tolerance = s.observability_tolerance if s.fix_unobservable else None
+        selection = select_model(
+            problems, starts, candidates, s.lm, k=s.cv_folds, seed=seed, observability_tolerance=tolerance
+        )
+    chosen_candidate = candidates[0]
+    if selection is not None and (auto_model or auto_prior):
+        chosen_candidate = selection.chosen  # may be the nominal model: nothing fitted predicts new poses better
+    elif selection is None and (auto_model or auto_prior):
+        # Too few configurations to cross-validate: the tightest prior of the list.
+        chosen_candidate = Candidate(names[0], s.priors[-1] if s.priors else None)
+        warnings.append(_too_few_for_cv(identification.n_configurations))
+
+    problem, p_start = problems[chosen_candidate.error_model], starts[chosen_candidate.error_model]
+    em = problem.error_model
+    validation_problem = None if validation is None else problem.with_measurements(validation)
+    _, J0 = problem.jacobian(p_start)
+    free_mask = _free_mask(problem, s, J0)
+    if chosen_candidate.nominal:
+        free_mask[problem.kinematic_block] = False
     free = FreeParameters(problem, free_mask, p_start)
+    if chosen_candidate.prior is not None and not chosen_candidate.nominal:
+        plain = levenberg_marquardt(free.jacobian, free.residuals, free.zero(), s.lm)
+        sigma = residual_sigma(float(free.cost(plain.x)), problem.n_residuals, free.n_params)
+        free = PriorParameters(problem, free_mask, p_start, chosen_candidate.prior, max(sigma, 1e-12))
     run = _Stages(free, validation_problem)
     zero = free.zero()
 
@@ -287,7 +340,10 @@ def calibrate(
     refine = method == "lm" or method.endswith("+lm")
     candidates: list[tuple[str, Array]] = []
     solved: dict[str, LmResult] = {}  # LM runs, whose final Jacobian the uncertainty reuses
-    if global_name is None:
+    if chosen_candidate.nominal:
+        candidates.append(("nominal", zero))  # frame and points already fitted: p_start
+        run.record("nominal", zero, [float(free.cost(zero))], 0.0, 0, 0, "kept: cross-validation found nothing better")
+    elif global_name is None:
         res = run.lm("lm", zero, s.lm, progress)
         candidates.append(("lm", res.x))
         solved["lm"] = res
@@ -323,16 +379,24 @@ def calibrate(
     chosen, q_final = candidates[int(np.argmin(costs))]
     p_final = free.expand(q_final)
     uncertainty = None
-    if s.uncertainty_samples:
+    if s.uncertainty_samples and free.n_params:
         last = solved.get(chosen)
         at_solution = None if last is None else (last.residuals, last.jacobian)
         uncertainty = parameter_uncertainty(free, q_final, s.uncertainty_samples, rng=seed, jacobian=at_solution)
     if tracker0 is not None:
         p_final = _align_gauge(problem, p_final, poe)
     ident_before, valid_before = run.stats(zero)
-    warnings = _data_warnings(measurements, validation)
     ident_after = error_stats(*problem.errors(p_final))
     valid_after = None if validation_problem is None else error_stats(*validation_problem.errors(p_final))
+    warnings += checks.cross_validation_checks(selection)
+    found_warnings = [
+        checks.worse_than_nominal(valid_before, valid_after, "validation rows"),
+        checks.tradeoff(ident_before, ident_after, "identification rows"),
+        checks.tradeoff(valid_before, valid_after, "validation rows"),
+        checks.predicted_accuracy(uncertainty, ident_after, ident_before),
+        checks.urdf_keeps_improvement(problem, p_final, p_start, _urdf_kinematics(problem, p_final)),
+    ]
+    warnings += [w for w in found_warnings if w is not None]
     return IdentificationResult(
         model=problem.poe(p_final),
         nominal=poe,
@@ -361,8 +425,39 @@ def calibrate(
         uncertainty=uncertainty,
         target_labels=problem.target_labels,
         nominal_parameters=p_start,
-        warnings=warnings,
+        warnings=tuple(warnings),
+        selection=selection,
+        prior=chosen_candidate.prior,
     )
+
+
+def _urdf_kinematics(problem: CalibrationProblem, p: Array) -> Array | None:
+    """The kinematic parameters of the nearest URDF model of a poe42 estimate (None if the model is a URDF)."""
+    if problem.error_model.name != "poe42":
+        return None
+    from ..sidecar import nearest_urdf_model
+
+    urdf_poe, _ = nearest_urdf_model(problem.poe(p))
+    return problem.error_model.parameters_of(urdf_poe)
+
+
+def _too_few_for_cv(n_configurations: int) -> Diagnostic:
+    return Diagnostic(
+        code="no-cross-validation",
+        message=(
+            "too few configurations to cross-validate the choice of error model and prior; the fit is held near "
+            "the nominal model by the tightest prior of the list."
+        ),
+        evidence=f"{n_configurations} configurations, {MIN_CONFIGURATIONS_FOR_CV} needed",
+        fix="measure more configurations, or choose error_model and prior explicitly",
+    )
+
+
+def _free_mask(problem: CalibrationProblem, s: CalibrationSettings, J0: Array) -> Array:
+    """The parameters to fit: the observable ones (or all, with ``fix_unobservable=False``)."""
+    if not s.fix_unobservable:
+        return np.ones(problem.n_params, dtype=bool)
+    return observable_parameters(problem, tolerance=s.observability_tolerance, jacobian=J0)
 
 
 def _data_warnings(*sets: MeasurementSet | None) -> tuple[Diagnostic, ...]:

@@ -1,0 +1,215 @@
+"""Real measurements: the ABB IRB 120 laser-tracker set of Wu et al. (2015), in both frames.
+
+The data are NOT part of pincal (no licence to copy them): the script takes their folder, e.g.
+``../shared/data/irb120`` (its README gives the source and protocol). 36 configurations x 3
+reflectors identify; two test sets measure a further tool point (targets 4 and 5) that no
+identification row shows. The protocol of the data's README: the test point's position at the
+zero configuration is measured once, ``p_tool = (T G(0))^-1 p_home``, and then predicted
+everywhere, ``p(q) = T G(q) p_tool`` (``G`` the calibrated model, ``T`` the device-from-base
+transform: identity for rows given in the base frame, the estimate for rows in the device frame).
+
+Two frames:
+
+- **base**: the rows re-expressed in the robot's base frame with ``base_frame.json``;
+- **tracker**: the rows as measured (device frame); the device-from-base transform is estimated.
+
+Rows printed per frame (mean position error [mm], the data's own figure of merit):
+
+- *nominal (registered)*: the nominal kinematics with the frame and reflector points fitted;
+- *plain LM*: ``scipy.optimize.least_squares(method="lm")`` with finite differences over the 36
+  twist coordinates, the 3 reflector points (and 6 frame coordinates), started from least-squares
+  reflector points on the nominal model: the figure to beat (README of the data: 0.18 mm on the
+  identification rows, 0.29 / 0.32 mm on the test sets);
+- *pincal default*: ``pincal.calibrate`` with every default and no start values;
+- further pincal variants with ``--variants``.
+
+Usage: python scripts/benchmark_real.py DATA_DIR [--variants]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.optimize
+
+import pincal
+from pincal import lie
+from pincal.measurements import MeasurementSet
+from pincal.poe import PoeModel, poe_forward
+from pincal.tables import format_table
+from pincal.tracker import point_estimates
+
+HOME = re.compile(r"zero configuration, same frame:\s*([-\d.eE+]+)\s+([-\d.eE+]+)\s+([-\d.eE+]+)\s*mm")
+
+
+@dataclass(frozen=True)
+class TestSet:
+    """A test file: rows of one new tool point and that point's measurement at the zero configuration."""
+
+    name: str
+    rows: MeasurementSet
+    home_m: np.ndarray  # (3,) in the rows' frame [m]
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """The IRB 120 data in one frame."""
+
+    frame: str
+    nominal: PoeModel
+    identification: MeasurementSet
+    tests: tuple[TestSet, ...]
+
+
+def _home_of(path: Path) -> np.ndarray:
+    for line in path.read_text(encoding="utf-8").splitlines():
+        match = HOME.search(line)
+        if match:
+            return np.array([float(v) for v in match.groups()]) * 1e-3
+    raise SystemExit(f"{path}: no 'zero configuration, same frame: X Y Z mm' comment (expected the README's format)")
+
+
+def _to_base(mset: MeasurementSet, base_from_device: np.ndarray) -> MeasurementSet:
+    return MeasurementSet(
+        mset.joints,
+        lie.act(base_from_device, mset.positions),
+        targets=mset.targets,
+        target_labels=mset.target_labels,
+        joint_names=mset.joint_names,
+        source=f"{mset.source} (re-expressed in the base frame with base_frame.json)",
+        rows=mset.rows,
+    )
+
+
+def load_campaigns(folder: Path) -> tuple[Campaign, Campaign]:
+    """The base-frame and the device-frame (tracker) campaigns of the data folder."""
+    model = pincal.load_urdf(folder / "irb120_nominal.urdf")
+    nominal = PoeModel.from_pinocchio(model, "flange", "base")
+    ident = pincal.read_measurements(folder / "calibration.csv", nominal)
+    tests = [(name, pincal.read_measurements(folder / f"{name}.csv", nominal)) for name in ("test1", "test2")]
+    homes = {name: _home_of(folder / f"{name}.csv") for name, _ in tests}
+    frame = json.loads((folder / "base_frame.json").read_text(encoding="utf-8"))
+    device_from_base = np.eye(4)
+    device_from_base[:3, :3] = np.array(frame["rotation_columns_are_base_axes"], dtype=float)
+    device_from_base[:3, 3] = np.array(frame["origin_mm"], dtype=float) * 1e-3
+    base_from_device = lie.inverse(device_from_base)
+    tracker = Campaign("tracker", nominal, ident, tuple(TestSet(n, m, homes[n]) for n, m in tests))
+    base = Campaign(
+        "base",
+        nominal,
+        _to_base(ident, base_from_device),
+        tuple(TestSet(n, _to_base(m, base_from_device), lie.act(base_from_device, homes[n])) for n, m in tests),
+    )
+    return base, tracker
+
+
+def test_errors_mm(model: PoeModel, device_from_base: np.ndarray | None, test: TestSet) -> np.ndarray:
+    """Per-row position error [mm] of the data's protocol: the new point from its home measurement."""
+    X = np.eye(4) if device_from_base is None else np.asarray(device_from_base)
+    home_pose = X @ model.forward(np.zeros((1, model.n_joints)))[0]
+    p_tool = lie.act(lie.inverse(home_pose), test.home_m)
+    predicted = lie.act(X @ model.forward(test.rows.joints), p_tool)
+    return np.linalg.norm(test.rows.positions - predicted, axis=1) * 1e3
+
+
+# ---------------------------------------------------------------------- the baseline
+def plain_lm(campaign: Campaign) -> tuple[PoeModel, np.ndarray | None, float, float]:
+    """Scipy's LM with finite differences over twist coordinates, points (and frame): the baseline.
+
+    Returns the calibrated model, the device-from-base estimate (None in the base frame), the
+    identification mean error [mm] and the wall time [s].
+    """
+    nominal, mset = campaign.nominal, campaign.identification
+    labels = mset.used_labels
+    index = mset.target_index(labels)
+    n = nominal.n_joints
+    tracker = campaign.frame == "tracker"
+    X0 = np.eye(4)
+    if tracker:
+        X0, points0 = pincal.tracker.initial_registration(nominal, mset)  # Kabsch + LS points
+    else:
+        points0 = point_estimates(nominal, mset)
+    tool = nominal.tool_matrix
+
+    def unpack(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        twists = x[: 6 * n].reshape(n, 6)
+        points = x[6 * n : 6 * n + 3 * len(labels)].reshape(-1, 3)
+        X = X0 @ lie.exp6(x[6 * n + 3 * len(labels) :]) if tracker else X0
+        return twists, points, X
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        twists, points, X = unpack(x)
+        y = lie.act(X, lie.act(poe_forward(twists, tool, mset.joints), points[index]))
+        return ((mset.positions - y) * 1e3).ravel()
+
+    x0 = np.concatenate([nominal.twists.ravel(), points0.ravel(), np.zeros(6 if tracker else 0)])
+    t = time.perf_counter()
+    sol = scipy.optimize.least_squares(residuals, x0, method="lm", x_scale="jac", max_nfev=20000)
+    elapsed = time.perf_counter() - t
+    twists, _, X = unpack(sol.x)
+    model = nominal.replace_kinematics(twists, tool)
+    ident_mm = float(np.linalg.norm(sol.fun.reshape(-1, 3), axis=1).mean())
+    return model, (X if tracker else None), ident_mm, elapsed
+
+
+# ---------------------------------------------------------------------- rows
+def _row(name: str, ident_mm: float, model: PoeModel, X: np.ndarray | None, campaign: Campaign, t: float) -> list:
+    tests = [float(test_errors_mm(model, X, test).mean()) for test in campaign.tests]
+    return [name, f"{ident_mm:.3f}", *(f"{v:.3f}" for v in tests), f"{t:.3f}"]
+
+
+def pincal_rows(campaign: Campaign, label: str, **kwargs) -> list[list]:
+    """The nominal (registered) row and the calibrated row of one pincal calibration."""
+    t = time.perf_counter()
+    result = pincal.calibrate(campaign.nominal, campaign.identification, frame=campaign.frame, **kwargs)
+    elapsed = time.perf_counter() - t
+    X_nominal = result.problem.tracker(result.nominal_parameters)
+    rows = [
+        _row("nominal (registered)", result.identification_before.acpe_mm, campaign.nominal, X_nominal, campaign, 0.0),
+        _row(label, result.identification_after.acpe_mm, result.model, result.tracker, campaign, elapsed),
+    ]
+    return rows, result
+
+
+VARIANTS = {
+    "pincal lm, poe42": dict(method="lm", error_model="poe42"),
+    "pincal lm, revolute": dict(method="lm", error_model="revolute"),
+}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("data", type=Path, help="the IRB 120 data folder (e.g. ../shared/data/irb120)")
+    parser.add_argument("--variants", action="store_true", help="also print further pincal variants")
+    args = parser.parse_args()
+    if not (args.data / "calibration.csv").is_file():
+        raise SystemExit(f"{args.data}: no calibration.csv; give the IRB 120 data folder")
+    headers = ["model", "ident mean [mm]", "test1 mean [mm]", "test2 mean [mm]", "time [s]"]
+    print("REAL measurements: ABB IRB 120, Wu et al. (2015); mean position error [mm]")
+    for campaign in load_campaigns(args.data):
+        (nominal_row, default_row), result = pincal_rows(campaign, "pincal default")
+        model, X, ident_mm, t = plain_lm(campaign)
+        rows = [nominal_row, _row("plain LM (scipy, FD)", ident_mm, model, X, campaign, t), default_row]
+        if args.variants:
+            for name, kwargs in VARIANTS.items():
+                rows.append(pincal_rows(campaign, name, **kwargs)[0][1])
+        n_id = len(campaign.identification)
+        title = (
+            f"{campaign.frame} frame: {campaign.identification.n_configurations} configurations x "
+            f"{campaign.identification.n_targets} reflectors ({n_id} rows) identify; "
+            + ", ".join(f"{t.name}: {len(t.rows)} rows" for t in campaign.tests)
+        )
+        print(format_table(headers, rows, title=title))
+        for warning in result.warnings:
+            print(f"  pincal default: {warning}")
+        print()
+
+
+if __name__ == "__main__":
+    main()
