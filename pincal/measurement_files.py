@@ -152,7 +152,7 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel, *, check_limi
     bounded = _bounded_joints(poe) if check_limits else [False] * n
     beyond: list[str] = []  # accepted values just beyond a limit, described
     quaternion_headers = [c.header for c in sorted(_of_role(columns, "quaternion"), key=lambda c: c.slot)]
-    seen: dict[tuple[float, ...], int] = {}
+    seen: dict[tuple[float | str, ...], int] = {}
     for r, (line_no, text) in enumerate(data):
         cells = csv_cells(where, line_no, text)
         if len(cells) != len(columns):
@@ -208,7 +208,7 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel, *, check_limi
         rotations = quaternion_to_matrix(quaternions)
     elif any(c.role == "rotvec" for c in columns):
         rotations = lie.exp3(rotvecs)
-    warnings = ()
+    warnings: tuple[Diagnostic, ...] = ()
     if beyond:
         shown = "; ".join(beyond[:5]) + (f"; and {len(beyond) - 5} more" if len(beyond) > 5 else "")
         warnings = (
@@ -226,7 +226,7 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel, *, check_limi
         joints=joints,
         positions=positions,
         rotations=rotations,
-        targets=targets,
+        targets=np.array(targets),
         weights=weights,
         joint_names=poe.joint_names,
         source=f"simulated, read from {where}: {simulated[0]}" if simulated else where,

@@ -17,6 +17,8 @@ returns a :class:`~pincal.diagnostics.Diagnostic` with its evidence and the like
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ..diagnostics import Diagnostic
@@ -106,7 +108,7 @@ def cross_validation_checks(selection: Selection | None) -> list[Diagnostic]:
     return out
 
 
-def predicted_accuracy(uncertainty: object, residual: ErrorStats, nominal: ErrorStats) -> Diagnostic | None:
+def predicted_accuracy(uncertainty: Any, residual: ErrorStats, nominal: ErrorStats) -> Diagnostic | None:
     """The predicted workspace accuracy worse than the fit's residual or the nominal error."""
     if uncertainty is None:
         return None

@@ -237,7 +237,9 @@ def select_model(
 
 
 def _solve(H: Array, b: Array) -> Array:
-    return np.linalg.lstsq(H, b, rcond=None)[0] if len(b) else np.zeros(0)
+    if not len(b):
+        return np.zeros(0)
+    return np.asarray(np.linalg.lstsq(H, b, rcond=None)[0], dtype=float)
 
 
 def _score(candidate: Candidate, lin: _Linearised, prior_weights: Array, held_out: list[Array]) -> CandidateScore:

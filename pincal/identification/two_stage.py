@@ -304,16 +304,28 @@ def calibrate(
     warnings: list[Diagnostic] = list(_data_warnings(measurements, validation))
     problems, starts = problems_for(problem, names, p_start)
     priors: tuple[Prior | None, ...] = (None, *s.priors) if auto_prior else (prior,)  # type: ignore[assignment]
-    candidates = default_candidates(names, priors)
+    model_candidates = default_candidates(names, priors)
     if not (auto_model or auto_prior):
-        candidates = [Candidate(names[0], priors[0]), candidates[-1]]  # the one asked for, beside the nominal
+        # The one asked for, beside the nominal model.
+        model_candidates = [Candidate(names[0], priors[0]), model_candidates[-1]]
     selection: Selection | None = None
     if identification.n_configurations >= MIN_CONFIGURATIONS_FOR_CV and s.cv_folds >= 2:
         tolerance = s.observability_tolerance if s.fix_unobservable else None
+        if outliers == "reject":
+            _, J0 = problem.jacobian(p_start)  # on the kept rows
         selection = select_model(
-            problems, starts, candidates, s.lm, k=s.cv_folds, seed=seed, observability_tolerance=tolerance
+            problems,
+            starts,
+            model_candidates,
+            s.lm,
+            k=s.cv_folds,
+            seed=seed,
+            observability_tolerance=tolerance,
+            start_jacobians={problem.error_model.name: J0},
         )
-    chosen_candidate = candidates[0]
+    chosen_candidate = model_candidates[0]
+    if selection is not None and not (auto_model or auto_prior):
+        selection = dataclasses.replace(selection, chosen=chosen_candidate)  # the user's choice, scored
     if selection is not None and (auto_model or auto_prior):
         chosen_candidate = selection.chosen  # may be the nominal model: nothing fitted predicts new poses better
     elif selection is None and (auto_model or auto_prior):
@@ -325,7 +337,8 @@ def calibrate(
     em = problem.error_model
     validation_problem = None if validation is None else problem.with_measurements(validation)
     _, J0 = problem.jacobian(p_start)
-    free_mask = _free_mask(problem, s, J0)
+    observable = _free_mask(problem, s, J0)
+    free_mask = observable.copy()
     if chosen_candidate.nominal:
         free_mask[problem.kinematic_block] = False
     free = FreeParameters(problem, free_mask, p_start)
@@ -342,7 +355,9 @@ def calibrate(
     solved: dict[str, LmResult] = {}  # LM runs, whose final Jacobian the uncertainty reuses
     if chosen_candidate.nominal:
         candidates.append(("nominal", zero))  # frame and points already fitted: p_start
-        run.record("nominal", zero, [float(free.cost(zero))], 0.0, 0, 0, "kept: cross-validation found nothing better")
+        run.record(
+            "nominal", zero, np.array([free.cost(zero)]), 0.0, 0, 0, "kept: cross-validation found nothing better"
+        )
     elif global_name is None:
         res = run.lm("lm", zero, s.lm, progress)
         candidates.append(("lm", res.x))
@@ -411,7 +426,7 @@ def calibrate(
         identification_after=ident_after,
         validation_before=valid_before,
         validation_after=valid_after,
-        observability=observability_of_jacobian(J0[:, free_mask], len(identification)),
+        observability=observability_of_jacobian(J0[:, observable], len(identification)),
         identification=identification,
         validation=validation,
         total_time_s=time.perf_counter() - start,
