@@ -178,8 +178,8 @@ def pincal_rows(campaign: Campaign, label: str, **kwargs) -> list[list]:
 
 
 VARIANTS = {
-    "pincal lm, poe42": dict(method="lm", error_model="poe42"),
-    "pincal lm, revolute": dict(method="lm", error_model="revolute"),
+    "pincal poe42, plain": dict(error_model="poe42", prior=None),
+    "pincal revolute, plain": dict(error_model="revolute", prior=None),
 }
 
 
