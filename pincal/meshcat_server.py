@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import html
 import io
 import threading
 from typing import Any
 
 from .exceptions import InputError
+from .view_page import page_html, view_routes
 
 
 class MeshcatServer:
@@ -42,6 +42,10 @@ class MeshcatServer:
         self._clients: list[Any] = []
         self.page_title = "pincal"
         self.legend_html = ""
+        #: Camera and stepping set-up of the page (:func:`pincal.view_page.page_html`).
+        self.page_options: dict[str, Any] = {}
+        #: What answers the page's pose requests (:func:`pincal.view_page.view_routes`), or None.
+        self.controller: Any = None
 
     # ------------------------------------------------------------------ life cycle
     def start(self) -> MeshcatServer:
@@ -195,7 +199,7 @@ def _local_bridge(server: MeshcatServer, port: int) -> Any:
     class PageHandler(tornado.web.RequestHandler):
         def get(self) -> None:
             self.set_header("Cache-Control", "no-store")
-            self.write(_page(server.page_title, server.legend_html))
+            self.write(page_html(server.page_title, server.legend_html, server.page_options))
 
     class QuietWebSocket(zmqserver.WebSocketHandler):
         """meshcat's handler without its "opened:"/"closed:" lines on stderr."""
@@ -214,6 +218,7 @@ def _local_bridge(server: MeshcatServer, port: int) -> Any:
                 [
                     (r"/static/(.*)", zmqserver.StaticFileHandlerNoCache, static),
                     (r"/pincal/?", PageHandler),
+                    *view_routes(server),
                     (r"/", QuietWebSocket, {"bridge": self}),
                 ],
                 log_function=lambda handler: None,  # no access log on stderr
@@ -239,31 +244,3 @@ def _local_bridge(server: MeshcatServer, port: int) -> Any:
     bridge.fileserver_port = bridge.bound_port
     bridge.web_url = f"http://{MeshcatServer.HOST}:{bridge.bound_port}/static/"
     return bridge
-
-
-def _page(title: str, legend_html: str) -> str:
-    return f"""<!DOCTYPE html>
-<html>
-<head>
-<meta charset="utf-8">
-<title>{html.escape(title)}</title>
-<style>
-body {{ margin: 0; }}
-#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
-#pincal-legend {{ position: absolute; top: 8px; left: 8px; max-width: 30em; padding: 6px 10px;
-  background: rgba(255, 255, 255, 0.85); border-radius: 4px; font: 13px sans-serif; pointer-events: none; }}
-#pincal-legend .swatch {{ display: inline-block; width: 11px; height: 11px; margin-right: 5px; }}
-#pincal-legend .simulated {{ color: #b00; font-weight: bold; }}
-</style>
-</head>
-<body>
-<div id="meshcat-pane"></div>
-<div id="pincal-legend">{legend_html}</div>
-<script src="/static/main.min.js"></script>
-<script>
-var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
-viewer.connect();
-</script>
-</body>
-</html>
-"""

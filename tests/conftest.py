@@ -51,3 +51,27 @@ def demo_folder(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo") / "demo"
     assert main(["demo", "--out", str(out), "--quiet"]) == 0
     return out
+
+
+@pytest.fixture(scope="session")
+def copied_panda(tmp_path_factory):
+    """A Panda URDF copied away from its meshes, calibrated by `pincal calibrate` (SIMULATED data).
+
+    Its ``package://example-robot-data/...`` mesh paths do not resolve from the copy. Returns
+    ``(urdf, result folder, the folder that holds the example-robot-data package)``.
+    """
+    import shutil
+
+    from pincal.cli import main
+    from pincal.robots import robot_urdf_path
+
+    source = robot_urdf_path("panda")
+    root = tmp_path_factory.mktemp("panda")
+    urdf = root / "panda.urdf"
+    shutil.copy(source, urdf)
+    data, out = root / "d.csv", root / "result"
+    frame = ["--urdf", str(urdf), "--tool-frame", "panda_hand_tcp"]
+    assert main(["simulate", *frame, "--out", str(data), "--poses", "40", "--quiet"]) == 0
+    assert main(["calibrate", *frame, "--data", str(data), "--out", str(out), "--method", "lm", "--quiet"]) == 0
+    package_root = next(p.parent for p in source.parents if p.name == "example-robot-data")
+    return urdf, out, package_root

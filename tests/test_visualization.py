@@ -1,13 +1,16 @@
-"""The Meshcat view without a browser: scene contents, magnified errors, localhost-only server."""
+"""The Meshcat view without a browser: scene contents, magnified errors, layers, page, localhost-only server."""
 
 from __future__ import annotations
 
+import json
 import socket
+import urllib.error
 import urllib.request
 
 import numpy as np
 import pinocchio as pin
 import pytest
+import umsgpack
 
 from pincal import lie
 from pincal.datasets import load_default
@@ -17,8 +20,11 @@ from pincal.robots import load_robot, robot_urdf_path
 from pincal.simulation import hard_truth
 from pincal.visualization import (
     CALIBRATED_COLOUR,
+    CALIBRATED_ERROR_COLOUR,
+    CAMERA_FOV_DEG,
     NOMINAL_COLOUR,
     NOMINAL_ERROR_COLOUR,
+    PARTS,
     build_scene,
     nice_factor,
     open_view,
@@ -52,23 +58,29 @@ def test_nice_factor_draws_sub_millimetre_errors_visibly():
     assert nice_factor(0.0) == 1 and nice_factor(1.0) == 1
 
 
-def test_scene_magnifies_each_error_from_its_measured_point(demo):
-    """Drawn prediction = measured + factor (predicted - measured), in the world frame."""
+def test_scene_magnifies_each_model_by_its_own_factor(demo):
+    """Drawn prediction = measured + factor (predicted - measured): x200 nominal, x5000 calibrated, both ~0.1 m long."""
     scene = build_scene(demo.nominal, demo.model, demo.identification, demo.validation)
-    assert scene.factor == 200 and "x200" in scene.title and "SIMULATED" in scene.title
+    assert (scene.factor, scene.calibrated_factor) == (200, 5000)
+    assert "x200 (nominal) and x5000 (calibrated)" in scene.title and "SIMULATED" in scene.title
     W = world_from_base(demo.nominal)
     np.testing.assert_allclose(W[:3, 3], [0, 0, 0.375], atol=1e-12)  # shoulder above base_link
     predicted = lie.act(demo.nominal.forward(demo.identification.joints), np.zeros(3))
     np.testing.assert_allclose(scene.predicted_nominal[:110], predicted @ W[:3, :3].T + W[:3, 3], atol=1e-12)
     np.testing.assert_allclose(scene.measured[:110], demo.identification.positions + W[:3, 3], atol=1e-12)
     drawn = scene.magnified("calibrated")
-    np.testing.assert_allclose(drawn - scene.measured, 200 * (scene.predicted_calibrated - scene.measured))
-    seg = scene.error_segments("nominal")
-    assert seg.shape == (3, 2 * 160)
-    np.testing.assert_allclose(seg[:, 1::2].T, scene.measured, atol=1e-6)  # float32
+    np.testing.assert_allclose(drawn - scene.measured, 5000 * (scene.predicted_calibrated - scene.measured))
     assert scene.n_configurations == 160 and scene.validation_rows.sum() == 50
-    lengths = np.linalg.norm(seg[:, ::2] - seg[:, 1::2], axis=0)
-    assert 0.05 < lengths.mean() < 0.2  # sub-millimetre errors drawn about 0.1 m long
+    for which in ("nominal", "calibrated"):
+        seg = scene.error_segments(which)
+        assert seg.shape == (3, 2 * 160)
+        np.testing.assert_allclose(seg[:, 0::2].T, scene.measured, atol=1e-6)  # float32
+        lengths = np.linalg.norm(seg[:, 1::2] - seg[:, 0::2], axis=0)
+        assert 0.04 < lengths.mean() < 0.2, which  # sub-millimetre and 0.015 mm errors drawn ~0.1 m long
+    explicit = build_scene(demo.nominal, demo.model, demo.identification, factor=50, calibrated_factor=1000)
+    assert (explicit.factor, explicit.calibrated_factor) == (50, 1000)
+    with pytest.raises(ValueError, match="calibrated magnification factor must be positive"):
+        build_scene(demo.nominal, demo.model, demo.identification, calibrated_factor=0)
 
 
 def test_scene_of_tracker_rows_is_expressed_in_the_base_frame(demo):
@@ -98,54 +110,138 @@ def test_page_works_offline_and_names_the_factor(demo_view):
     """The page loads only local scripts (three.js inside meshcat's bundle) and titles the factor."""
     server, _ = demo_view
     page = urllib.request.urlopen(server.url, timeout=10).read().decode()
-    assert "<title>pincal: nominal vs calibrated, errors magnified x200 (SIMULATED data)</title>" in page
+    title = "pincal: nominal vs calibrated, errors magnified x200 (nominal) and x5000 (calibrated) (SIMULATED data)"
+    assert f"<title>{title}</title>" in page
     assert 'src="/static/main.min.js"' in page and "http://" not in page and "https://" not in page
     bundle = urllib.request.urlopen(server.meshcat_url + "main.min.js", timeout=10).read().decode()
     assert "WebGLRenderer" in bundle
-    assert "SIMULATED data, not real measurements" in page and "errors x200" in page
+    assert "SIMULATED data, not real measurements" in page
+    assert "its kinematic errors x200" in page and "its error x200" in page and "its error x5000" in page
+    assert 'id="pincal-caption"' in page and 'id="pincal-slider"' in page and 'max="160"' in page
 
 
-def test_scene_holds_both_robots_points_vectors_and_frames(demo_view, demo):
-    """Every link of both robots, the points, both vector sets and the triads are in the scene tree."""
+def test_scene_holds_each_layer_under_its_name(demo_view):
+    """Both robots (calibrated solid, nominal ghost), points per set, vectors per model, the pose, the floor."""
     server, view = demo_view
-    objects = server.scene_objects()
+    objects = {p.removeprefix("meshcat/"): o for p, o in server.scene_objects().items()}
     geometry = visual_geometry(robot_urdf_path("tx60"), load_robot("tx60"))
     for robot in ("nominal", "calibrated"):
-        links = [p for p in objects if p.startswith(f"meshcat/pincal/{robot}/visuals/")]
+        links = [p for p in objects if p.startswith(f"{PARTS[robot]}/visuals/")]
         assert len(links) == len(geometry.geometryObjects) > 5
-    nominal = objects[next(p for p in objects if p.startswith("meshcat/pincal/nominal/visuals/"))]
-    calibrated = objects[next(p for p in objects if p.startswith("meshcat/pincal/calibrated/visuals/"))]
-    assert nominal["materials"][0]["color"] == NOMINAL_COLOUR and nominal["materials"][0]["opacity"] == 1
-    assert calibrated["materials"][0]["color"] == CALIBRATED_COLOUR
-    assert calibrated["materials"][0]["transparent"] and calibrated["materials"][0]["opacity"] < 1
-    vectors = objects["meshcat/pincal/nominal_errors/vectors"]
-    assert vectors["object"]["type"] == "LineSegments"
-    assert vectors["materials"][0]["color"] == NOMINAL_ERROR_COLOUR
-    assert "meshcat/pincal/calibrated_errors/vectors" in objects
-    assert objects["meshcat/pincal/measured"]["object"]["type"] == "Points"
-    for frame in ("base", "nominal_tool", "calibrated_tool"):
-        assert f"meshcat/pincal/frames/{frame}" in objects
-    assert "pincal/current" in {p.removeprefix("meshcat/") for p in objects}
+    nominal = objects[next(p for p in objects if p.startswith(f"{PARTS['nominal']}/visuals/"))]
+    calibrated = objects[next(p for p in objects if p.startswith(f"{PARTS['calibrated']}/visuals/"))]
+    assert calibrated["materials"][0]["color"] == CALIBRATED_COLOUR and calibrated["materials"][0]["opacity"] == 1
+    assert nominal["materials"][0]["color"] == NOMINAL_COLOUR
+    assert nominal["materials"][0]["transparent"] and nominal["materials"][0]["opacity"] < 1
+    for which, colour in (("nominal", NOMINAL_ERROR_COLOUR), ("calibrated", CALIBRATED_ERROR_COLOUR)):
+        vectors = objects[f"{PARTS[f'{which}_errors']}/vectors"]
+        assert vectors["object"]["type"] == "LineSegments" and vectors["materials"][0]["color"] == colour
+        tips = objects[f"{PARTS[f'{which}_errors']}/tips"]
+        assert tips["object"]["type"] == "Points"
+        assert objects[f"{PARTS['pose']}/{which}/point_0"]["materials"][0]["color"] == colour
+        assert objects[f"{PARTS['pose']}/{which}/vector_0"]["geometries"][0]["type"] == "CylinderGeometry"
+    assert objects[f"{PARTS['identification_points']}"]["object"]["type"] == "Points"
+    assert objects[f"{PARTS['validation_points']}"]["object"]["type"] == "Points"
+    assert objects[f"{PARTS['pose']}/measured/0"]["geometries"][0]["type"] == "SphereGeometry"
+    for frame in ("base", "tool"):
+        assert f"{PARTS['frames']}/{frame}" in objects
+    assert objects[PARTS["floor"]]["object"]["type"] == "LineSegments"
 
 
-def test_show_pose_moves_both_robots_and_hiding_is_recorded(demo_view):
-    """show_pose sets new link transforms; set_visible records the visibility property."""
+def test_tip_colours_share_one_log_scale(demo_view):
+    """Error tips are coloured on one scale for both models: every calibrated tip is darker than every nominal one."""
+    server, view = demo_view
+    objects = {p.removeprefix("meshcat/"): o for p, o in server.scene_objects().items()}
+    low, high = view.error_range_m()
+    s = view.scene
+    assert low <= s.errors_m("calibrated").max() < s.errors_m("nominal").min() <= high
+
+    def luminance(which):
+        geometry = objects[f"{PARTS[f'{which}_errors']}/tips"]["geometries"][0]
+        rgb = float32(geometry["data"]["attributes"]["color"]["array"]).reshape(-1, 3)
+        return rgb @ np.array([0.2126, 0.7152, 0.0722])
+
+    assert luminance("calibrated").max() < luminance("nominal").min()
+
+
+def test_floor_lies_under_the_robot_and_the_camera_frames_everything(demo_view):
+    """The floor grid lies in z = 0 (the robot mounting) around the points; the camera sees every drawn point."""
+    server, view = demo_view
+    objects = {p.removeprefix("meshcat/"): o for p, o in server.scene_objects().items()}
+    floor = objects[PARTS["floor"]]["geometries"][0]["data"]["attributes"]["position"]["array"]
+    vertices = float32(floor).reshape(-1, 3)
+    s = view.scene
+    assert np.all(vertices[:, 2] == 0)
+    assert np.all(vertices[:, :2].min(axis=0) < s.measured[:, :2].min(axis=0))
+    assert np.all(vertices[:, :2].max(axis=0) > s.measured[:, :2].max(axis=0))
+    assert_in_view(view, np.vstack([s.measured, s.magnified("nominal"), s.magnified("calibrated")]))
+
+
+def float32(packed):
+    """A float32 array packed by meshcat (a msgpack extension or raw bytes)."""
+    return np.frombuffer(getattr(packed, "data", packed), dtype=np.float32)
+
+
+def assert_in_view(view, points):
+    """Every point (world frame) lies inside the camera's vertical field of view, in front of it."""
+    camera = view.camera()
+
+    def world(p):  # three.js (x, y, z) = world (x, z, -y)
+        return np.array([p[0], -p[2], p[1]])
+
+    eye, target = world(camera["position"]), world(camera["target"])
+    axis = (target - eye) / np.linalg.norm(target - eye)
+    rays = points - eye
+    angles = np.degrees(np.arccos(np.clip(rays @ axis / np.linalg.norm(rays, axis=1), -1, 1)))
+    assert angles.max() < CAMERA_FOV_DEG / 2, angles.max()
+    assert np.linalg.norm(eye - target) < 4 * view.extent  # not lost in the distance either
+
+
+def test_pose_steps_from_the_page_and_the_caption_follows(demo_view):
+    """POST /pincal/pose moves the robots and the pose markers; /pincal/state returns the pose and its errors."""
     server, view = demo_view
     tree = server._bridge.tree
-    link = tree["meshcat"]["pincal"]["nominal"]["visuals"]
+    link = tree["meshcat"]["pincal"]["robots"]["nominal"]["visuals"]
     name = sorted(link)[-1]
     before = link[name].transform
-    label = view.show_pose(5)
-    assert label.startswith("pose 6/160 (") and "mm" in label
+
+    def request(path, method="GET"):
+        req = urllib.request.Request(
+            server.url.removesuffix("/pincal/") + path, method=method, data=b"" if method == "POST" else None
+        )
+        return json.loads(urllib.request.urlopen(req, timeout=10).read())
+
+    state = request("/pincal/pose?index=5", "POST")
+    assert state["pose"] == 5 and view.pose_index == 5
+    assert (
+        state["caption"].startswith("pose 6 of 160 (") and "nominal 0." in state["caption"] and "mm" in state["caption"]
+    )
+    assert state["summary"].startswith("all 160 poses: mean position error nominal 0.6")
+    assert [label["text"] for label in state["labels"]] == ["measured", "nominal x200", "calibrated x5000"]
     assert link[name].transform != before
-    view.set_visible("calibrated", False)
-    assert server.scene_properties("meshcat/pincal/calibrated") == {"visible": False}
-    view.set_visible("all", True)
-    assert server.scene_properties("meshcat/pincal/calibrated") == {"visible": True}
-    assert tree.animation is not None  # the stepping animation
+    marker = umsgpack.unpackb(tree["meshcat"]["pincal"]["pose"]["measured"]["0"].transform)["matrix"]
+    marker = np.asarray(marker, dtype=float).reshape(4, 4).T  # column-major
+    np.testing.assert_allclose(marker[:3, 3], view.scene.measured[view.scene.rows_of(5)[0]], atol=1e-6)
+    assert request("/pincal/state") == state
+    assert request("/pincal/pose?index=160", "POST")["pose"] == 0  # wraps around
+    with pytest.raises(urllib.error.HTTPError, match="400"):
+        request("/pincal/pose?index=next", "POST")
+    assert view.show_pose(2).startswith("pose 3 of 160")  # the terminal's stepping
+    assert request("/pincal/state")["pose"] == 2
     with pytest.raises(ValueError, match="pose 161: the data hold 160 configurations"):
         view.show_pose(160)
     view.show_pose(0)
+
+
+def test_layers_toggle_by_name(demo_view):
+    """set_visible records the visibility property of a layer, or of all of them."""
+    server, view = demo_view
+    view.set_visible("calibrated_errors", False)
+    assert server.scene_properties(f"meshcat/{PARTS['calibrated_errors']}") == {"visible": False}
+    view.set_visible("all", True)
+    assert server.scene_properties(f"meshcat/{PARTS['calibrated_errors']}") == {"visible": True}
+    with pytest.raises(ValueError, match="unknown part 'robots'"):
+        view.set_visible("robots", True)
 
 
 def test_calibrated_geometry_follows_the_calibrated_joints(tx60):
@@ -198,3 +294,38 @@ def test_mesh_robots_take_the_view_colours():
         assert obj["object"]["type"] == "Mesh", path
         colour = NOMINAL_COLOUR if "/nominal/" in path else CALIBRATED_COLOUR
         assert obj["materials"][0]["color"] == colour, path
+
+
+def test_unresolvable_meshes_fall_back_to_capsules(copied_panda):
+    """A copied Panda URDF is drawn as capsules with a one-line notice; the camera frames the small robot."""
+    from pincal.commands.view import scene_of_folder
+
+    urdf, folder, _ = copied_panda
+    scene, found = scene_of_folder(folder)
+    assert found == urdf
+    server, view = open_view(scene, urdf)
+    try:
+        objects = {p.removeprefix("meshcat/"): o for p, o in server.scene_objects().items()}
+    finally:
+        server.close()
+    assert view.notice is not None and "\n" not in view.notice
+    assert "could not be found" in view.notice and "capsules" in view.notice and "--package-dir" in view.notice
+    for robot in ("calibrated", "nominal"):
+        links = [p for p in objects if p.startswith(f"{PARTS[robot]}/visuals/link_")]
+        assert len(links) >= 6, robot
+    assert_in_view(view, np.vstack([scene.measured, scene.magnified("nominal")]))
+
+
+def test_view_command_prints_the_notice_and_takes_package_dirs(copied_panda, capsys):
+    """`pincal view` exits 0 with the capsule notice; with --package-dir the meshes load and no notice is printed."""
+    from pincal.cli import main
+
+    urdf, folder, package_root = copied_panda
+    assert main(["view", str(folder), "--duration", "0.1"]) == 0
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "drawing the chain as capsules" in err
+    assert main(["view", str(folder), "--duration", "0.1", "--package-dir", str(package_root)]) == 0
+    assert "capsules" not in capsys.readouterr().err
+    assert main(["view", str(folder), "--package-dir", str(folder / "missing")]) == 2
+    err = capsys.readouterr().err
+    assert "--package-dir" in err and "missing: not a folder" in err

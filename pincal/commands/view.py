@@ -23,14 +23,18 @@ def _stop_on_sigterm() -> None:
 
 
 def scene_of_folder(
-    folder: str | Path, data: str | Path | None = None, factor: float | None = None
+    folder: str | Path,
+    data: str | Path | None = None,
+    factor: float | None = None,
+    calibrated_factor: float | None = None,
 ) -> tuple[Any, Path]:
     """The scene of a result folder (its ``report.json`` and the rows it used); returns it and the URDF.
 
     Args:
         folder: a folder written by ``pincal calibrate`` or ``pincal demo`` (or its report.json).
         data: a measurement CSV to show instead of the folder's rows, or None.
-        factor: magnification of the errors, or None for automatic.
+        factor: magnification of the nominal model's errors, or None for automatic.
+        calibrated_factor: magnification of the calibrated model's errors, or None for automatic.
     """
     import numpy as np
 
@@ -60,17 +64,31 @@ def scene_of_folder(
         tool_points=None if points is None else np.asarray(points, dtype=float),
         factor=factor,
         tracker_from_base=None if tracker is None else np.asarray(tracker, dtype=float),
+        calibrated_factor=calibrated_factor,
     )
     return scene, loaded.urdf
 
 
-def serve(scene: Any, urdf: str | Path, port: int | None = None, pose: int = 0, duration: float | None = None) -> int:
-    """Serve a scene until Ctrl-C (or ``duration`` seconds); step through poses on a terminal."""
+def serve(
+    scene: Any,
+    urdf: str | Path,
+    port: int | None = None,
+    pose: int = 0,
+    duration: float | None = None,
+    package_dirs: list[str] | None = None,
+) -> int:
+    """Serve a scene until Ctrl-C (or ``duration`` seconds); step through poses on a terminal.
+
+    ``package_dirs`` are searched first for ``package://`` meshes, then the URDF's ancestors.
+    """
+    from ..robot_geometry import package_dirs_for
     from ..visualization import open_view
 
     _stop_on_sigterm()
-    server, view = open_view(scene, urdf, port=port, pose=pose)
+    server, view = open_view(scene, urdf, port=port, pose=pose, package_dirs=package_dirs_for(urdf, package_dirs or ()))
     try:
+        if view.notice:
+            print(view.notice, file=sys.stderr, flush=True)
         print(f"pincal view: {scene.title}")
         print(f"open {server.url} in a browser (listening on 127.0.0.1 only; Ctrl-C stops)", flush=True)
         if duration is not None:
@@ -127,12 +145,16 @@ def cmd_view(args: argparse.Namespace) -> int:
     is_result = target is not None and (Path(target).is_dir() or target.endswith(".json"))
     if args.pose is not None and args.pose < 1:
         raise InputError(f"--pose {args.pose}: poses are numbered from 1")
-    if args.factor is not None and not args.factor > 0:
-        raise InputError(f"--factor {args.factor}: must be positive")
+    for option, value in (("--factor", args.factor), ("--calibrated-factor", args.calibrated_factor)):
+        if value is not None and not value > 0:
+            raise InputError(f"{option} {value}: must be positive")
+    for folder in args.package_dir:
+        if not Path(folder).is_dir():
+            raise InputError(f"--package-dir {folder}: not a folder")
     if is_result:
         if args.urdf or args.tool_frame or args.base_frame:
             raise InputError("a result folder names its robot; drop --urdf, --tool-frame and --base-frame")
-        scene, urdf = scene_of_folder(target, args.data, args.factor)
+        scene, urdf = scene_of_folder(target, args.data, args.factor, args.calibrated_factor)
     else:
         if args.data is None:
             raise InputError(
@@ -148,7 +170,7 @@ def cmd_view(args: argparse.Namespace) -> int:
     pose = 0 if args.pose is None else args.pose - 1
     if scene.n_configurations and pose >= scene.n_configurations:
         raise InputError(f"--pose {args.pose}: the data hold {scene.n_configurations} configurations")
-    return serve(scene, urdf, port=args.port, pose=pose, duration=args.duration)
+    return serve(scene, urdf, port=args.port, pose=pose, duration=args.duration, package_dirs=args.package_dir)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -168,7 +190,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     view.add_argument("--base-frame", help="base frame {S} (with --data)")
     view.add_argument("--data", metavar="D.csv", help="measurements to show (default: the result folder's rows)")
     view.add_argument("--pose", type=int, help="measured configuration shown first, from 1 (default: 1)")
-    view.add_argument("--factor", type=float, help="magnification of the drawn errors (default: automatic, e.g. 200)")
+    view.add_argument(
+        "--factor",
+        type=float,
+        help="magnification of the nominal model's errors and of the ghost robot (default: automatic, e.g. 200)",
+    )
+    view.add_argument(
+        "--calibrated-factor",
+        type=float,
+        help="magnification of the calibrated model's errors (default: automatic, e.g. 5000)",
+    )
+    view.add_argument(
+        "--package-dir",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="folder holding the packages of package:// mesh paths (repeatable, like ROS's package path); "
+        "meshes that still cannot be read are drawn as capsules",
+    )
     view.add_argument("--port", type=int, help="web port (default: a free one); the server listens on 127.0.0.1")
     view.add_argument("--duration", type=float, help="serve this many seconds, then exit (default: until Ctrl-C)")
     view.set_defaults(func=cmd_view, default_robot="tx60", robot=None)
