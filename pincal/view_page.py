@@ -190,8 +190,10 @@ function pincalPlaceLabels() {{
       var div = divs[k];
       if (!div) return;
       div.style.display = v.z < 1 ? "block" : "none";
-      div.style.left = ((v.x + 1) / 2 * w + 12) + "px";
-      div.style.top = ((1 - v.y) / 2 * h - 8 + 16 * (k - 1)) + "px";
+      // the measured point's label on its left, the predictions' on their right, one above the other
+      var x = (v.x + 1) / 2 * w, y = (1 - v.y) / 2 * h;
+      div.style.left = (k === 0 ? x - 14 - div.offsetWidth : x + 14) + "px";
+      div.style.top = (y - 9 + (k === 0 ? 0 : 11 * (2 * k - 3))) + "px";
     }});
   }}
   requestAnimationFrame(pincalPlaceLabels);

@@ -1,9 +1,11 @@
-"""The view in a real browser: headless Chromium draws both robots and the error vectors.
+"""The view in a real browser: headless Chromium draws both robots, both models' errors and the caption.
 
 Chromium is driven by selenium through Debian's chromedriver: load the page, wait until every
-mesh of the scene has reached the browser, let it render, take a screenshot. Each screenshot is
-compared with one of the same page with pincal's scene hidden: pixels are counted by hue
-(nominal robot orange, calibrated robot teal, nominal errors magenta, calibrated errors blue).
+mesh of the scene has reached the browser, let it render, take a screenshot. Layers are shown
+one at a time (through the websocket, without reloading) and compared with the page with every
+layer hidden: pixels are counted by hue (nominal ghost orange, calibrated robot teal, nominal
+errors magenta, calibrated errors blue). The screenshots are written into the test's temporary
+folder (its path is printed).
 Skipped where Chromium, chromedriver or selenium is missing (``apt-get install chromium
 chromium-driver``, ``pip install ".[test]"``; CI has them).
 """
@@ -35,8 +37,8 @@ pytestmark = pytest.mark.skipif(
 
 #: Hue windows [deg] of the colour classes (see pincal.visualization's colours).
 CLASSES = {
-    "nominal robot": (12.0, 48.0),  # orange 0xd95f02, seen through the teal ghost too
-    "calibrated robot": (150.0, 180.0),  # teal 0x1b9e77, semi-transparent
+    "nominal robot": (12.0, 48.0),  # orange 0xd95f02, the semi-transparent ghost
+    "calibrated robot": (150.0, 180.0),  # teal 0x1b9e77, solid
     "nominal errors": (315.0, 340.0),  # magenta 0xe7298a
     "calibrated errors": (195.0, 215.0),  # blue 0x1f78b4
 }
@@ -75,22 +77,35 @@ def browser(tmp_path_factory) -> Iterator[Any]:
     driver.quit()
 
 
-def screenshot(driver: Any, url: str, n_meshes: int, timeout_s: float = 60.0) -> np.ndarray:
-    """Load ``url``, wait until its scene holds ``n_meshes`` meshes, render, return RGB floats."""
-    from matplotlib.image import imread
-
+def load(driver: Any, url: str, n_meshes: int, timeout_s: float = 60.0) -> None:
+    """Load ``url`` and wait until its scene holds ``n_meshes`` meshes and the caption is filled."""
     driver.get(url)
     assert driver.title.startswith("pincal: nominal") and "errors magnified x" in driver.title, driver.title
     deadline = time.monotonic() + timeout_s
     count = -1
     while time.monotonic() < deadline:
         count = driver.execute_script("return typeof viewer === 'undefined' ? -1 : (() => {" + COUNT_MESHES + "})();")
-        if count >= n_meshes:
+        if count >= n_meshes and caption(driver):
             break
         time.sleep(0.2)
     assert count >= n_meshes, f"the page shows {count} of {n_meshes} meshes after {timeout_s} s"
-    time.sleep(1.0)  # the properties and transforms that follow the last object, and a few frames
-    image = imread(io.BytesIO(driver.get_screenshot_as_png()), format="png")[..., :3]
+    time.sleep(0.8)  # the properties and transforms that follow the last object, and a few frames
+
+
+def caption(driver: Any) -> str:
+    """The page's caption of the current pose."""
+    return str(driver.execute_script("return document.getElementById('pincal-pose').textContent;"))
+
+
+def capture(driver: Any, path: Any = None, settle_s: float = 0.6) -> np.ndarray:
+    """Screenshot of the page as RGB floats after ``settle_s`` (written to ``path`` too when given)."""
+    from matplotlib.image import imread
+
+    time.sleep(settle_s)
+    png = driver.get_screenshot_as_png()
+    if path is not None:
+        path.write_bytes(png)
+    image = imread(io.BytesIO(png), format="png")[..., :3]
     assert image.shape[:2] == (SIZE[1], SIZE[0]), image.shape
     return image
 
@@ -105,6 +120,25 @@ def colour_counts(image: np.ndarray) -> dict[str, int]:
     return {name: int(np.sum(coloured & (hue >= lo) & (hue < hi))) for name, (lo, hi) in CLASSES.items()}
 
 
+def n_meshes_of(server: Any) -> int:
+    """Number of meshes the server holds (robots' links, the pose's spheres and vectors)."""
+    return sum(o["object"]["type"] == "Mesh" for o in server.scene_objects().values())
+
+
+def only(view: Any, *parts: str) -> None:
+    """Show only the given layers."""
+    view.set_visible("all", False)
+    for part in parts:
+        view.set_visible(part, True)
+
+
+@pytest.fixture(scope="module")
+def shots(tmp_path_factory):
+    """The folder the screenshots are written to."""
+    folder = tmp_path_factory.mktemp("screenshots")
+    return folder
+
+
 @pytest.fixture(scope="module")
 def view(demo_folder):
     """The view of the demo folder, served in this process, and the number of its meshes."""
@@ -113,45 +147,79 @@ def view(demo_folder):
 
     scene, urdf = scene_of_folder(demo_folder)
     server, view = open_view(scene, urdf)
-    n_meshes = sum(o["object"]["type"] == "Mesh" for o in server.scene_objects().values())
-    yield server, view, n_meshes
+    yield server, view, n_meshes_of(server)
     server.close()
 
 
-def test_chromium_draws_both_robots_and_the_error_vectors(browser, view, capsys):
-    """Against the empty scene, the full view adds pixels of all four colours; each robot alone shows its own."""
+def test_chromium_shows_both_robots_both_models_errors_and_the_caption(browser, view, shots, capsys):
+    """Each layer adds pixels of its own colour; ghost and calibrated robot differ; the caption names the pose."""
     server, v, n_meshes = view
     assert n_meshes > 20
+    load(browser, server.url, n_meshes)
+    assert caption(browser).startswith("pose 1 of 160 (identification): position error nominal 0.")
+    full = colour_counts(capture(browser, shots / "demo_pose_1.png"))
+
     v.set_visible("all", False)
-    empty = colour_counts(screenshot(browser, server.url, n_meshes))
-
+    empty = colour_counts(capture(browser))
+    alone = {}
+    for name, parts in {
+        "calibrated robot": ("calibrated",),
+        "nominal robot": ("nominal",),
+        "calibrated errors": ("calibrated_errors", "pose"),
+        "nominal errors": ("nominal_errors", "pose"),
+    }.items():
+        only(v, *parts)
+        alone[name] = {k: n - empty[k] for k, n in colour_counts(capture(browser)).items()}
     v.set_visible("all", True)
-    v.set_visible("frames", False)  # the triads' RGB axes would blur the colour classes
-    full = colour_counts(screenshot(browser, server.url, n_meshes))
-    added = {k: full[k] - empty[k] for k in CLASSES}
 
-    only = {}
-    for robot in ("nominal", "calibrated"):
-        v.set_visible("all", False)
-        v.set_visible(robot, True)
-        only[robot] = colour_counts(screenshot(browser, server.url, n_meshes))
-    v.set_visible("all", True)
+    browser.execute_script("pincalGo(119);")  # the page's own stepping (slider, buttons, keys)
+    deadline = time.monotonic() + 10
+    while not caption(browser).startswith("pose 120 of 160") and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert caption(browser).startswith("pose 120 of 160 (validation)"), caption(browser)
+    assert v.pose_index == 119
+    later = colour_counts(capture(browser, shots / "demo_pose_120.png"))
+    v.show_pose(0)
     with capsys.disabled():
-        print(f"\nbrowser pixels, empty {empty}\n  full - empty {added}")
-        print(f"  nominal only {only['nominal']}\n  calibrated only {only['calibrated']}")
+        print(f"\nscreenshots in {shots}\nbrowser pixels, empty {empty}\n  full view {full}\n  pose 120 {later}")
+        for name, counts in alone.items():
+            print(f"  {name} alone - empty {counts}")
 
-    assert added["nominal robot"] > 3000, added
-    assert added["calibrated robot"] > 300, added
-    assert added["nominal errors"] > 1500, added
-    assert added["calibrated errors"] > 100, added
-    # each robot alone is drawn in its own colour, and not in the other's
-    for robot, other in (("nominal", "calibrated"), ("calibrated", "nominal")):
-        alone = {k: only[robot][k] - empty[k] for k in CLASSES}
-        assert alone[f"{robot} robot"] > 5000 and alone[f"{other} robot"] < 200, (robot, alone)
+    for counts in (full, later):  # in the full view both robots show, each in its own colour
+        assert counts["calibrated robot"] > 5000 and counts["nominal robot"] > 1500, counts
+        assert counts["nominal errors"] > 300 and counts["calibrated errors"] > 300, counts
+    robots = alone["calibrated robot"], alone["nominal robot"]
+    assert robots[0]["calibrated robot"] > 5000 and robots[0]["nominal robot"] < 200, robots
+    assert robots[1]["nominal robot"] > 3000 and robots[1]["calibrated robot"] < 200, robots
+    assert alone["calibrated errors"]["calibrated errors"] > 300, alone  # 0.015 mm errors, x5000
+    assert alone["nominal errors"]["nominal errors"] > 300, alone
+    legend = browser.execute_script("return document.getElementById('pincal-legend').textContent;")
+    assert "its error x200" in legend and "its error x5000" in legend
+
+
+def test_copied_panda_renders_as_capsules(browser, copied_panda, shots):
+    """A Panda whose package:// meshes cannot be resolved is drawn as capsules, the ghost beside the calibrated one."""
+    from pincal.commands.view import scene_of_folder
+    from pincal.visualization import open_view
+
+    urdf, folder, _ = copied_panda
+    scene, _ = scene_of_folder(folder)
+    server, v = open_view(scene, urdf)
+    try:
+        assert v.notice is not None and "capsules" in v.notice
+        load(browser, server.url, n_meshes_of(server))
+        assert caption(browser).startswith("pose 1 of 40")
+        full = colour_counts(capture(browser, shots / "panda_fallback.png"))
+        only(v, "calibrated")
+        calibrated = colour_counts(capture(browser))
+    finally:
+        server.close()
+    assert full["calibrated robot"] > 1000 and full["nominal robot"] > 1000, full  # seen through the ghost
+    assert calibrated["calibrated robot"] > 2000 and calibrated["nominal robot"] < 200, calibrated
 
 
 def test_pincal_view_command_serves_the_page(browser, view, demo_folder):
-    """`pincal view DIR` prints a 127.0.0.1 URL whose page Chromium renders with the robots and vectors."""
+    """`pincal view DIR` prints a 127.0.0.1 URL whose page Chromium renders with the robots, vectors and caption."""
     _, _, n_meshes = view
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     command = [sys.executable, "-m", "pincal", "view", str(demo_folder), "--duration", "120"]
@@ -164,9 +232,11 @@ def test_pincal_view_command_serves_the_page(browser, view, demo_folder):
                 url = line.split()[1]
                 break
         assert url is not None, process.stderr.read() if process.stderr else ""
-        counts = colour_counts(screenshot(browser, url, n_meshes))
+        load(browser, url, n_meshes)
+        counts = colour_counts(capture(browser))
+        assert caption(browser).startswith("pose 1 of 160")
     finally:
         process.terminate()  # SIGTERM: the command closes its server and exits 0
         returncode = process.wait(timeout=30)
     assert returncode == 0
-    assert counts["nominal robot"] > 3000 and counts["nominal errors"] > 1500, counts
+    assert counts["calibrated robot"] > 5000 and counts["nominal robot"] > 1500, counts
