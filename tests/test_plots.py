@@ -1,7 +1,10 @@
-"""Plots of a calibration: the files written, their units and the SIMULATED label."""
+"""Plots of a calibration: the files written, their scales, units, legends and the SIMULATED label."""
 
 from __future__ import annotations
 
+import dataclasses
+
+import numpy as np
 import pytest
 
 import pincal.plots as plots
@@ -35,6 +38,13 @@ def figures(monkeypatch):
                 "titles": [ax.get_title() for ax in fig.axes],
                 "ylabels": [ax.get_ylabel() for ax in fig.axes],
                 "xlabels": [ax.get_xlabel() for ax in fig.axes],
+                "yscales": [ax.get_yscale() for ax in fig.axes],
+                "xscales": [ax.get_xscale() for ax in fig.axes],
+                "texts": [t.get_text() for ax in fig.axes for t in ax.texts],
+                "axis_legends": [ax.get_legend() is not None for ax in fig.axes],
+                "figure_legends": len(fig.legends),
+                "bars": [[(c.get_label(), len(c)) for c in ax.containers] for ax in fig.axes],
+                "collections": [len(ax.collections) for ax in fig.axes],
             }
         )
         return save(fig, path)
@@ -44,7 +54,7 @@ def figures(monkeypatch):
 
 
 def test_write_result_plots_writes_every_figure(results, tmp_path, figures):
-    """Per-pose errors and histograms per set, and the convergence figure, as PNG files."""
+    """Per-pose errors and histograms per set, the workspace and the convergence figure, as PNG files."""
     written = plots.write_result_plots(results["igwo+lm"], tmp_path)
     names = [p.name for p in written]
     assert names == [
@@ -52,30 +62,85 @@ def test_write_result_plots_writes_every_figure(results, tmp_path, figures):
         "histograms_identification.png",
         "pose_errors_validation.png",
         "histograms_validation.png",
+        "workspace_errors.png",
         "convergence.png",
     ]
     for path in written:
         assert path.read_bytes()[:8] == PNG_MAGIC
-    assert len(figures) == 5
+    assert len(figures) == 6
     for fig in figures:
         assert "SIMULATED" in fig["suptitle"] + " ".join(fig["titles"])
-    pose = figures[2]
-    assert pose["ylabels"] == ["position error [mm]", "attitude error [deg]"] and "validation set" in pose["titles"][0]
-    assert figures[1]["xlabels"] == ["position error [mm]", "attitude error [deg]"]
+        assert "equivalent" not in " ".join(fig["ylabels"] + fig["xlabels"] + fig["titles"] + fig["texts"])
 
 
-def test_convergence_has_a_global_panel_and_an_lm_panel(results, tmp_path, figures):
-    """IGWO+LM: the pack's best fitness [eq. 13] and the LM cost; LM alone: the LM panel only."""
-    plots.plot_stage_convergence(results["igwo+lm"], tmp_path / "a.png")
+def test_pose_errors_read_on_log_axes_with_their_means(results, tmp_path, figures):
+    """Both models on log axes, each model's mean drawn and written, the legend outside the axes."""
+    result = results["igwo+lm"]
+    plots.plot_pose_errors(result, tmp_path / "p.png")
+    (fig,) = figures
+    assert fig["ylabels"] == ["position error [mm], log scale", "attitude error [deg], log scale"]
+    assert fig["yscales"] == ["log", "log"] and "validation set" in fig["titles"][0]
+    assert fig["figure_legends"] == 1 and not any(fig["axis_legends"])
+    means = [t for t in fig["texts"] if t.startswith("mean ")]
+    assert len(means) == 4 and any(t.endswith(" mm") for t in means) and any(t.endswith(" deg") for t in means)
+    before, after = plots._before_after(result, result.validation)
+    assert f"mean {before[0].mean():.3g} mm" in means and f"mean {after[0].mean():.3g} mm" in means
+
+
+def test_histograms_bin_each_model_on_its_own_range(results, tmp_path, figures):
+    """Log x axes; each model has 15 bins between its own extremes, so the calibrated errors spread over many bins."""
+    result = results["igwo+lm"]
+    plots.plot_error_histograms(result, tmp_path / "h.png")
+    (fig,) = figures
+    assert fig["xscales"] == ["log", "log"]
+    assert fig["xlabels"] == ["position error [mm], log scale", "attitude error [deg], log scale"]
+    assert fig["figure_legends"] == 1 and not any(fig["axis_legends"])
+    for containers in fig["bars"]:
+        assert [n for _, n in containers] == [15, 15]
+    _, after = plots._before_after(result, result.validation)
+    counts, _ = np.histogram(after[0], bins=np.geomspace(after[0].min() / 1.05, after[0].max() * 1.05, 16))
+    assert np.count_nonzero(counts) >= 8
+
+
+def test_workspace_figure_plots_both_models_against_distance(results, tmp_path, figures):
+    """Error [mm, log] against the tool's distance from {S} [m]: both models, identification and validation rows."""
+    plots.plot_workspace_errors(results["igwo+lm"], tmp_path / "w.png")
+    (fig,) = figures
+    assert fig["xlabels"] == ["distance of the tool from the base frame {S} [m]"]
+    assert fig["ylabels"] == ["position error [mm], log scale"] and fig["yscales"] == ["log"]
+    assert fig["collections"] == [4] and fig["figure_legends"] == 1
+
+
+def test_convergence_states_its_units_and_what_the_global_stage_found(results, tmp_path, figures):
+    """LM cost per step on a log axis; the global stage's gain over its start, or a note that it found none."""
+    result = results["igwo+lm"]
+    plots.plot_stage_convergence(result, tmp_path / "a.png")
     plots.plot_stage_convergence(results["lm"], tmp_path / "b.png")
-    two, one = figures
-    assert two["ylabels"] == ["best fitness, eq. 13 [mm-equivalent]", "least-squares cost [mm^2-equivalent]"]
-    assert two["xlabels"] == ["iteration", "accepted LM step"]
-    assert one["ylabels"] == ["least-squares cost [mm^2-equivalent]"]
+    improving = [
+        dataclasses.replace(s, history=np.array([2.0, 1.5, 1.2, 1.2])) if s.history_kind == "fitness" else s
+        for s in result.stages
+    ]
+    plots.plot_stage_convergence(dataclasses.replace(result, stages=tuple(improving)), tmp_path / "c.png")
+    two, one, gained = figures
+    flat = np.ptp(next(s.history for s in result.stages if s.history_kind == "fitness")) == 0
+    if flat:  # the demo's pack, seeded by the LM probe, finds nothing better
+        assert any("found no improvement over its start" in t for t in two["texts"])
+    assert two["ylabels"][1] == "sum of squared residuals, log scale" and two["yscales"][1] == "log"
+    assert "cost in mm², with 1 rad of attitude error counted as 10 mm" in two["titles"][1]
+    assert one["ylabels"] == ["sum of squared residuals, log scale"] and one["xlabels"] == [
+        "accepted Levenberg-Marquardt step"
+    ]
+    assert gained["ylabels"][0].startswith("improvement of the best eq. 13 fitness")
+    assert "fitness in mm, with 1 rad of attitude error counted as 10 mm" in gained["titles"][0]
     assert "Convergence of igwo+lm" in two["suptitle"] and "(SIMULATED data)" in two["suptitle"]
 
 
 def test_without_validation_only_identification_plots(results, tmp_path):
-    """A result without a validation set gets the identification figures and the convergence."""
+    """A result without a validation set gets the identification figures, the workspace and the convergence."""
     names = [p.name for p in plots.write_result_plots(results["lm"], tmp_path)]
-    assert names == ["pose_errors_identification.png", "histograms_identification.png", "convergence.png"]
+    assert names == [
+        "pose_errors_identification.png",
+        "histograms_identification.png",
+        "workspace_errors.png",
+        "convergence.png",
+    ]
