@@ -242,7 +242,8 @@ def test_view_command_serves_for_a_duration(demo_folder, capsys):
     """`pincal view DIR --duration` prints the localhost URL and exits 0."""
     assert main(["view", str(demo_folder), "--duration", "0.2", "--pose", "3"]) == 0
     out = capsys.readouterr().out
-    assert "errors magnified x200 (SIMULATED data)" in out and "open http://127.0.0.1:" in out
+    assert "errors magnified x200 (nominal) and x5000 (calibrated) (SIMULATED data)" in out
+    assert "open http://127.0.0.1:" in out
 
 
 def test_view_of_a_data_set_against_a_robot(campaign, capsys):
