@@ -29,7 +29,7 @@ def test_errors_share_one_root():
 
 
 def test_moved_names_stay_importable_from_their_old_modules():
-    """Names moved to files, urdf_text, sidecar and measurement_files are the same objects at their old paths."""
+    """Names moved to other modules (files, sidecar, robot_geometry, ...) are the same objects at their old paths."""
     moved = {
         "pincal.export": {
             "pincal.files": ["write_files_atomically"],
@@ -63,6 +63,7 @@ def test_moved_names_stay_importable_from_their_old_modules():
             ]
         },
         "pincal.compensation": {"pincal.measurement_files": ["Targets", "read_targets"]},
+        "pincal.visualization": {"pincal.robot_geometry": ["package_dirs_for", "visual_geometry"]},
     }
     for old_name, homes in moved.items():
         old = importlib.import_module(old_name)
