@@ -329,3 +329,26 @@ def test_view_command_prints_the_notice_and_takes_package_dirs(copied_panda, cap
     assert main(["view", str(folder), "--package-dir", str(folder / "missing")]) == 2
     err = capsys.readouterr().err
     assert "--package-dir" in err and "missing: not a folder" in err
+
+
+def test_terminal_steps_through_the_poses(demo_view, monkeypatch, capsys):
+    """Enter steps on, p back, a number jumps, q quits; each step prints the pose's caption."""
+    from pincal.commands.view import _step
+
+    server, view = demo_view
+    view.show_pose(0)
+    answers = iter(["", "", "p", "7", "x", "q"])
+    monkeypatch.setattr("builtins.input", lambda prompt: next(answers))
+    _step(view)
+    out = capsys.readouterr().out.splitlines()
+    assert [line.split(" (")[0] for line in out if line.startswith("pose ")] == [
+        "pose 1 of 160",
+        "pose 2 of 160",
+        "pose 3 of 160",
+        "pose 2 of 160",
+        "pose 7 of 160",
+        "pose 7 of 160",
+    ]
+    assert "not understood: 'x'" in out and view.pose_index == 6
+    assert json.loads(urllib.request.urlopen(server.url + "state", timeout=10).read())["pose"] == 6
+    view.show_pose(0)
