@@ -30,11 +30,16 @@ DEFAULT_TOLERANCE = 1e-7
 
 
 def priority_order(problem: CalibrationProblem) -> Array:
-    """Parameter indices in the order they are offered a place: tracker, targets, joints, tool."""
+    """Parameter indices in the order they are offered a place: tracker, targets, joints, tool, compliance.
+
+    Compliance comes last: a deflection that the geometry can already explain (a torque that
+    barely changes over the poses acts as a joint offset) is fixed, not the geometry.
+    """
     kin = np.arange(problem.n_kinematic)
     points = np.arange(problem.point_block.start, problem.point_block.stop)
     tracker = np.arange(problem.tracker_block.start, problem.tracker_block.stop)
-    return np.concatenate([tracker, points, kin])
+    compliance = np.arange(problem.compliance_block.start, problem.compliance_block.stop)
+    return np.concatenate([tracker, points, kin, compliance])
 
 
 def observable_parameters(

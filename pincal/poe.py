@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
@@ -30,6 +31,9 @@ from numpy.typing import ArrayLike
 from . import lie
 from .exceptions import ChainError, FrameNotFound, JointNotFound, ShapeError, UnsupportedJoint
 from .lie import Array
+
+if TYPE_CHECKING:
+    from .compliance import GravityDeflection
 
 #: Joint kinds a chain may hold.
 REVOLUTE, PRISMATIC = "revolute", "prismatic"
@@ -78,7 +82,8 @@ def poe_forward_soa(twists: ArrayLike, tool: ArrayLike, Q: ArrayLike) -> tuple[l
     Args:
         twists: ``(..., n, 6)`` twists, Pinocchio order.
         tool: ``(..., 4, 4)`` tool transforms.
-        Q: ``(N, n)`` joint values.
+        Q: ``(N, n)`` joint values, or ``(..., N, n)`` (one set per parameter set, e.g. the
+            effective angles of a compliance block).
 
     Returns:
         ``R[a][b]`` and ``p[a]``: nested lists of ``(..., N)`` arrays (rotation and position
@@ -88,16 +93,16 @@ def poe_forward_soa(twists: ArrayLike, tool: ArrayLike, Q: ArrayLike) -> tuple[l
     tool = np.asarray(tool, dtype=float)
     Q = np.asarray(Q, dtype=float)
     n = twists.shape[-2]
-    if Q.ndim != 2 or Q.shape[1] != n:
+    if Q.ndim < 2 or Q.shape[-1] != n:
         raise ShapeError("joint values Q", f"(N, {n})", Q.shape)
     if n == 0:
-        shape = np.broadcast_shapes(twists.shape[:-2], tool.shape[:-2]) + (len(Q),)
+        shape = np.broadcast_shapes(twists.shape[:-2], tool.shape[:-2], Q.shape[:-1])
         R_acc = [[np.full(shape, float(a == b)) for b in range(3)] for a in range(3)]
         p_acc = [np.zeros(shape) for _ in range(3)]
     else:
-        R_acc, p_acc = _joint_exp_soa(twists[..., 0, :], Q[:, 0])
+        R_acc, p_acc = _joint_exp_soa(twists[..., 0, :], Q[..., 0])
     for i in range(1, n):
-        R, p = _joint_exp_soa(twists[..., i, :], Q[:, i])
+        R, p = _joint_exp_soa(twists[..., i, :], Q[..., i])
         p_acc = [p_acc[a] + R_acc[a][0] * p[0] + R_acc[a][1] * p[1] + R_acc[a][2] * p[2] for a in range(3)]
         R_acc = [
             [R_acc[a][0] * R[0][b] + R_acc[a][1] * R[1][b] + R_acc[a][2] * R[2][b] for b in range(3)] for a in range(3)
@@ -198,6 +203,10 @@ class PoeModel:
         joint_frames: ``(n, 4, 4)`` each joint's frame in {S} at the zero configuration
             (of the source model: the reference a calibrated joint frame stays close to).
         locked_q: full Pinocchio configuration used for the joints off the chain.
+        compliance: the joints' deflection under gravity
+            (:class:`~pincal.compliance.GravityDeflection`), or None for a rigid arm: with it,
+            :meth:`forward` and :meth:`pose` place the arm at
+            the effective angles of the joint readings (eq. C1 there).
     """
 
     twists: Array
@@ -213,6 +222,7 @@ class PoeModel:
     local_axes: Array
     joint_frames: Array
     locked_q: Array
+    compliance: GravityDeflection | None = None
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -333,6 +343,9 @@ class PoeModel:
     def forward(self, Q: ArrayLike) -> Array:
         """Tool poses in the base frame (eq. 1), vectorised over configurations.
 
+        With a :attr:`compliance`, at the effective angles of the readings (eq. C1 of
+        :mod:`pincal.compliance`).
+
         Args:
             Q: ``(N, n)`` joint values [rad or m], or one ``(n,)`` configuration.
 
@@ -341,8 +354,14 @@ class PoeModel:
         """
         Q = np.asarray(Q, dtype=float)
         single = Q.ndim == 1
-        T = poe_forward(self.twists, self.tool_matrix, Q[None] if single else Q)
+        Q2 = self.effective_joints(Q[None] if single else Q)
+        T = poe_forward(self.twists, self.tool_matrix, Q2)
         return T[0] if single else T
+
+    def effective_joints(self, Q: ArrayLike) -> Array:
+        r"""Where the joints stand at readings ``Q``: :math:`\theta + \Delta\theta(\theta)` (``Q`` when rigid)."""
+        Q = np.asarray(Q, dtype=float)
+        return Q if self.compliance is None else self.compliance.effective_joints(Q)
 
     def pose(self, theta: ArrayLike) -> pin.SE3:
         """Tool pose of one configuration as a ``pin.SE3``."""

@@ -17,6 +17,7 @@ weight :math:`w_j` and the scales of :class:`Weighting`. The paper's fitness (eq
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +25,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from . import lie
+from .compliance import ComplianceBasis, GravityDeflection, joint_columns
 from .error_model import ErrorModel, spatial_jacobian
 from .exceptions import InputError, ShapeError
 from .lie import Array
@@ -78,13 +80,15 @@ class Weighting:
 class CalibrationProblem:
     r"""An error model, the measurements it must explain and the weighting of their residuals.
 
-    The parameter vector is ``[kinematic | target points | tracker]``:
+    The parameter vector is ``[kinematic | target points | tracker | compliance]``:
 
     - the error model's parameters (``error_model.n_params``);
     - with ``estimate_points``, 3 per target: :math:`t_k = t_k^0 + \delta t_k` [m], the
       measured point of target k in the tool frame;
     - with ``tracker`` (data in the tracker's frame), 6 for the tracker-from-base transform,
-      :math:`T_{TB} = T_{TB}^0 \exp(\delta\xi_{TB})` (right perturbation, Pinocchio order).
+      :math:`T_{TB} = T_{TB}^0 \exp(\delta\xi_{TB})` (right perturbation, Pinocchio order);
+    - with ``compliance``, its parameters :math:`p_c` [rad]: the chain is evaluated at the
+      effective angles :math:`\theta_j + B(\theta_j)\, p_c` (:mod:`pincal.compliance`, eq. C1).
 
     The prediction of row j is :math:`y_j = T_{TB}\, g(\theta_j)\, t_{k_j}` and, for full-pose
     rows, the orientation :math:`R_{TB} R(\theta_j)`; :math:`T_{TB} = I` for base-frame data.
@@ -99,6 +103,7 @@ class CalibrationProblem:
         tracker: initial tracker-from-base transform :math:`T_{TB}^0` (4x4 or ``pin.SE3``): the
             measurements are in the tracker's frame and the transform is estimated; None for
             base-frame data.
+        compliance: the compliance block's basis (deflections under gravity), or None.
     """
 
     def __init__(
@@ -109,6 +114,7 @@ class CalibrationProblem:
         tool_points: ArrayLike | None = None,
         estimate_points: bool = False,
         tracker: ArrayLike | pin.SE3 | None = None,
+        compliance: ComplianceBasis | None = None,
     ) -> None:
         n = error_model.nominal.n_joints
         if measurements.joints.shape[1] != n:
@@ -140,9 +146,14 @@ class CalibrationProblem:
         self.n_point_params = 3 * len(points) if self.estimate_points else 0
         self.n_tracker_params = 0 if self.tracker0 is None else 6
         self.n_params = self.n_kinematic + self.n_point_params + self.n_tracker_params
+        self.compliance = compliance
+        self._compliance_columns = None if compliance is None else compliance.columns(self.Q)  # (N, n, n_c)
+        n_rigid = self.n_params
+        self.n_params += 0 if compliance is None else compliance.n_params
+        self.compliance_block = slice(n_rigid, self.n_params)
         self.kinematic_block = slice(0, self.n_kinematic)
         self.point_block = slice(self.n_kinematic, self.n_kinematic + self.n_point_params)
-        self.tracker_block = slice(self.n_kinematic + self.n_point_params, self.n_params)
+        self.tracker_block = slice(self.n_kinematic + self.n_point_params, n_rigid)
         names, units = list(error_model.param_names), list(error_model.param_units)
         if self.estimate_points:
             for k in range(len(points)):
@@ -151,6 +162,9 @@ class CalibrationProblem:
         if self.tracker0 is not None:
             names += [f"tracker.dv{a} [m]" for a in "xyz"] + [f"tracker.dw{a} [rad]" for a in "xyz"]
             units += ["m"] * 3 + ["rad"] * 3
+        if compliance is not None:
+            names += compliance.param_names
+            units += compliance.param_units
         #: ``"block.label [unit]"`` per parameter.
         self.param_names: tuple[str, ...] = tuple(names)
         #: ``"rad"`` or ``"m"`` per parameter.
@@ -159,7 +173,13 @@ class CalibrationProblem:
     def with_measurements(self, measurements: MeasurementSet) -> CalibrationProblem:
         """The same problem (error model, weighting, target points, tracker start) on other rows."""
         return CalibrationProblem(
-            self.error_model, measurements, self.weighting, self.tool_points, self.estimate_points, self.tracker0
+            self.error_model,
+            measurements,
+            self.weighting,
+            self.tool_points,
+            self.estimate_points,
+            self.tracker0,
+            self.compliance,
         )
 
     # ------------------------------------------------------------------ sizes
@@ -207,15 +227,29 @@ class CalibrationProblem:
         return self.tracker0 @ lie.exp6(self._check(p)[..., self.tracker_block])
 
     def poe(self, p: ArrayLike) -> PoeModel:
-        """The calibrated POE model of one parameter vector."""
-        return self.error_model.poe(self.kinematic(p))
+        """The calibrated POE model of one parameter vector (with its deflection under gravity, if any)."""
+        poe = self.error_model.poe(self.kinematic(p))
+        return poe if self.compliance is None else dataclasses.replace(poe, compliance=self.deflection(p))
+
+    def deflection(self, p: ArrayLike) -> GravityDeflection | None:
+        """The deflection model of one parameter vector, or None without a compliance block."""
+        if self.compliance is None:
+            return None
+        return self.compliance.model(self._check(p)[self.compliance_block])
+
+    def joints(self, p: ArrayLike) -> Array:
+        """Effective joint angles ``(N, n)`` or ``(..., N, n)``: the readings plus the deflections (eq. C1)."""
+        if self._compliance_columns is None:
+            return self.Q
+        c = self._check(p)[..., self.compliance_block]
+        return self.Q + np.einsum("nik,...k->...ni", self._compliance_columns, c)
 
     # ------------------------------------------------------------------ errors
     def predict(self, p: ArrayLike) -> tuple[Array, Array | None]:
         """Predicted points ``(..., N, 3)`` and orientations ``(..., N, 3, 3)`` in the measurement frame."""
         p = self._check(p)
         k = self.kinematic(p)
-        T = poe_forward(self.error_model.twists(k), self.error_model.tool(k), self.Q)
+        T = poe_forward(self.error_model.twists(k), self.error_model.tool(k), self.joints(p))
         pts = np.take(self.points(p), self._targets, axis=-2)
         y = lie.act(T, pts)
         R = T[..., :3, :3]
@@ -260,7 +294,7 @@ class CalibrationProblem:
         """
         p = self._check(p)
         k = self.kinematic(p)
-        R, t = poe_forward_soa(self.error_model.twists(k), self.error_model.tool(k), self.Q)
+        R, t = poe_forward_soa(self.error_model.twists(k), self.error_model.tool(k), self.joints(p))
         pts = np.take(self.points(p), self._targets, axis=-2)  # (..., N, 3)
         pt = [pts[..., a] for a in range(3)]
         y = [t[a] + R[a][0] * pt[0] + R[a][1] * pt[1] + R[a][2] * pt[2] for a in range(3)]
@@ -296,7 +330,10 @@ class CalibrationProblem:
         parameter and :math:`dx = R\, dt` per target point; in the tracker's frame
         :math:`dy = R_{TB}\, dx`, and for the tracker block :math:`dy = R_{TB}(dv - [x]_\times dw)`
         with :math:`(dv, dw) = J_r(\delta\xi_{TB})\, d\delta\xi_{TB}`. Orientation rows take
-        :math:`-J_r^{-1}(\delta\phi)` of the spatial rotation of the prediction.
+        :math:`-J_r^{-1}(\delta\phi)` of the spatial rotation of the prediction. A compliance
+        parameter k moves the chain like the joints it deflects: its spatial column is
+        :math:`\sum_i \mathrm{Ad}(\prod_{l<i} e^{\hat\xi_l\theta_l})\,\xi_i\, B_{ik}(\theta)` at the
+        effective angles (the torques' own change with the parameters is neglected, :mod:`pincal.compliance`).
 
         Returns:
             ``r`` ``(N * m,)`` and ``J`` ``(N * m, B)`` with ``J = d r / d p``.
@@ -304,12 +341,20 @@ class CalibrationProblem:
         p = self._check(p)
         N = len(self.measurements)
         k = self.kinematic(p)
-        T, Js = spatial_jacobian(self.error_model, k, self.Q)  # (N, 4, 4), (N, 6, Bk)
+        Q = self.joints(p)
+        T, Js = spatial_jacobian(self.error_model, k, Q)  # (N, 4, 4), (N, 6, Bk)
+        if self._compliance_columns is not None:
+            # d g / d p_c = sum_i (spatial column of joint i) B_i: the torques are held at the readings.
+            Jc = np.einsum("nai,nik->nak", joint_columns(self.error_model.twists(k), Q), self._compliance_columns)
+            Js = np.concatenate([Js, Jc], axis=2)
+            chain = np.r_[np.arange(self.n_kinematic), np.arange(self.compliance_block.start, self.n_params)]
+        else:
+            chain = np.arange(self.n_kinematic)
         x = lie.act(T, self.points(p)[self._targets])  # predicted point, base frame
         Jy = np.zeros((N, 3, self.n_params))  # d(prediction)/dp
         Jw = np.zeros((N, 3, self.n_params))  # spatial rotation of the prediction per parameter
-        Jy[:, :, self.kinematic_block] = Js[:, :3] - lie.hat3(x) @ Js[:, 3:]
-        Jw[:, :, self.kinematic_block] = Js[:, 3:]
+        Jy[:, :, chain] = Js[:, :3] - lie.hat3(x) @ Js[:, 3:]
+        Jw[:, :, chain] = Js[:, 3:]
         if self.estimate_points:
             for target in range(len(self.tool_points)):
                 rows = self._targets == target

@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import lie
+from ..compliance import ComplianceBasis, ComplianceSettings
 from ..error_model import make_error_model
 from ..exceptions import InputError
 from ..identifiability import DEFAULT_TOLERANCE, FreeParameters, observable_parameters
@@ -214,6 +215,7 @@ def calibrate(
     tool_points: ArrayLike | None = None,
     estimate_points: bool | None = None,
     outliers: str | None = None,
+    compliance: ComplianceSettings | None = None,
     progress: Progress | None = None,
 ) -> IdentificationResult:
     """Identify the kinematic errors of a robot from measurements (the paper's method by default).
@@ -235,6 +237,10 @@ def calibrate(
         estimate_points: estimate the target points; default True for position-only data.
         outliers: None, or ``"reject"``: iterative rejection of rows whose weighted residual
             exceeds ``settings.outlier_threshold`` times the median (listed in the result).
+        compliance: add a block for the joints' deflection under gravity
+            (:mod:`pincal.compliance`; ``ComplianceSettings()``: every joint whose torque varies,
+            the URDF's inertias or, without them, the model-free basis); the calibrated model
+            then carries it (``result.model.compliance``).
         progress: ``progress(stage, iteration, n_iterations, best)`` after every iteration
             of every stage (e.g. a progress bar).
 
@@ -257,7 +263,8 @@ def calibrate(
         tracker0, registered = initial_registration(poe, measurements, points, estimate)
         points = registered if estimate else points
 
-    problem = CalibrationProblem(em, measurements, s.weighting, points, estimate, tracker0)
+    basis = None if compliance is None else ComplianceBasis(poe, compliance, measurements.joints)
+    problem = CalibrationProblem(em, measurements, s.weighting, points, estimate, tracker0, basis)
     validation_problem = None if validation is None else problem.with_measurements(validation)
     _, J0 = problem.jacobian(problem.zero())
     free_mask = (

@@ -1,0 +1,190 @@
+"""Joint compliance under gravity: torques, bases, the block's Jacobian, calibration with and without it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import cached_poe
+
+from pincal import calibrate, lie
+from pincal.compliance import (
+    ComplianceBasis,
+    ComplianceSettings,
+    gravity_torques,
+    torque_compliance,
+    with_compliance,
+)
+from pincal.error_model import RevoluteErrors
+from pincal.exceptions import InputError
+from pincal.identification.two_stage import CalibrationSettings
+from pincal.measurements import MeasurementSet
+from pincal.residuals import CalibrationProblem
+from pincal.simulation import perturb_joint_placements, random_truth, simulate_campaign, table2_truth
+
+
+def _massless(poe):
+    """The same chain on a copy of its model whose bodies carry no mass (a kinematic-only URDF)."""
+    model = pin.Model(poe.model)
+    for j in range(1, model.njoints):
+        model.inertias[j] = pin.Inertia.Zero()
+    return type(poe).from_pinocchio(model, poe.tool_frame, poe.base_frame)
+
+
+def test_torques_are_minus_pinocchio_gravity_with_payload(tx60):
+    """Torques are -computeGeneralizedGravity; a payload adds the torque of a point mass at its centre of mass."""
+    Q = tx60.random_configurations(5, 1)
+    model, data = tx60.model, tx60.model.createData()
+    iv = [model.idx_vs[j] for j in tx60.joint_ids]
+    expected = np.array([-pin.computeGeneralizedGravity(model, data, q)[iv] for q in tx60.to_q(Q)])
+    np.testing.assert_allclose(gravity_torques(tx60, Q), expected, atol=1e-10)
+    com = np.array([0.01, -0.02, 0.1])
+    extra = gravity_torques(tx60, Q, 2.0, com) - expected
+    for k, q in enumerate(Q):
+        # a 2 kg point at the tool-frame point com: tau = J_v(com)^T (m g) with g = (0, 0, -9.81)
+        J = np.empty((3, 6))
+        T = tx60.forward(q)
+        point = lie.act(T, com)
+        h = 1e-6
+        for i in range(6):
+            e = np.zeros(6)
+            e[i] = h
+            J[:, i] = (lie.act(tx60.forward(q + e), com) - lie.act(tx60.forward(q - e), com)) / (2 * h)
+        base_in_world = tx60.model.frames[tx60.model.getFrameId(tx60.base_frame)]
+        assert point.shape == (3,) and base_in_world is not None
+        np.testing.assert_allclose(extra[k], J.T @ (2.0 * np.array([0, 0, -9.81])), atol=1e-6)
+
+
+@pytest.mark.parametrize("basis", ["torque", "regressor"])
+@pytest.mark.parametrize("orientation", [True, False])
+def test_jacobian_of_the_compliance_block_matches_central_differences(tx60, basis, orientation):
+    """Every column of the Jacobian, compliance block included, equals central differences (1e-6 relative)."""
+    rng = np.random.default_rng([int(orientation), len(basis)])
+    Q = tx60.random_configurations(20, rng)
+    T = tx60.forward(Q)
+    rotations = T[:, :3, :3] if orientation else None
+    mset = MeasurementSet(Q, T[:, :3, 3] + rng.normal(scale=1e-3, size=(20, 3)), rotations)
+    comp = ComplianceBasis(tx60, ComplianceSettings(basis=basis, payload_kg=1.0), Q)
+    problem = CalibrationProblem(
+        RevoluteErrors(tx60), mset, estimate_points=not orientation, tracker=np.eye(4), compliance=comp
+    )
+    assert problem.compliance_block.stop == problem.n_params and problem.compliance_block.start > 0
+    p = rng.normal(scale=2e-3, size=problem.n_params)
+    r, J = problem.jacobian(p)
+    np.testing.assert_allclose(r, problem.residuals(p), atol=1e-12)
+    h = 1e-6
+    for k in range(problem.n_params):
+        e = np.zeros(problem.n_params)
+        e[k] = h
+        fd = (problem.residuals(p + e) - problem.residuals(p - e)) / (2 * h)
+        err = np.linalg.norm(J[:, k] - fd) / max(np.linalg.norm(fd), 1e-300)
+        assert err <= 1e-6 or np.linalg.norm(fd) < 1e-9, (problem.param_names[k], err)
+    np.testing.assert_allclose(problem.fitness(np.stack([p, 2 * p]))[1], problem.fitness(2 * p), rtol=1e-12)
+    expected = np.linalg.norm(problem.weighted_errors(p), axis=1).sum()
+    assert problem.fitness(p) == pytest.approx(expected, rel=1e-12)
+
+
+def _soft(nominal, truth, tool_rms_m=0.5e-3):
+    """The truth with compliant joints 2 and 3, scaled to deflect the tool by ``tool_rms_m`` RMS (simulated)."""
+    Q = nominal.random_configurations(200, 0)
+    c = np.zeros(nominal.n_joints)
+    c[1] = c[2] = 1e-7
+    rigid = truth.forward(Q)[:, :3, 3]
+    moved = with_compliance(truth, torque_compliance(nominal, c)).forward(Q)[:, :3, 3]
+    c *= tool_rms_m / np.sqrt(np.mean(np.sum((moved - rigid) ** 2, axis=1)))
+    return with_compliance(truth, torque_compliance(nominal, c)), c
+
+
+def _validation_mm(nominal, truth, compliance, seeds, error_model="poe42"):
+    """Mean validation position error [mm] over simulated campaigns (110 identify, 50 validate each)."""
+    settings = CalibrationSettings(uncertainty_samples=0)
+    errors = []
+    for seed in seeds:
+        ident, valid = simulate_campaign(nominal, truth, 160, seed=seed).measurements.split(110, seed=0)
+        result = calibrate(
+            nominal, ident, "lm", error_model, validation=valid, settings=settings, compliance=compliance
+        )
+        errors.append(result.validation_after.acpe_mm)
+    return float(np.mean(errors)), result
+
+
+@pytest.mark.parametrize("robot", ["tx60", "ur10"])
+def test_block_reaches_the_noise_floor_under_gravity_deflections(robot):
+    """Simulated ~0.5 mm deflections: plain LM stays far above the floor, the block within 1.15x of it."""
+    nominal = cached_poe(robot)
+    truth = table2_truth(nominal) if robot == "tx60" else random_truth(nominal, 1)[0]
+    soft, c = _soft(nominal, truth)
+    seeds = (3, 4, 5)
+    floor, _ = _validation_mm(nominal, truth, None, seeds)  # rigid robot, plain model
+    plain, _ = _validation_mm(nominal, soft, None, seeds)
+    block, result = _validation_mm(nominal, soft, ComplianceSettings(), seeds)
+    assert plain > 5 * floor
+    assert block <= 1.15 * floor
+    identified = result.model.compliance
+    assert identified is not None and identified.basis == "torque"
+    np.testing.assert_allclose(identified.compliance_rad_per_nm[1:3], c[1:3], rtol=0.05)
+
+
+@pytest.mark.parametrize("robot", ["tx60", "ur10"])
+def test_block_changes_nothing_without_deflections(robot):
+    """Simulated rigid robot: validation with the block is within 2 % of the plain model's (mean of 5 campaigns)."""
+    nominal = cached_poe(robot)
+    truth = table2_truth(nominal) if robot == "tx60" else random_truth(nominal, 1)[0]
+    seeds = (3, 4, 5, 6, 7)
+    plain, _ = _validation_mm(nominal, truth, None, seeds)
+    block, result = _validation_mm(nominal, truth, ComplianceSettings(), seeds)
+    assert abs(block / plain - 1) < 0.02
+    assert np.all(np.abs(result.model.compliance.compliance_rad_per_nm) < 1e-6)
+
+
+def test_torque_of_the_true_geometry_changes_nothing(tx60):
+    """Torques of the nominal geometry instead of the true one (2 mm / 0.3 deg off): effect below the noise.
+
+    The deflection moves the tool by < 10 um (the simulated noise per axis) at any pose, and a
+    calibration that uses the nominal torques still reaches the noise floor.
+    """
+    Q = tx60.random_configurations(200, 2)
+    truth = type(tx60).from_pinocchio(perturb_joint_placements(tx60.model, 3), tx60.tool_frame, tx60.base_frame)
+    on_nominal, c = _soft(tx60, truth)
+    on_truth = with_compliance(truth, torque_compliance(truth, c))  # the real arm: torques of its own geometry
+    deflection = np.linalg.norm(on_truth.forward(Q)[:, :3, 3] - truth.forward(Q)[:, :3, 3], axis=1)
+    assert np.sqrt(np.mean(deflection**2)) > 0.3e-3
+    assert np.abs(on_truth.forward(Q) - on_nominal.forward(Q))[:, :3, 3].max() < 1e-5
+    floor, _ = _validation_mm(tx60, truth, None, (3, 4))
+    block, _ = _validation_mm(tx60, on_truth, ComplianceSettings(), (3, 4))
+    assert block <= 1.15 * floor
+
+
+def test_regressor_basis_without_inertias_fits_the_deflection(tx60):
+    """A kinematic-only URDF: the model-free basis explains a simulated deflection to the noise floor."""
+    truth = table2_truth(tx60)
+    soft, _ = _soft(tx60, truth)
+    massless = _massless(tx60)
+    with pytest.raises(InputError, match="needs link masses"):
+        ComplianceBasis(massless, ComplianceSettings(basis="torque"), tx60.random_configurations(5, 0))
+    settings = CalibrationSettings(uncertainty_samples=0)
+    ident, valid = simulate_campaign(tx60, soft, 160, seed=3).measurements.split(110, seed=0)
+    floor, _ = _validation_mm(tx60, truth, None, (3,))
+    result = calibrate(massless, ident, "lm", validation=valid, settings=settings, compliance=ComplianceSettings())
+    assert result.model.compliance.basis == "regressor"
+    assert result.validation_after.acpe_mm <= 1.15 * floor
+    assert any(".g1 [rad]" in name for name in result.problem.param_names)
+
+
+def test_constant_torques_are_fixed_and_named(tx60):
+    """Poses that leave joint 2's and 3's torques unchanged: their compliance is fixed as unobservable, by name."""
+    rng = np.random.default_rng(4)
+    Q = tx60.random_configurations(60, rng)
+    Q[:, 1:3] = [0.3, 0.8]  # the torque of joints 2 and 3 depends only on q2, q3 (and the wrist, a little)
+    Q[:, 3:5] = 0.0
+    T = tx60.forward(Q)
+    mset = MeasurementSet(Q, T[:, :3, 3], T[:, :3, :3])
+    result = calibrate(
+        tx60,
+        mset,
+        "lm",
+        settings=CalibrationSettings(uncertainty_samples=0),
+        compliance=ComplianceSettings(joints=("joint_2", "joint_3")),
+    )
+    fixed = set(np.array(result.problem.param_names)[~result.free])
+    assert {"compliance.joint_2 [rad]", "compliance.joint_3 [rad]"} <= fixed
