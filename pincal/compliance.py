@@ -327,6 +327,8 @@ class ComplianceBasis:
             name = nominal.joint_names[i]
             if basis == "torque":
                 rms = float(np.sqrt(np.mean((Y[:, i] @ self._params) ** 2)))
+                if not rms > 0:
+                    raise InputError(f"compliance joint {name!r}: its gravity torque is zero on every row of the data")
                 directions.append(self._params / rms)
                 labels.append(f"compliance.{name} [rad]")
                 owners.append(i)
