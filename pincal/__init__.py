@@ -13,6 +13,7 @@ except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0+source"
 
 from .compensation import Compensation, CompensationSettings, compensate
+from .compliance import ComplianceSettings, GravityDeflection
 from .error_model import ErrorModel, Poe42, RevoluteErrors, make_error_model
 from .exceptions import (
     ChainError,
@@ -42,11 +43,13 @@ __all__ = [
     "ChainError",
     "Compensation",
     "CompensationSettings",
+    "ComplianceSettings",
     "DataError",
     "ErrorModel",
     "ErrorStats",
     "ExportReport",
     "FrameNotFound",
+    "GravityDeflection",
     "IdentificationResult",
     "InputError",
     "JointNotFound",

@@ -18,6 +18,12 @@ gains and pitches). For fewer than 6 joints the equivalent
 adapts per target (Nielsen's rule, :func:`solve_ik`). Joint limits are not enforced: a
 solution outside them, or a target the arm cannot reach, is reported per target.
 
+A calibrated model with a joint compliance (:mod:`pincal.compliance`) is solved the same way:
+its :meth:`~pincal.poe.PoeModel.forward` places the arm at the deflected angles, so the commands
+found include the deflection at their targets; :math:`J` leaves out the deflection's own
+derivative (about 1e-3 of :math:`J` for a 0.5 mm sag), which slows the convergence a little
+but does not move the solution.
+
 The CSV written by :meth:`Compensation.write_csv` is described in the README ("The calibrated
 robot out"). The targets CSV and its reader ``read_targets`` (with ``Targets``) moved to
 :mod:`pincal.measurement_files`, beside the measurement files whose rules it follows; they stay

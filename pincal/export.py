@@ -34,6 +34,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import lie
+from .compliance import with_compliance
 from .exceptions import InputError, PincalError
 from .files import require_folder, write_files_atomically
 from .metrics import ErrorStats, error_stats
@@ -134,6 +135,11 @@ class ExportReport:
         relative_mesh_paths: mesh file names of the input that are relative to its folder, when
             the output is in another folder (they are copied unchanged, so they no longer
             resolve there: copy the meshes or write the URDF beside the input).
+        compliant_joints: joints with a compliance (:mod:`pincal.compliance`), which only the
+            sidecar holds; ``urdf_only`` then includes the deflection the URDF leaves out.
+        compliance_reload_m: max tool position difference of the reloaded model's deflection,
+            whose torques use the calibrated URDF's geometry, from the calibrated model's,
+            computed on the nominal geometry [m] (0 without compliance).
     """
 
     urdf: Path
@@ -147,6 +153,8 @@ class ExportReport:
     max_gain_deviation: float
     max_pitch_m_per_rad: float
     relative_mesh_paths: tuple[str, ...] = ()
+    compliant_joints: tuple[str, ...] = ()
+    compliance_reload_m: float = 0.0
 
     def summary(self) -> str:
         """A few labelled lines for the terminal."""
@@ -159,7 +167,14 @@ class ExportReport:
         ]
         if self.urdf_exact:
             lines[-1] += " (exact: the URDF needs no sidecar)"
-        else:
+        elif self.compliant_joints:
+            lines.append(
+                f"  the URDF cannot hold the compliance of {', '.join(self.compliant_joints)} (deflection under "
+                "gravity): the sidecar keeps it and pincal.load_calibrated restores it (its torques then on the "
+                f"calibrated geometry: {self.compliance_reload_m * 1e3:.2g} mm at most from the calibrated model)"
+            )
+        kinematic = max(self.max_gain_deviation, self.max_pitch_m_per_rad) > ROUND_TRIP_TOL
+        if not self.urdf_exact and (kinematic or not self.compliant_joints):
             lines.append(
                 f"  the URDF cannot hold joint gains (up to {self.max_gain_deviation:.2e} from 1) and pitches "
                 f"(up to {self.max_pitch_m_per_rad * 1e3:.3g} mm/rad): use the sidecar for the exact model"
@@ -232,25 +247,31 @@ def export_urdf(
     moved = f"the origins of {', '.join(changed)} changed" if changed else "no joint origin changed"
     note = f"calibrated by pincal (error model {em_name or 'unknown'}): {moved}; joint gains and pitches in "
     note += sidecar_path.name
+    if calibrated.compliance is not None:
+        note += " (and the joint compliance, which a URDF cannot hold)"
     urdf_bytes = text.with_origins({name: origins[name] for name in changed}, note).encode("utf-8")
 
-    urdf_only = model_deviation(calibrated, urdf_poe, n_samples, seed)
+    urdf_only = model_deviation(calibrated, with_compliance(urdf_poe, None), n_samples, seed)
     exact = urdf_only.max_mm * 1e-3 <= ROUND_TRIP_TOL and math.radians(urdf_only.max_deg or 0.0) <= ROUND_TRIP_TOL
     gains = np.array([r.gain for r in residues])
     pitches = np.array([r.pitch_m_per_rad for r in residues])
     sidecar_data = _sidecar_dict(urdf_out.name, calibrated, em_name, residues, urdf_poe, urdf_only)
     sidecar_bytes = (json.dumps(sidecar_data, indent=1, allow_nan=False) + "\n").encode("utf-8")
 
-    def check(staged: Mapping[Path, Path]) -> tuple[float, float]:
+    def check(staged: Mapping[Path, Path]) -> tuple[float, float, float]:
         restored = _load_checked(staged[urdf_out], json.loads(staged[sidecar_path].read_bytes()), str(sidecar_path))
-        deviation = model_deviation(calibrated, restored, n_samples, seed)
+        if (restored.compliance is None) != (calibrated.compliance is None):
+            raise ExportError("the written sidecar does not restore the compliance; please report")
+        rigid = with_compliance(restored, None)
+        deviation = model_deviation(with_compliance(calibrated, None), rigid, n_samples, seed)
         position, angle = deviation.max_mm * 1e-3, math.radians(deviation.max_deg or 0.0)
         if max(position, angle) > ROUND_TRIP_TOL:
             raise ExportError(f"the written URDF misses the model by {position:.3g} m, {angle:.3g} rad; please report")
         _yourdfpy_load(staged[urdf_out])
-        return position, angle
+        reload = 0.0 if calibrated.compliance is None else model_deviation(calibrated, restored, n_samples, seed).max_mm
+        return position, angle, reload * 1e-3
 
-    position, angle = write_files_atomically({urdf_out: urdf_bytes, sidecar_path: sidecar_bytes}, check)
+    position, angle, reload_m = write_files_atomically({urdf_out: urdf_bytes, sidecar_path: sidecar_bytes}, check)
     return ExportReport(
         urdf=urdf_out,
         sidecar=sidecar_path,
@@ -263,6 +284,8 @@ def export_urdf(
         round_trip_angle_rad=angle,
         max_gain_deviation=float(np.abs(gains - 1).max()),
         max_pitch_m_per_rad=float(np.abs(pitches).max()),
+        compliant_joints=() if calibrated.compliance is None else calibrated.compliance.compliant_joints,
+        compliance_reload_m=reload_m,
     )
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .compliance import GravityDeflection, with_compliance
 from .error_model import ErrorModel, make_error_model
 from .exceptions import InputError
 from .files import write_json_atomic, write_text_atomic
@@ -120,6 +121,10 @@ def load_calibration(path: str | Path) -> LoadedCalibration:
         raise InputError(f"{path}: {values.size} parameters, the {em_name} model of this robot has {em.n_params}")
     if list(robot.get("joint_names", nominal.joint_names)) != list(nominal.joint_names):
         raise InputError(f"{path}: the report's joints {robot.get('joint_names')} are not the robot's")
+    calibrated = em.poe(values)
+    if report.get("compliance"):
+        deflection = GravityDeflection.from_dict(report["compliance"], nominal, str(path))
+        calibrated = with_compliance(calibrated, deflection)
     return LoadedCalibration(
-        nominal=nominal, model=em.poe(values), error_model=em, parameters=values, report=report, path=path
+        nominal=nominal, model=calibrated, error_model=em, parameters=values, report=report, path=path
     )

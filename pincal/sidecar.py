@@ -15,6 +15,10 @@ and the sidecar JSON keeps :math:`g_i` and :math:`h_i` (:class:`JointResidue`), 
 rotation per unit travel :math:`\omega_i / g_i` in the joint frame. The sidecar format is
 described in the README ("The calibrated robot out"); :func:`pincal.export.export_urdf` writes
 it beside the URDF.
+
+A URDF cannot hold a joint compliance either (:mod:`pincal.compliance`): a calibrated model with
+a deflection under gravity gets a ``"compliance"`` entry (format version 2), which
+:func:`load_calibrated` restores; its torques are then computed on the loaded URDF's geometry.
 """
 
 from __future__ import annotations
@@ -28,14 +32,17 @@ from typing import Any
 
 import numpy as np
 
+from .compliance import GravityDeflection, with_compliance
 from .exceptions import InputError
 from .metrics import ErrorStats
 from .poe import PRISMATIC, PoeModel
 from .robots import load_urdf
 
-#: ``"format"`` and ``"format_version"`` of the sidecar JSON this version writes and reads.
+#: ``"format"`` and ``"format_version"`` of the sidecar JSON this version writes and reads
+#: (version 2: with a ``"compliance"`` entry, written only for a model that has one).
 SIDECAR_FORMAT = "pincal-calibration-sidecar"
 SIDECAR_VERSION = 1
+SIDECAR_VERSION_COMPLIANCE = 2
 #: The sidecar of ``robot.urdf`` is ``robot.calibration.json`` unless named otherwise.
 SIDECAR_SUFFIX = ".calibration.json"
 #: Reloaded files must reproduce the model within this [m and rad] (the export checks itself).
@@ -141,9 +148,9 @@ def _sidecar_dict(
             entry["pitch_m_per_rad"] = r.pitch_m_per_rad
         entry["urdf_twist"] = [float(x) for x in urdf_poe.twists[k]]
         joints.append(entry)
-    return {
+    out = {
         "format": SIDECAR_FORMAT,
-        "format_version": SIDECAR_VERSION,
+        "format_version": SIDECAR_VERSION if calibrated.compliance is None else SIDECAR_VERSION_COMPLIANCE,
         "written_by": f"pincal {__version__}",
         "about": (
             "What the URDF cannot hold of a calibrated POE model. pincal.load_calibrated(urdf, sidecar) applies it: "
@@ -165,6 +172,9 @@ def _sidecar_dict(
         "joints": joints,
         "urdf_only_deviation": urdf_only.to_dict(),
     }
+    if calibrated.compliance is not None:
+        out["compliance"] = calibrated.compliance.to_dict()
+    return out
 
 
 def _residues_from(data: Any, where: str, poe: PoeModel) -> tuple[JointResidue, ...]:
@@ -207,14 +217,20 @@ def _load_checked(urdf: Path, data: Any, where: str) -> PoeModel:
     if not isinstance(data, dict) or data.get("format") != SIDECAR_FORMAT:
         raise InputError(f'{where}: not a pincal sidecar (no "format": {SIDECAR_FORMAT!r})')
     version = data.get("format_version")
-    if version != SIDECAR_VERSION:
-        raise InputError(f"{where}: sidecar format version {version!r}; this pincal reads version {SIDECAR_VERSION}")
+    if version not in (SIDECAR_VERSION, SIDECAR_VERSION_COMPLIANCE):
+        raise InputError(
+            f"{where}: sidecar format version {version!r}; this pincal reads versions "
+            f"{SIDECAR_VERSION} and {SIDECAR_VERSION_COMPLIANCE}"
+        )
     try:
         tool, base = str(data["tool_frame"]), data["base_frame"]
     except KeyError as exc:
         raise InputError(f"{where}: the sidecar lacks {exc}") from exc
     poe = PoeModel.from_pinocchio(load_urdf(urdf), tool, None if base is None else str(base))
-    return apply_residues(poe, _residues_from(data, where, poe))
+    exact = apply_residues(poe, _residues_from(data, where, poe))
+    if "compliance" not in data:
+        return exact
+    return with_compliance(exact, GravityDeflection.from_dict(data["compliance"], poe, where))
 
 
 def load_calibrated(
@@ -224,7 +240,7 @@ def load_calibrated(
     tool_frame: str | None = None,
     base_frame: str | None = None,
 ) -> PoeModel:
-    """The calibrated model of an exported URDF, with its sidecar's gains and pitches applied.
+    """The calibrated model of an exported URDF, with its sidecar's gains, pitches and compliance applied.
 
     Args:
         urdf: a URDF written by :func:`export_urdf` (or any URDF).
@@ -234,7 +250,8 @@ def load_calibrated(
         base_frame: base frame {S} without a sidecar (default the root frame).
 
     Returns:
-        The exact calibrated model (its ``model`` is the URDF's Pinocchio model).
+        The exact calibrated model (its ``model`` is the URDF's Pinocchio model), with its
+        ``compliance`` when the sidecar has one.
 
     Raises:
         InputError: a missing file, a sidecar that is not pincal's or belongs to another URDF

@@ -369,7 +369,7 @@ class CalibrationView:
         """Put both robots and their tool triads at joint values ``theta`` [rad or m]."""
         theta = np.asarray(theta, dtype=float).reshape(self.scene.nominal.n_joints)
         for poe, robot in self.robots.values():
-            robot.display(poe.to_q(theta))
+            robot.display(poe.to_q(poe.effective_joints(theta)))
         for name, T in self.scene.tool_poses(theta).items():
             self.vis[PARTS["frames"]][f"{name}_tool"].set_transform(T)
 
@@ -424,7 +424,7 @@ class CalibrationView:
             transforms = {f"{PARTS['frames']}/{name}_tool": T for name, T in s.tool_poses(theta).items()}
             for name, (poe, robot) in self.robots.items():
                 data, gdata = datas[name]
-                pin.forwardKinematics(robot.model, data, poe.to_q(theta))
+                pin.forwardKinematics(robot.model, data, poe.to_q(poe.effective_joints(theta)))
                 pin.updateGeometryPlacements(robot.model, data, robot.visual_model, gdata)
                 for gid, obj in enumerate(robot.visual_model.geometryObjects):
                     # Animations move position and rotation only; the scale set by display() stays.

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import cached_poe
 
-from pincal import calibrate, lie
+from pincal import calibrate, compensate, export_urdf, lie, load_calibrated
+from pincal.cli import main
 from pincal.compliance import (
     ComplianceBasis,
     ComplianceSettings,
@@ -18,9 +21,13 @@ from pincal.compliance import (
 from pincal.error_model import RevoluteErrors
 from pincal.exceptions import InputError
 from pincal.identification.two_stage import CalibrationSettings
+from pincal.measurement_files import write_measurements
 from pincal.measurements import MeasurementSet
 from pincal.residuals import CalibrationProblem
+from pincal.result_files import load_calibration
+from pincal.robots import robot_urdf_path
 from pincal.simulation import perturb_joint_placements, random_truth, simulate_campaign, table2_truth
+from pincal.visualization import build_scene
 
 
 def _massless(poe):
@@ -188,3 +195,84 @@ def test_constant_torques_are_fixed_and_named(tx60):
     )
     fixed = set(np.array(result.problem.param_names)[~result.free])
     assert {"compliance.joint_2 [rad]", "compliance.joint_3 [rad]"} <= fixed
+
+
+@pytest.fixture(scope="module")
+def soft_result():
+    """A poe42 calibration with the compliance block on a simulated compliant TX60 (Table 2 errors)."""
+    nominal = cached_poe("tx60")
+    soft, c = _soft(nominal, table2_truth(nominal))
+    ident, valid = simulate_campaign(nominal, soft, 160, seed=3).measurements.split(110, seed=0)
+    settings = CalibrationSettings(uncertainty_samples=0)
+    result = calibrate(nominal, ident, "lm", validation=valid, settings=settings, compliance=ComplianceSettings())
+    return result, soft
+
+
+def test_sidecar_keeps_the_compliance_and_load_calibrated_restores_it(soft_result, tmp_path):
+    """The URDF cannot hold the compliance: the sidecar does, load_calibrated restores it, the report says so."""
+    result, _ = soft_result
+    report = export_urdf(result, robot_urdf_path("tx60"), tmp_path / "cal.urdf")
+    assert report.compliant_joints == ("joint_2", "joint_3") and not report.urdf_exact
+    assert "cannot hold the compliance of joint_2, joint_3" in report.summary()
+    assert report.urdf_only.max_mm > 0.1  # the URDF alone leaves the deflection out
+    data = json.loads(report.sidecar.read_text())
+    assert data["format_version"] == 2 and [j["name"] for j in data["compliance"]["joints"]] == ["joint_2", "joint_3"]
+    restored = load_calibrated(report.urdf)
+    assert restored.compliance is not None
+    np.testing.assert_allclose(restored.compliance.weights, result.model.compliance.weights, rtol=1e-15)
+    Q = result.model.random_configurations(100, 5)
+    gap = np.abs(restored.forward(Q)[:, :3, 3] - result.model.forward(Q)[:, :3, 3]).max()
+    assert gap <= report.compliance_reload_m + 1e-12 and gap < 1e-5  # torques on the calibrated URDF's geometry
+    rigid = export_urdf(with_compliance(result.model, None), robot_urdf_path("tx60"), tmp_path / "rigid.urdf")
+    assert (
+        json.loads(rigid.sidecar.read_text())["format_version"] == 1 and load_calibrated(rigid.urdf).compliance is None
+    )
+
+
+def test_compensated_program_includes_the_deflection(soft_result):
+    """Compensated joints put the compliant truth on the targets; without the block they miss by the sag."""
+    result, soft = soft_result
+    Q = soft.random_configurations(20, 9)
+    targets = result.nominal.forward(Q)
+    comp = compensate(result, Q)
+    rigid = compensate(with_compliance(result.model, None), Q)
+    np.testing.assert_array_equal(comp.converged, rigid.converged)  # one target at the stretched elbow fails both
+    ok = comp.converged
+    assert ok.sum() >= 18 and comp.position_error_m[ok].max() < 1e-9
+    reached = soft.forward(comp.joints[ok])
+    assert np.linalg.norm(reached[:, :3, 3] - targets[ok, :3, 3], axis=1).max() < 0.05e-3
+    missed = np.linalg.norm(soft.forward(rigid.joints[ok])[:, :3, 3] - targets[ok, :3, 3], axis=1)
+    assert missed.mean() > 0.1e-3
+    deflection = result.model.compliance.deflection(comp.joints[ok])
+    np.testing.assert_allclose(comp.joints[ok], rigid.joints[ok] - deflection, atol=1e-7)
+
+
+def test_view_scene_draws_the_deflected_calibrated_robot(soft_result):
+    """The view's calibrated tool poses and predictions include the deflection."""
+    result, _ = soft_result
+    scene = build_scene(result.nominal, result.model, result.identification)
+    theta = result.identification.joints[0]
+    rigid = with_compliance(result.model, None).forward(result.model.effective_joints(theta))
+    np.testing.assert_allclose(scene.tool_poses(theta)["calibrated"], scene.world_from_base @ rigid, atol=1e-12)
+    assert np.abs(result.model.effective_joints(theta) - theta).max() > 1e-5
+
+
+def test_cli_calibrate_with_compliance_writes_and_reloads_it(tmp_path, capsys):
+    """`pincal calibrate --compliance` records the block in report.json and the sidecar; the folder reloads it."""
+    nominal = cached_poe("tx60")
+    soft, _ = _soft(nominal, table2_truth(nominal))
+    data = tmp_path / "soft.csv"
+    write_measurements(data, simulate_campaign(nominal, soft, 60, seed=2).measurements)
+    out = tmp_path / "out"
+    argv = ["calibrate", "tx60", "--data", str(data), "--method", "lm", "--out", str(out), "--quiet"]
+    assert main([*argv, "--compliance", "joint_2,joint_3"]) == 0
+    assert "joint compliance of joint_2, joint_3 (the URDF cannot hold it" in capsys.readouterr().out
+    report = json.loads((out / "report.json").read_text())
+    assert [j["name"] for j in report["compliance"]["joints"]] == ["joint_2", "joint_3"]
+    loaded = load_calibration(out)
+    assert loaded.model.compliance is not None
+    Q = nominal.random_configurations(5, 1)
+    np.testing.assert_allclose(loaded.model.forward(Q), load_calibrated(out / "calibrated.urdf").forward(Q), atol=1e-5)
+    assert main([*argv[:-3], "--out", str(tmp_path / "bad"), "--quiet", "--compliance", "joint_9"]) == 2
+    assert "compliance joint 'joint_9' is not on the chain" in capsys.readouterr().err
+    assert main([*argv[:-3], "--out", str(tmp_path / "bad"), "--quiet", "--payload-kg", "1"]) == 2

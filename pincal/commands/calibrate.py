@@ -127,6 +127,7 @@ def run_and_write(
             frame=getattr(args, "frame", "base"),
             tool_points=None if not points else np.array(points, dtype=float) * 1e-3,
             outliers=getattr(args, "outliers", None),
+            compliance=compliance_of(args),
             progress=bar,
         )
     finally:
@@ -226,6 +227,21 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------- calibrate
+def compliance_of(args: argparse.Namespace) -> Any:
+    """The :class:`~pincal.compliance.ComplianceSettings` of ``--compliance`` / ``--payload*``, or None."""
+    from ..compliance import ComplianceSettings
+
+    value = getattr(args, "compliance", None)
+    payload, com = getattr(args, "payload_kg", None), getattr(args, "payload_com", None)
+    if value is None:
+        if payload is not None or com is not None:
+            raise InputError("--payload-kg and --payload-com describe the compliance block: add --compliance")
+        return None
+    joints = None if value == "auto" else tuple(j.strip() for j in value.split(",") if j.strip())
+    com_m = (0.0, 0.0, 0.0) if com is None else (float(com[0]) * 1e-3, float(com[1]) * 1e-3, float(com[2]) * 1e-3)
+    return ComplianceSettings(joints=joints, payload_kg=payload or 0.0, payload_com_m=com_m)
+
+
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Calibrate a robot from a measurement file and write the result folder."""
     from ..measurement_files import read_measurements
@@ -373,6 +389,22 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="measured point of target 0, 1, ... in the tool frame [mm], once per target (default: the tool origin)",
     )
     cal.add_argument("--outliers", choices=("reject",), help="reject rows whose residual is far above the median")
+    cal.add_argument(
+        "--compliance",
+        nargs="?",
+        const="auto",
+        metavar="J2,J3",
+        help="add joint compliance under gravity: the listed joints, or (no value) every joint whose torque varies "
+        "(README, Joint compliance)",
+    )
+    cal.add_argument("--payload-kg", type=float, help="payload mass [kg] for --compliance (default: none)")
+    cal.add_argument(
+        "--payload-com",
+        nargs=3,
+        type=float,
+        metavar=("X", "Y", "Z"),
+        help="the payload's centre of mass in the tool frame [mm] (default: the tool origin)",
+    )
     add_output_arguments(cal)
     cal.set_defaults(func=cmd_calibrate)
 

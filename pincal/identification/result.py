@@ -216,6 +216,7 @@ class IdentificationResult:
                 },
             },
             "timing_s": self.timing_s,
+            "compliance": _compliance_report(self.model),
         }
 
     def table(self) -> str:
@@ -242,6 +243,8 @@ class IdentificationResult:
         headers += ["time [s]", ""]
         footer = f"* the result ({self.chosen}); total {self.total_time_s:.3f} s"
         footer += f"; weighting: {self.weighting.describe()}"
+        if self.model.compliance is not None:
+            footer += f"\njoint compliance of {', '.join(self.model.compliance.compliant_joints)} ({_URDF_NOTE})"
         return format_table(headers, rows, title=title) + "\n" + footer
 
     def paper_table_text(self, truth: Array | None = None) -> str:
@@ -254,3 +257,13 @@ class IdentificationResult:
             if truth is not None:
                 rows.append(["  truth", *(f"{x:+.3e}" for x in np.asarray(truth)[r])])
         return format_table(["", *columns], rows, title="identified errors (paper Table 2 layout)")
+
+
+_URDF_NOTE = "the URDF cannot hold it: the sidecar keeps it and pincal.load_calibrated restores it"
+
+
+def _compliance_report(model: PoeModel) -> dict[str, Any] | None:
+    """The report's ``"compliance"`` entry (the sidecar's, and where it lives), or None for a rigid model."""
+    if model.compliance is None:
+        return None
+    return {**model.compliance.to_dict(), "urdf": _URDF_NOTE}
