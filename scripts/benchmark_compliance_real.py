@@ -40,10 +40,8 @@ from pincal.tables import format_table
 
 
 def read_set(path: Path, poe: PoeModel) -> tuple[MeasurementSet, np.ndarray | None]:
-    """Rows with targets renumbered from 0, and the home position of a test file's point [m] (device frame)."""
+    """The rows, and the home position of a test file's point [m] (device frame)."""
     m = read_measurements(path, poe)
-    assert m.targets is not None
-    m = dataclasses.replace(m, targets=m.targets - m.targets.min())
     home = None
     for line in path.read_text().splitlines():
         found = re.search(r"zero configuration, same frame: ([-\d.]+) ([-\d.]+) ([-\d.]+) mm", line)
@@ -57,13 +55,6 @@ def to_base(m: MeasurementSet, base: dict) -> MeasurementSet:
     R = np.array(base["rotation_columns_are_base_axes"])
     origin = np.array(base["origin_mm"]) * 1e-3
     return dataclasses.replace(m, positions=(m.positions - origin) @ R)
-
-
-def start_points(poe: PoeModel, m: MeasurementSet) -> np.ndarray:
-    """Each target's mean position in the nominal tool frame: the start of the point estimates."""
-    local = lie.act(lie.inverse(poe.forward(m.joints)), m.positions)
-    assert m.targets is not None
-    return np.array([local[m.targets == k].mean(axis=0) for k in range(int(m.targets.max()) + 1)])
 
 
 #: A guess of the IRB 120's link masses [kg] and centres of mass in each joint's frame [m] (ABB
@@ -108,13 +99,12 @@ def main() -> None:
     rows = []
     for frame in ("base", "tracker"):
         data = to_base(cal, base) if frame == "base" else cal
-        points = start_points(poe, data) if frame == "base" else None
         for error_model in ("poe42", "revolute"):
             for label, compliance in variants.items():
                 t0 = time.perf_counter()
                 chain = massive if "guessed" in label else poe
                 result = calibrate(
-                    chain, data, args.method, error_model, frame=frame, tool_points=points,
+                    chain, data, args.method, error_model, frame=frame,
                     settings=settings, compliance=compliance,
                 )  # fmt: skip
                 elapsed = time.perf_counter() - t0
