@@ -18,6 +18,7 @@ SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
         ("benchmark_pose_selection.py", ["--ks", "8", "--draws", "1"], "O1-sel"),
         ("reproduce_paper.py", ["--out", "{tmp}"], "IGWO+LM validation ACPE / noise floor"),
         ("make_default_data.py", ["{tmp}/again.csv"], "simulated"),
+        ("benchmark_compliance.py", ["--seeds", "1"], "SIMULATED: mean validation ACPE"),
     ],
 )
 def test_script_runs(script, args, expect, tmp_path):
