@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import lie
+from .compliance import joint_columns
 from .error_model import spatial_jacobian
 from .identifiability import FreeParameters
 from .lie import Array
@@ -100,6 +101,11 @@ def parameter_uncertainty(
     Jx[:, :, problem.kinematic_block] = Js[:, :3] - lie.hat3(x) @ Js[:, 3:]
     if problem.estimate_points:
         Jx[:, :, problem.n_kinematic : problem.n_kinematic + 3] = T[:, :3, :3]
+    if problem.compliance is not None:
+        # The deflection's columns, as in CalibrationProblem.jacobian (at the readings: a 1e-3 effect here).
+        twists = problem.error_model.twists(problem.kinematic(p))
+        Jc = np.einsum("nai,nik->nak", joint_columns(twists, Q), problem.compliance.columns(Q))
+        Jx[:, :, problem.compliance_block] = Jc[:, :3] - lie.hat3(x) @ Jc[:, 3:]
     Jf = Jx[:, :, free.index]
     trace = np.einsum("nib,bc,nic->n", Jf, cov, Jf)
     rms_mm = np.sqrt(np.clip(trace, 0.0, None)) * 1e3

@@ -18,8 +18,9 @@ from pincal.compliance import (
     torque_compliance,
     with_compliance,
 )
-from pincal.error_model import RevoluteErrors
+from pincal.error_model import Poe42, RevoluteErrors
 from pincal.exceptions import InputError
+from pincal.identifiability import FreeParameters
 from pincal.identification.two_stage import CalibrationSettings
 from pincal.measurement_files import write_measurements
 from pincal.measurements import MeasurementSet
@@ -27,6 +28,7 @@ from pincal.residuals import CalibrationProblem
 from pincal.result_files import load_calibration
 from pincal.robots import robot_urdf_path
 from pincal.simulation import perturb_joint_placements, random_truth, simulate_campaign, table2_truth
+from pincal.uncertainty import parameter_uncertainty
 from pincal.visualization import build_scene
 
 
@@ -276,3 +278,28 @@ def test_cli_calibrate_with_compliance_writes_and_reloads_it(tmp_path, capsys):
     assert main([*argv[:-3], "--out", str(tmp_path / "bad"), "--quiet", "--compliance", "joint_9"]) == 2
     assert "compliance joint 'joint_9' is not on the chain" in capsys.readouterr().err
     assert main([*argv[:-3], "--out", str(tmp_path / "bad"), "--quiet", "--payload-kg", "1"]) == 2
+
+
+def test_predicted_workspace_accuracy_includes_the_compliance_columns(tx60):
+    """The workspace prediction of a compliance-only fit equals sigma propagated through central differences."""
+    rng = np.random.default_rng(11)
+    Q = tx60.random_configurations(40, rng)
+    T = tx60.forward(Q)
+    mset = MeasurementSet(Q, T[:, :3, 3] + rng.normal(scale=1e-4, size=(40, 3)), T[:, :3, :3])
+    problem = CalibrationProblem(Poe42(tx60), mset, compliance=ComplianceBasis(tx60, ComplianceSettings(), Q))
+    mask = np.zeros(problem.n_params, dtype=bool)
+    mask[problem.compliance_block] = True
+    free = FreeParameters(problem, mask)
+    unc = parameter_uncertainty(free, free.zero(), n_workspace=50, rng=3)
+    r, J = free.jacobian(free.zero())
+    cov = float(r @ r) / (J.shape[0] - J.shape[1]) * np.linalg.inv(J.T @ J)
+    Qw = np.random.default_rng(3).uniform(Q.min(axis=0), Q.max(axis=0), size=(50, 6))
+    B = problem.compliance.columns(Qw)
+    h = 1e-7
+    Jx = np.stack(
+        [(tx60.forward(Qw + h * B[:, :, k])[:, :3, 3] - tx60.forward(Qw - h * B[:, :, k])[:, :3, 3]) / (2 * h)
+         for k in range(B.shape[2])],
+        axis=2,
+    )  # fmt: skip
+    expected = np.sqrt(np.einsum("nib,bc,nic->n", Jx, cov, Jx)).mean() * 1e3
+    assert unc.predicted_mean_mm == pytest.approx(expected, rel=1e-5)
