@@ -66,7 +66,7 @@ BASES = ("auto", "torque", "regressor")
 #: (share :data:`RANK_TOL`).
 VARIATION_TOL = 1e-2
 
-#: Singular values of a joint's regressor rows below this share of its largest are not seen.
+#: Singular values of a joint's regressor rows below this share of the largest of any joint are not seen.
 RANK_TOL = 1e-6
 
 #: Inertial parameters per body that enter static torques: m, m c_x, m c_y, m c_z.
@@ -321,20 +321,24 @@ class ComplianceBasis:
         else:
             spread = np.array([np.linalg.norm(Y[:, i] - Y[:, i].mean(axis=0)) for i in range(nominal.n_joints)])
         joints = self._select(settings.joints, spread, VARIATION_TOL if basis == "torque" else RANK_TOL)
+        # Singular values below RANK_TOL of the largest of any joint are not seen (a vertical joint 1: ~1e-16).
+        largest = max(float(np.linalg.norm(Y[:, i], 2)) for i in range(nominal.n_joints))
         # directions: (n_c, n, nb * 4); parameter k moves joint owner[k] by -Y_owner w_k.
         directions, owners, labels = [], [], []
         for i in joints:
             name = nominal.joint_names[i]
             if basis == "torque":
                 rms = float(np.sqrt(np.mean((Y[:, i] @ self._params) ** 2)))
-                if not rms > 0:
+                if not rms > RANK_TOL * float(np.sqrt(np.mean((Y @ self._params) ** 2, axis=0)).max()):
                     raise InputError(f"compliance joint {name!r}: its gravity torque is zero on every row of the data")
                 directions.append(self._params / rms)
                 labels.append(f"compliance.{name} [rad]")
                 owners.append(i)
                 continue
             _, s, Vt = np.linalg.svd(Y[:, i], full_matrices=False)
-            rank = int(np.sum(s > RANK_TOL * s[0]))
+            rank = int(np.sum(s > RANK_TOL * largest))
+            if rank == 0:
+                raise InputError(f"compliance joint {name!r}: no gravity torque reaches it on any row of the data")
             for k in range(rank):
                 # |Y_i v_k| = s_k over N rows: v_k sqrt(N) / s_k has RMS deflection 1 per unit parameter.
                 directions.append(Vt[k] * np.sqrt(len(Q)) / s[k])

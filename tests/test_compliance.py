@@ -171,6 +171,10 @@ def test_regressor_basis_without_inertias_fits_the_deflection(tx60):
     massless = _massless(tx60)
     with pytest.raises(InputError, match="needs link masses"):
         ComplianceBasis(massless, ComplianceSettings(basis="torque"), tx60.random_configurations(5, 0))
+    with pytest.raises(InputError, match="'joint_1': no gravity torque reaches it"):
+        ComplianceBasis(massless, ComplianceSettings(joints=("joint_1",)), tx60.random_configurations(5, 0))
+    with pytest.raises(InputError, match="'joint_1': its gravity torque is zero"):
+        ComplianceBasis(tx60, ComplianceSettings(joints=("joint_1",)), tx60.random_configurations(5, 0))
     settings = CalibrationSettings(uncertainty_samples=0)
     ident, valid = simulate_campaign(tx60, soft, 160, seed=3).measurements.split(110, seed=0)
     floor, _ = _validation_mm(tx60, truth, None, (3,))
