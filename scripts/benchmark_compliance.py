@@ -4,7 +4,7 @@ Per robot (TX60 with the paper's Table 2 errors, UR10 with random 1 mm / 1 mrad 
 160 random poses (110 identify, 50 validate), full pose, noise 0.010 mm and 0.003 deg per axis.
 The compliant truth adds deflections of joints 2 and 3 proportional to their gravity torque
 (the URDF's inertias), scaled to 0.5 mm RMS at the tool. Figures: mean validation position error
-[mm] of plain LM (poe42) and of LM with the compliance block (``ComplianceSettings()``), on the
+[mm] of plain LM (poe42, no prior) and of LM with the compliance block (``ComplianceSettings()``), on the
 rigid truth (the noise floor) and on the compliant one; time of the whole ``calibrate`` call with
 the block relative to without, in the same process.
 
@@ -56,7 +56,10 @@ def main() -> None:
                 ident, valid = simulate_campaign(nominal, truth, 160, seed=seed).measurements.split(110, seed=0)
                 for name, compliance in (("plain", None), ("block", ComplianceSettings())):
                     t0 = time.perf_counter()
-                    result = calibrate(nominal, ident, "lm", validation=valid, settings=settings, compliance=compliance)
+                    result = calibrate(
+                        nominal, ident, "lm", "poe42", validation=valid, prior=None, settings=settings,
+                        compliance=compliance,
+                    )  # fmt: skip
                     times[name] += time.perf_counter() - t0
                     assert result.validation_after is not None
                     errors.setdefault((truth_name, name), []).append(result.validation_after.acpe_mm)

@@ -111,7 +111,7 @@ def _validation_mm(nominal, truth, compliance, seeds, error_model="poe42"):
     for seed in seeds:
         ident, valid = simulate_campaign(nominal, truth, 160, seed=seed).measurements.split(110, seed=0)
         result = calibrate(
-            nominal, ident, "lm", error_model, validation=valid, settings=settings, compliance=compliance
+            nominal, ident, "lm", error_model, validation=valid, prior=None, settings=settings, compliance=compliance
         )
         errors.append(result.validation_after.acpe_mm)
     return float(np.mean(errors)), result
@@ -178,7 +178,9 @@ def test_regressor_basis_without_inertias_fits_the_deflection(tx60):
     settings = CalibrationSettings(uncertainty_samples=0)
     ident, valid = simulate_campaign(tx60, soft, 160, seed=3).measurements.split(110, seed=0)
     floor, _ = _validation_mm(tx60, truth, None, (3,))
-    result = calibrate(massless, ident, "lm", validation=valid, settings=settings, compliance=ComplianceSettings())
+    result = calibrate(
+        massless, ident, "lm", "poe42", validation=valid, prior=None, settings=settings, compliance=ComplianceSettings()
+    )
     assert result.model.compliance.basis == "regressor"
     assert result.validation_after.acpe_mm <= 1.15 * floor
     assert any(".g1 [rad]" in name for name in result.problem.param_names)
@@ -196,6 +198,8 @@ def test_constant_torques_are_fixed_and_named(tx60):
         tx60,
         mset,
         "lm",
+        "poe42",
+        prior=None,
         settings=CalibrationSettings(uncertainty_samples=0),
         compliance=ComplianceSettings(joints=("joint_2", "joint_3")),
     )
@@ -210,7 +214,9 @@ def soft_result():
     soft, c = _soft(nominal, table2_truth(nominal))
     ident, valid = simulate_campaign(nominal, soft, 160, seed=3).measurements.split(110, seed=0)
     settings = CalibrationSettings(uncertainty_samples=0)
-    result = calibrate(nominal, ident, "lm", validation=valid, settings=settings, compliance=ComplianceSettings())
+    result = calibrate(
+        nominal, ident, "lm", "poe42", validation=valid, prior=None, settings=settings, compliance=ComplianceSettings()
+    )
     return result, soft
 
 
