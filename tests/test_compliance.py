@@ -29,7 +29,7 @@ from pincal.result_files import load_calibration
 from pincal.robots import robot_urdf_path
 from pincal.simulation import perturb_joint_placements, random_truth, simulate_campaign, table2_truth
 from pincal.uncertainty import parameter_uncertainty
-from pincal.visualization import build_scene
+from pincal.visualization import build_scene, open_view
 
 
 def _massless(poe):
@@ -313,3 +313,20 @@ def test_predicted_workspace_accuracy_includes_the_compliance_columns(tx60):
     )  # fmt: skip
     expected = np.sqrt(np.einsum("nib,bc,nic->n", Jx, cov, Jx)).mean() * 1e3
     assert unc.predicted_mean_mm == pytest.approx(expected, rel=1e-5)
+
+
+def test_view_puts_the_calibrated_arm_at_its_deflected_joints(soft_result):
+    """The view drives the calibrated robot's meshes with the effective (deflected) joint angles."""
+    result, _ = soft_result
+    scene = build_scene(result.nominal, result.model, result.identification)
+    server, view = open_view(scene, robot_urdf_path("tx60"))
+    try:
+        shown = {}
+        for name, (_, robot) in view.robots.items():
+            robot.display = lambda q, name=name: shown.__setitem__(name, np.array(q))
+        theta = result.identification.joints[3]
+        view.show_configuration(theta)
+        np.testing.assert_allclose(shown["calibrated"], result.model.to_q(result.model.effective_joints(theta)))
+        np.testing.assert_allclose(shown["nominal"], result.nominal.to_q(theta))
+    finally:
+        server.close()
