@@ -205,18 +205,18 @@ def with_guessed_masses(poe: PoeModel) -> PoeModel:
 
 
 VARIANTS = {
-    "pincal lm, poe42": dict(method="lm", error_model="poe42"),
-    "pincal lm, revolute": dict(method="lm", error_model="revolute"),
-    "pincal lm, poe42 + compliance": dict(method="lm", error_model="poe42", compliance=ComplianceSettings()),
-    "pincal lm, revolute + compliance": dict(method="lm", error_model="revolute", compliance=ComplianceSettings()),
-    "pincal lm, revolute + compliance j2, j3": dict(
-        method="lm", error_model="revolute", compliance=ComplianceSettings(joints=("j2", "j3"))
+    "pincal poe42, plain": dict(error_model="poe42", prior=None),
+    "pincal revolute, plain": dict(error_model="revolute", prior=None),
+    "pincal poe42, plain + compliance": dict(error_model="poe42", prior=None, compliance=ComplianceSettings()),
+    "pincal revolute, plain + compliance": dict(error_model="revolute", prior=None, compliance=ComplianceSettings()),
+    "pincal revolute, plain + compliance j2, j3": dict(
+        error_model="revolute", prior=None, compliance=ComplianceSettings(joints=("j2", "j3"))
     ),
-    "pincal lm, poe42 + compliance, guessed masses": dict(
-        method="lm", error_model="poe42", compliance=ComplianceSettings(basis="torque"), masses=True
+    "pincal poe42, plain + compliance, guessed masses": dict(
+        error_model="poe42", prior=None, compliance=ComplianceSettings(basis="torque"), masses=True
     ),
-    "pincal lm, revolute + compliance, guessed masses": dict(
-        method="lm", error_model="revolute", compliance=ComplianceSettings(basis="torque"), masses=True
+    "pincal revolute, plain + compliance, guessed masses": dict(
+        error_model="revolute", prior=None, compliance=ComplianceSettings(basis="torque"), masses=True
     ),
 }
 

@@ -316,7 +316,7 @@ def test_predicted_workspace_accuracy_includes_the_compliance_columns(tx60):
 
 
 def test_view_puts_the_calibrated_arm_at_its_deflected_joints(soft_result):
-    """The view drives the calibrated robot's meshes with the effective (deflected) joint angles."""
+    """The view drives the calibrated robot's meshes (and the nominal ghost's) with the deflected joint angles."""
     result, _ = soft_result
     scene = build_scene(result.nominal, result.model, result.identification)
     server, view = open_view(scene, robot_urdf_path("tx60"))
@@ -327,6 +327,9 @@ def test_view_puts_the_calibrated_arm_at_its_deflected_joints(soft_result):
         theta = result.identification.joints[3]
         view.show_configuration(theta)
         np.testing.assert_allclose(shown["calibrated"], result.model.to_q(result.model.effective_joints(theta)))
-        np.testing.assert_allclose(shown["nominal"], result.nominal.to_q(theta))
+        # The nominal ghost differs from the calibrated robot by its magnified kinematic errors only.
+        ghost = view.robots["nominal"][0]
+        assert ghost.compliance is result.model.compliance
+        np.testing.assert_allclose(shown["nominal"], ghost.to_q(result.model.effective_joints(theta)))
     finally:
         server.close()
