@@ -105,6 +105,7 @@ def parameter_uncertainty(
         problem.estimate_points,
         problem.tracker0,
         problem.target_labels,
+        compliance=problem.compliance,
     )
     _, Jw = workspace.jacobian(free.expand(q))
     s_p, _ = Weighting().scales

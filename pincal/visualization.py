@@ -444,7 +444,7 @@ class CalibrationView:
         """Put both robots and the tool triad at joint values ``theta`` [rad or m]."""
         theta = np.asarray(theta, dtype=float).reshape(self.scene.nominal.n_joints)
         for poe, robot in self.robots.values():
-            robot.display(poe.to_q(theta))
+            robot.display(poe.to_q(poe.effective_joints(theta)))
         tools = self.scene.tool_poses(theta)
         self.vis[PARTS["frames"]]["tool"].set_transform(tools.get("calibrated", tools["nominal"]))
 

@@ -21,7 +21,11 @@ Rows printed per frame (mean position error [mm], the data's own figure of merit
   reflector points on the nominal model: the figure to beat (README of the data: 0.18 mm on the
   identification rows, 0.29 / 0.32 mm on the test sets);
 - *pincal default*: ``pincal.calibrate`` with every default and no start values;
-- further pincal variants with ``--variants``.
+- *pincal default + compliance*: the same with the joint-compliance block
+  (``compliance=ComplianceSettings()``: the URDF has no inertias, so the model-free basis on every
+  joint whose gravity torque varies; README, "Joint compliance under gravity");
+- further pincal variants with ``--variants`` (each error model with and without compliance, and
+  the compliance block on a guess of the link masses instead of the model-free basis).
 
 Usage: python scripts/benchmark_real.py DATA_DIR [--variants]
 """
@@ -36,10 +40,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import scipy.optimize
 
 import pincal
 from pincal import lie
+from pincal.compliance import ComplianceSettings
 from pincal.measurements import MeasurementSet
 from pincal.poe import PoeModel, poe_forward
 from pincal.tables import format_table
@@ -165,9 +171,10 @@ def _row(name: str, ident_mm: float, model: PoeModel, X: np.ndarray | None, camp
 
 
 def pincal_rows(campaign: Campaign, label: str, **kwargs) -> list[list]:
-    """The nominal (registered) row and the calibrated row of one pincal calibration."""
+    """The nominal (registered) row and the calibrated row of one calibration (``nominal=``: another chain)."""
+    nominal = kwargs.pop("nominal", campaign.nominal)
     t = time.perf_counter()
-    result = pincal.calibrate(campaign.nominal, campaign.identification, frame=campaign.frame, **kwargs)
+    result = pincal.calibrate(nominal, campaign.identification, frame=campaign.frame, **kwargs)
     elapsed = time.perf_counter() - t
     X_nominal = result.problem.tracker(result.nominal_parameters)
     rows = [
@@ -177,9 +184,40 @@ def pincal_rows(campaign: Campaign, label: str, **kwargs) -> list[list]:
     return rows, result
 
 
+#: A guess of the IRB 120's link masses [kg] and centres of mass in each joint's frame [m] (ABB
+#: states about 25 kg for the arm, not per link): the "give the masses" alternative to the
+#: model-free compliance basis.
+GUESSED_MASSES = {
+    "j2": (3.0, (0.0, 0.0, 0.135)),
+    "j3": (3.5, (0.0, 0.0, 0.035)),
+    "j4": (1.5, (0.15, 0.0, 0.0)),
+    "j5": (0.6, (0.0, 0.0, 0.0)),
+    "j6": (0.3, (0.04, 0.0, 0.0)),
+}
+
+
+def with_guessed_masses(poe: PoeModel) -> PoeModel:
+    """The chain on a copy of its model whose links carry :data:`GUESSED_MASSES` (as <inertial> in a URDF would)."""
+    model = pin.Model(poe.model)
+    for name, (mass, com) in GUESSED_MASSES.items():
+        model.inertias[model.getJointId(name)] = pin.Inertia(mass, np.array(com), np.eye(3) * 1e-3)
+    return PoeModel.from_pinocchio(model, poe.tool_frame, poe.base_frame)
+
+
 VARIANTS = {
     "pincal poe42, plain": dict(error_model="poe42", prior=None),
     "pincal revolute, plain": dict(error_model="revolute", prior=None),
+    "pincal poe42, plain + compliance": dict(error_model="poe42", prior=None, compliance=ComplianceSettings()),
+    "pincal revolute, plain + compliance": dict(error_model="revolute", prior=None, compliance=ComplianceSettings()),
+    "pincal revolute, plain + compliance j2, j3": dict(
+        error_model="revolute", prior=None, compliance=ComplianceSettings(joints=("j2", "j3"))
+    ),
+    "pincal poe42, plain + compliance, guessed masses": dict(
+        error_model="poe42", prior=None, compliance=ComplianceSettings(basis="torque"), masses=True
+    ),
+    "pincal revolute, plain + compliance, guessed masses": dict(
+        error_model="revolute", prior=None, compliance=ComplianceSettings(basis="torque"), masses=True
+    ),
 }
 
 
@@ -196,8 +234,12 @@ def main() -> None:
         (nominal_row, default_row), result = pincal_rows(campaign, "pincal default")
         model, X, ident_mm, t = plain_lm(campaign)
         rows = [nominal_row, _row("plain LM (scipy, FD)", ident_mm, model, X, campaign, t), default_row]
+        rows.append(pincal_rows(campaign, "pincal default + compliance", compliance=ComplianceSettings())[0][1])
         if args.variants:
             for name, kwargs in VARIANTS.items():
+                kwargs = dict(kwargs)
+                if kwargs.pop("masses", False):
+                    kwargs["nominal"] = with_guessed_masses(campaign.nominal)
                 rows.append(pincal_rows(campaign, name, **kwargs)[0][1])
         n_id = len(campaign.identification)
         title = (

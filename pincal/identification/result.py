@@ -234,6 +234,7 @@ class IdentificationResult:
             "prior": None if self.prior is None else self.prior.to_dict(),
             "cross_validation": None if self.selection is None else self.selection.to_dict(),
             "warnings": [w.to_dict() for w in self.warnings],
+            "compliance": _compliance_report(self.model),
         }
 
     def table(self) -> str:
@@ -265,6 +266,8 @@ class IdentificationResult:
         headers += ["time [s]", ""]
         footer = f"* the result ({self.chosen}); total {self.total_time_s:.3f} s"
         footer += f"; weighting: {self.weighting.describe()}"
+        if self.model.compliance is not None:
+            footer += f"\njoint compliance of {', '.join(self.model.compliance.compliant_joints)} ({_URDF_NOTE})"
         if self.selection is not None:
             footer += "\n" + self.cross_validation_text()
         text = format_table(headers, rows, title=title) + "\n" + footer
@@ -296,3 +299,13 @@ class IdentificationResult:
             if truth is not None:
                 rows.append(["  truth", *(f"{x:+.3e}" for x in np.asarray(truth)[r])])
         return format_table(["", *columns], rows, title="identified errors (paper Table 2 layout)")
+
+
+_URDF_NOTE = "the URDF cannot hold it: the sidecar keeps it and pincal.load_calibrated restores it"
+
+
+def _compliance_report(model: PoeModel) -> dict[str, Any] | None:
+    """The report's ``"compliance"`` entry (the sidecar's, and where it lives), or None for a rigid model."""
+    if model.compliance is None:
+        return None
+    return {**model.compliance.to_dict(), "urdf": _URDF_NOTE}

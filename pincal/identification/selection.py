@@ -219,6 +219,7 @@ def select_model(
         # The nominal model: only the frame and reflector points move (kinematic columns dropped).
         frame_mask = mask.copy()
         frame_mask[problem.kinematic_block] = False
+        frame_mask[problem.compliance_block] = False  # and rigid
         frame_only = FreeParameters(problem, frame_mask, start)
         at_start[name] = _Linearised.at(frame_only, frame_only.zero(), r0, J0[:, frame_only.index])
 
@@ -348,6 +349,7 @@ def problems_for(
                 base_problem.estimate_points,
                 base_problem.tracker0,
                 base_problem.target_labels,
+                compliance=base_problem.compliance,
             )
         problems[name] = problem
         starts[name] = np.concatenate([np.zeros(problem.n_kinematic), extra])

@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import lie
+from ..compliance import ComplianceBasis, ComplianceSettings
 from ..diagnostics import Diagnostic
 from ..error_model import make_error_model
 from ..exceptions import InputError
@@ -233,6 +234,7 @@ def calibrate(
     tool_points: ArrayLike | None = None,
     estimate_points: bool | None = None,
     outliers: str | None = None,
+    compliance: ComplianceSettings | None = None,
     progress: Progress | None = None,
 ) -> IdentificationResult:
     """Identify the kinematic errors of a robot from measurements (the paper's method by default).
@@ -259,6 +261,10 @@ def calibrate(
         estimate_points: estimate the target points; default True for position-only data.
         outliers: None, or ``"reject"``: iterative rejection of rows whose weighted residual
             exceeds ``settings.outlier_threshold`` times the median (listed in the result).
+        compliance: add a block for the joints' deflection under gravity
+            (:mod:`pincal.compliance`; ``ComplianceSettings()``: every joint whose torque varies,
+            the URDF's inertias or, without them, the model-free basis); the calibrated model
+            then carries it (``result.model.compliance``).
         progress: ``progress(stage, iteration, n_iterations, best)`` after every iteration
             of every stage (e.g. a progress bar).
 
@@ -287,7 +293,8 @@ def calibrate(
     elif estimate and points is None:
         points = point_estimates(poe, measurements)  # not the tool origin, where joint 6 is invisible
 
-    problem = CalibrationProblem(em, measurements, s.weighting, points, estimate, tracker0)
+    basis = None if compliance is None else ComplianceBasis(poe, compliance, measurements.joints)
+    problem = CalibrationProblem(em, measurements, s.weighting, points, estimate, tracker0, compliance=basis)
     # The start, and the honest "before": nominal kinematics with the frame and points fitted.
     p_start = registered_nominal(problem, s.lm)
     _, J0 = problem.jacobian(p_start)
@@ -341,6 +348,7 @@ def calibrate(
     free_mask = observable.copy()
     if chosen_candidate.nominal:
         free_mask[problem.kinematic_block] = False
+        free_mask[problem.compliance_block] = False  # the nominal robot is rigid
     free = FreeParameters(problem, free_mask, p_start)
     if chosen_candidate.prior is not None and not chosen_candidate.nominal:
         plain = levenberg_marquardt(free.jacobian, free.residuals, free.zero(), s.lm)
@@ -497,8 +505,10 @@ def registered_nominal(problem: CalibrationProblem, settings: LmSettings, start:
     """
     p0 = problem.zero() if start is None else np.array(start, dtype=float)
     p0[problem.kinematic_block] = 0.0
+    p0[problem.compliance_block] = 0.0  # the nominal robot is rigid
     mask = np.ones(problem.n_params, dtype=bool)
     mask[problem.kinematic_block] = False
+    mask[problem.compliance_block] = False
     if not mask.any():
         return p0
     free = FreeParameters(problem, mask, p0)
