@@ -49,7 +49,13 @@ def main() -> None:
             for em in ("poe42", "revolute"):
                 for prior in (None, *DEFAULT_PRIORS):
                     r = calibrate(
-                        c.nominal, c.identification, method="lm", frame=case.frame, error_model=em, prior=prior
+                        c.nominal,
+                        c.identification,
+                        method="lm",
+                        frame=case.frame,
+                        error_model=em,
+                        prior=prior,
+                        compliance=None,
                     )
                     name = em if prior is None else f"{em} {prior.length_m * 1e3:g} mm"
                     fixed[name] = validation_rms_mm(r, c.validation, other_day)

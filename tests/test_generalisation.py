@@ -35,7 +35,15 @@ def _fixed_choices(c):
     out = {}
     for em in ("poe42", "revolute"):
         for prior in (None, *DEFAULT_PRIORS):
-            r = calibrate(c.nominal, c.identification, method="lm", frame=c.case.frame, error_model=em, prior=prior)
+            r = calibrate(
+                c.nominal,
+                c.identification,
+                method="lm",
+                frame=c.case.frame,
+                error_model=em,
+                prior=prior,
+                compliance=None,
+            )
             out[(em, prior)] = validation_rms_mm(r, c.validation, c.case.other_day)
     return out
 
@@ -151,7 +159,7 @@ def test_linearised_cross_validation_matches_refitting_each_fold(tx60):
     X0, points = initial_registration(tx60, mset)
     problem = CalibrationProblem(Poe42(tx60), mset, tool_points=points, estimate_points=True, tracker=X0)
     start = registered_nominal(problem, LmSettings())
-    problems, starts = problems_for(problem, ["poe42"], start)
+    problems, starts = problems_for(problem, [Candidate("poe42")], start)
     for prior in (None, Prior(1e-3, 1e-3)):
         cand = Candidate("poe42", prior)
         sel = select_model(problems, starts, [cand], LmSettings(), k=4, seed=0, observability_tolerance=1e-7)

@@ -41,20 +41,28 @@ class Candidate:
         error_model: ``"poe42"`` or ``"revolute"`` (ignored when ``nominal``).
         prior: the prior toward the nominal model, or None for plain least squares.
         nominal: no kinematic fit at all (the nominal model, frame and points fitted).
+        compliance: with the joint-compliance block (:mod:`pincal.compliance`).
     """
 
     error_model: str
     prior: Prior | None = None
     nominal: bool = False
+    compliance: bool = False
+
+    @property
+    def key(self) -> str:
+        """The calibration problem the candidate is fitted in: ``"poe42"`` or ``"poe42+compliance"``."""
+        return self.error_model + ("+compliance" if self.compliance and not self.nominal else "")
 
     @property
     def name(self) -> str:
-        """``"poe42"``, ``"revolute, prior 1 mm / 1 mrad"`` or ``"nominal"``."""
+        """``"poe42"``, ``"revolute, prior 1 mm / 1 mrad, compliance"`` or ``"nominal"``."""
         if self.nominal:
             return "nominal"
-        if self.prior is None:
-            return self.error_model
-        return f"{self.error_model}, prior {self.prior.length_m * 1e3:g} mm / {self.prior.angle_rad * 1e3:g} mrad"
+        text = self.error_model
+        if self.prior is not None:
+            text += f", prior {self.prior.length_m * 1e3:g} mm / {self.prior.angle_rad * 1e3:g} mrad"
+        return text + (", compliance" if self.compliance else "")
 
 
 @dataclass(frozen=True)
@@ -83,6 +91,7 @@ class CandidateScore:
         return {
             "candidate": self.candidate.name,
             "error_model": None if self.candidate.nominal else self.candidate.error_model,
+            "compliance": self.candidate.compliance,
             "prior": None if self.candidate.prior is None else self.candidate.prior.to_dict(),
             "cost_per_row": self.cost_per_row,
             "rms_mm": self.rms_mm,
@@ -167,6 +176,7 @@ def select_model(
     seed: int = 0,
     observability_tolerance: float | None = None,
     start_jacobians: dict[str, Array] | None = None,
+    allow_nominal: bool = True,
 ) -> Selection:
     r"""Cross-validate the candidates and choose the one that predicts held-out configurations best.
 
@@ -183,14 +193,15 @@ def select_model(
     ``k`` fits: linear in the number of poses.
 
     Args:
-        problems: the calibration problem of each error model named by a candidate, on all rows.
-        starts: per error model, the start (nominal kinematics with frame and points fitted).
+        problems: the calibration problem of each candidate's ``key``, on all rows.
+        starts: per key, the start (nominal kinematics with frame and points fitted).
         candidates: what to compare.
         settings: Levenberg-Marquardt stopping rules (for the plain fits).
         k: folds (at most the number of configurations).
         seed: seed of the fold assignment.
         observability_tolerance: tolerance of the unobservable-parameter scan (None: keep all).
-        start_jacobians: per error model, the Jacobian at its start if already computed.
+        start_jacobians: per key, the Jacobian at its start if already computed.
+        allow_nominal: the nominal model may be chosen (else it is only scored).
 
     Returns:
         Every candidate's score and the chosen one.
@@ -225,7 +236,7 @@ def select_model(
 
     scores = []
     for candidate in candidates:
-        name = candidate.error_model
+        name = candidate.key
         lin = at_start[name] if candidate.nominal else plain[name]
         weights = np.zeros(lin.fitted.n_params)
         if candidate.prior is not None and not candidate.nominal:
@@ -234,7 +245,8 @@ def select_model(
             )
             weights[prior.prior_columns] = prior.prior_weights**2
         scores.append(_score(candidate, lin, weights, held_out))
-    return Selection(scores=tuple(scores), chosen=choose(scores).candidate, n_folds=k, n_configurations=n_conf)
+    chosen = choose(scores, allow_nominal).candidate
+    return Selection(scores=tuple(scores), chosen=chosen, n_folds=k, n_configurations=n_conf)
 
 
 def _solve(H: Array, b: Array) -> Array:
@@ -304,53 +316,77 @@ def _one_standard_error(scores: Sequence[CandidateScore]) -> CandidateScore:
     return min(eligible, key=lambda s: (s.effective_parameters, s.cost_per_row))
 
 
-def choose(scores: Sequence[CandidateScore]) -> CandidateScore:
+def choose(scores: Sequence[CandidateScore], allow_nominal: bool = True) -> CandidateScore:
     """The candidate to calibrate with.
 
-    Along each error model's regularisation path (plain, then ever tighter priors, then the
-    nominal model itself) the one-standard-error rule picks the strongest regularisation the
-    data cannot tell from the best: a prior is loosened, and the nominal model left, only when
-    held-out poses show that it pays. Between the error models' picks, the lower cross-validated
-    cost wins. Chosen from measurement (README, "A default that generalises"): on 14 simulated
-    sparse, noisy, compliant, other-region and other-day campaigns, never worse than the
-    registered nominal model on validation; plain minimum-CV choices were up to 13 % worse.
+    Along each model's regularisation path (plain, then ever tighter priors, then the nominal
+    model itself) the one-standard-error rule picks the strongest regularisation the data cannot
+    tell from the best: a prior is loosened, and the nominal model left, only when held-out poses
+    show that it pays. Between the geometric models' picks the lower cross-validated cost wins;
+    the compliance block is added only when its pick beats that by more than one standard error
+    (a non-geometric effect must show itself in held-out poses). Chosen from measurement (README,
+    "A default that generalises"): on 14 simulated sparse, noisy, compliant, other-region and
+    other-day campaigns, never worse than the registered nominal model on validation; plain
+    minimum-CV choices were up to 13 % worse. With ``allow_nominal=False`` (the user fixed the
+    error model and the prior) the nominal model is scored but never chosen.
     """
-    nominal = [s for s in scores if s.candidate.nominal]
-    picks = []
-    for name in dict.fromkeys(s.candidate.error_model for s in scores if not s.candidate.nominal):
-        path = [s for s in scores if s.candidate.error_model == name and not s.candidate.nominal] + nominal
-        picks.append(_one_standard_error(path))
-    if not picks:
+    nominal = [s for s in scores if s.candidate.nominal] if allow_nominal else []
+    picks: dict[bool, list[CandidateScore]] = {False: [], True: []}
+    for key in dict.fromkeys(s.candidate.key for s in scores if not s.candidate.nominal):
+        path = [s for s in scores if s.candidate.key == key and not s.candidate.nominal] + nominal
+        pick = _one_standard_error(path)
+        picks[pick.candidate.compliance].append(pick)
+    if not picks[False] and not picks[True]:
         return nominal[0]
-    return min(picks, key=lambda s: s.cost_per_row)
+    rigid = min(picks[False] or nominal or picks[True], key=lambda s: s.cost_per_row)
+    if not picks[True]:
+        return rigid
+    compliant = min(picks[True], key=lambda s: s.cost_per_row)
+    diff = rigid.configuration_costs - compliant.configuration_costs
+    se = float(np.std(diff, ddof=1) / np.sqrt(len(diff))) if len(diff) > 1 else 0.0
+    return compliant if diff.mean() > se else rigid
 
 
-def default_candidates(error_models: Sequence[str], priors: Sequence[Prior | None]) -> list[Candidate]:
-    """Every error model with every prior (None: plain), then the nominal model."""
-    out = [Candidate(em, prior) for em in error_models for prior in priors]
+def default_candidates(
+    error_models: Sequence[str], priors: Sequence[Prior | None], compliance: Sequence[bool] = (False,)
+) -> list[Candidate]:
+    """Every error model with every prior (None: plain), with and without compliance, then the nominal model."""
+    out = [Candidate(em, prior, compliance=c) for c in compliance for em in error_models for prior in priors]
     return out + [Candidate(error_models[0], None, nominal=True)]
 
 
 def problems_for(
-    base_problem: CalibrationProblem, error_models: Sequence[str], start: Array
+    base_problem: CalibrationProblem, candidates: Sequence[Candidate], start: Array
 ) -> tuple[dict[str, CalibrationProblem], dict[str, Array]]:
-    """The same problem under each error model, and each one's start (same frame and points, zero kinematics)."""
+    """The problem of each candidate's ``key``, and each one's start (same frame and points, zero kinematics).
+
+    Args:
+        base_problem: the problem the start belongs to (its compliance block, if any, is the one
+            the compliant candidates get).
+        candidates: the candidates.
+        start: the base problem's start (nominal kinematics, frame and points fitted).
+    """
     problems, starts = {}, {}
-    extra = start[base_problem.n_kinematic :]
-    for name in error_models:
-        if name == base_problem.error_model.name:
+    frame_and_points = start[base_problem.n_kinematic : base_problem.compliance_block.start]
+    for candidate in candidates:
+        key = candidate.key
+        if key in problems:
+            continue
+        compliance = base_problem.compliance if candidate.compliance and not candidate.nominal else None
+        if key == base_problem.error_model.name + ("+compliance" if base_problem.compliance is not None else ""):
             problem = base_problem
         else:
             problem = CalibrationProblem(
-                make_error_model(name, base_problem.error_model.nominal),
+                make_error_model(candidate.error_model, base_problem.error_model.nominal),
                 base_problem.measurements,
                 base_problem.weighting,
                 base_problem.tool_points,
                 base_problem.estimate_points,
                 base_problem.tracker0,
                 base_problem.target_labels,
-                compliance=base_problem.compliance,
+                compliance=compliance,
             )
-        problems[name] = problem
-        starts[name] = np.concatenate([np.zeros(problem.n_kinematic), extra])
+        problems[key] = problem
+        n_c = problem.n_params - problem.compliance_block.start
+        starts[key] = np.concatenate([np.zeros(problem.n_kinematic), frame_and_points, np.zeros(n_c)])
     return problems, starts

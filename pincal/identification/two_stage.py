@@ -234,7 +234,7 @@ def calibrate(
     tool_points: ArrayLike | None = None,
     estimate_points: bool | None = None,
     outliers: str | None = None,
-    compliance: ComplianceSettings | None = None,
+    compliance: ComplianceSettings | str | None = "auto",
     progress: Progress | None = None,
 ) -> IdentificationResult:
     """Identify the kinematic errors of a robot from measurements (the paper's method by default).
@@ -261,10 +261,12 @@ def calibrate(
         estimate_points: estimate the target points; default True for position-only data.
         outliers: None, or ``"reject"``: iterative rejection of rows whose weighted residual
             exceeds ``settings.outlier_threshold`` times the median (listed in the result).
-        compliance: add a block for the joints' deflection under gravity
-            (:mod:`pincal.compliance`; ``ComplianceSettings()``: every joint whose torque varies,
-            the URDF's inertias or, without them, the model-free basis); the calibrated model
-            then carries it (``result.model.compliance``).
+        compliance: a block for the joints' deflection under gravity (:mod:`pincal.compliance`):
+            ``"auto"`` (default: ``ComplianceSettings()`` where the data's gravity torques vary,
+            kept only when cross-validation shows that it predicts held-out poses better), None
+            (a rigid robot, the paper's), or ``ComplianceSettings`` (always; every joint whose
+            torque varies, the URDF's inertias or, without them, the model-free basis). The
+            calibrated model then carries it (``result.model.compliance``).
         progress: ``progress(stage, iteration, n_iterations, best)`` after every iteration
             of every stage (e.g. a progress bar).
 
@@ -282,6 +284,9 @@ def calibrate(
     auto_model, auto_prior = error_model == "auto", isinstance(prior, str)
     if auto_prior and prior != "auto":
         raise InputError(f"unknown prior {prior!r}; give 'auto', None (plain least squares) or a Prior")
+    auto_compliance = isinstance(compliance, str)
+    if auto_compliance and compliance != "auto":
+        raise InputError(f"unknown compliance {compliance!r}; give 'auto', None (rigid) or a ComplianceSettings")
     names = AUTO_ERROR_MODELS if auto_model else (error_model,)
     em = make_error_model(names[0], poe)
     estimate = (not measurements.has_orientation) if estimate_points is None else bool(estimate_points)
@@ -293,7 +298,7 @@ def calibrate(
     elif estimate and points is None:
         points = point_estimates(poe, measurements)  # not the tool origin, where joint 6 is invisible
 
-    basis = None if compliance is None else ComplianceBasis(poe, compliance, measurements.joints)
+    basis = _compliance_basis(poe, compliance, measurements)
     problem = CalibrationProblem(em, measurements, s.weighting, points, estimate, tracker0, compliance=basis)
     # The start, and the honest "before": nominal kinematics with the frame and points fitted.
     p_start = registered_nominal(problem, s.lm)
@@ -309,12 +314,15 @@ def calibrate(
 
     # Which error model and prior predict new configurations best (k-fold cross-validation).
     warnings: list[Diagnostic] = list(_data_warnings(measurements, validation))
-    problems, starts = problems_for(problem, names, p_start)
     priors: tuple[Prior | None, ...] = (None, *s.priors) if auto_prior else (prior,)  # type: ignore[assignment]
-    model_candidates = default_candidates(names, priors)
+    flexible = (False, True) if auto_compliance and basis is not None else (basis is not None,)
+    auto = auto_model or auto_prior or len(flexible) > 1
+    model_candidates = default_candidates(names, priors, flexible)
     if not (auto_model or auto_prior):
-        # The one asked for, beside the nominal model.
-        model_candidates = [Candidate(names[0], priors[0]), model_candidates[-1]]
+        # The one asked for (rigid and compliant when compliance is "auto"), beside the nominal model.
+        asked = [Candidate(names[0], priors[0], compliance=c) for c in flexible]
+        model_candidates = [*asked, model_candidates[-1]]
+    problems, starts = problems_for(problem, model_candidates, p_start)
     selection: Selection | None = None
     if identification.n_configurations >= MIN_CONFIGURATIONS_FOR_CV and s.cv_folds >= 2:
         tolerance = s.observability_tolerance if s.fix_unobservable else None
@@ -328,19 +336,25 @@ def calibrate(
             k=s.cv_folds,
             seed=seed,
             observability_tolerance=tolerance,
-            start_jacobians={problem.error_model.name: J0},
+            start_jacobians={_key(problem): J0},
+            allow_nominal=auto_model or auto_prior,
         )
     chosen_candidate = model_candidates[0]
-    if selection is not None and not (auto_model or auto_prior):
+    if selection is not None and not auto:
         selection = dataclasses.replace(selection, chosen=chosen_candidate)  # the user's choice, scored
-    if selection is not None and (auto_model or auto_prior):
+    if selection is not None and auto:
         chosen_candidate = selection.chosen  # may be the nominal model: nothing fitted predicts new poses better
-    elif selection is None and (auto_model or auto_prior):
-        # Too few configurations to cross-validate: the tightest prior of the list.
-        chosen_candidate = Candidate(names[0], s.priors[-1] if s.priors else None)
+    elif selection is None and auto:
+        # Too few configurations to cross-validate: the tightest prior of the list, rigid.
+        prior_choice = (s.priors[-1] if s.priors else None) if auto_prior else priors[0]
+        chosen_candidate = Candidate(names[0], prior_choice, compliance=flexible[0])
         warnings.append(_too_few_for_cv(identification.n_configurations))
 
-    problem, p_start = problems[chosen_candidate.error_model], starts[chosen_candidate.error_model]
+    if chosen_candidate.key not in problems:  # the fallback without cross-validation
+        more, more_starts = problems_for(problem, [chosen_candidate], p_start)
+        problems.update(more)
+        starts.update(more_starts)
+    problem, p_start = problems[chosen_candidate.key], starts[chosen_candidate.key]
     em = problem.error_model
     validation_problem = None if validation is None else problem.with_measurements(validation)
     _, J0 = problem.jacobian(p_start)
@@ -452,6 +466,26 @@ def calibrate(
         selection=selection,
         prior=chosen_candidate.prior,
     )
+
+
+def _key(problem: CalibrationProblem) -> str:
+    """A problem's candidate key (:attr:`Candidate.key`)."""
+    return problem.error_model.name + ("+compliance" if problem.compliance is not None else "")
+
+
+def _compliance_basis(
+    poe: PoeModel, compliance: ComplianceSettings | str | None, measurements: MeasurementSet
+) -> ComplianceBasis | None:
+    """The compliance block's basis: asked for, or (``"auto"``) wherever the data's torques vary."""
+    if compliance is None:
+        return None
+    if isinstance(compliance, str):
+        try:
+            basis = ComplianceBasis(poe, ComplianceSettings(), measurements.joints)
+        except InputError:  # no joint whose gravity torque varies over these poses
+            return None
+        return basis if basis.n_params else None
+    return ComplianceBasis(poe, compliance, measurements.joints)
 
 
 def _urdf_kinematics(problem: CalibrationProblem, p: Array) -> Array | None:
