@@ -44,6 +44,7 @@ from .files import require_folder, write_files_atomically
 from .lie import Array
 from .measurement_files import ANGLE_UNITS, JOINT_LIMIT_TOL, LENGTH_UNITS, Targets, read_targets
 from .poe import PRISMATIC, PoeModel
+from .threads import numeric_threads
 
 __all__ = [
     "Compensation",
@@ -363,6 +364,7 @@ def as_poses(targets: ArrayLike | Sequence[pin.SE3] | pin.SE3) -> Array:
     return T
 
 
+@numeric_threads
 def compensate(
     result: Any,
     targets: ArrayLike | Sequence[pin.SE3] | pin.SE3,

@@ -33,6 +33,7 @@ from .measurements import MeasurementSet
 from .observability import ObservabilityIndices, indices_from_singular_values
 from .poe import PoeModel
 from .residuals import CalibrationProblem, Weighting
+from .threads import numeric_threads
 
 INDICES = ("O1", "O4")
 
@@ -100,6 +101,7 @@ def _objective(A: Array, index: str) -> Array:
     return eig[..., 0] / np.sqrt(np.maximum(eig[..., -1], 1e-300))  # s_L^2 / s_1
 
 
+@numeric_threads
 def select_poses(
     nominal: PoeModel,
     candidates: ArrayLike,

@@ -18,7 +18,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import ArrayLike
 
 from ..exceptions import InputError
@@ -173,7 +172,9 @@ def _floored_diagonal(JtJ: Array) -> Array:
 def _solve_damped(JtJ: Array, diag: Array, mu: float, g: Array) -> Array:
     A = JtJ + mu * np.diag(diag)
     try:
-        c = scipy.linalg.cho_factor(A, check_finite=False)
-        return np.asarray(-scipy.linalg.cho_solve(c, g, check_finite=False), dtype=float)
+        # Cholesky A = L L^T (fails unless A is positive definite), then L y = g and L^T x = y.
+        # numpy's, not scipy.linalg's: importing scipy.linalg costs more than all these solves.
+        L = np.linalg.cholesky(A)
+        return np.asarray(-np.linalg.solve(L.T, np.linalg.solve(L, g)), dtype=float)
     except np.linalg.LinAlgError:
         return np.asarray(-np.linalg.lstsq(A, g, rcond=None)[0], dtype=float)

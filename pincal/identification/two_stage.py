@@ -43,8 +43,10 @@ from ..metrics import ErrorStats, error_stats
 from ..observability import observability_of_jacobian
 from ..poe import PoeModel
 from ..residuals import CalibrationProblem, Weighting
+from ..threads import numeric_threads
 from ..tracker import align_to_nominal, initial_registration, rebase
 from ..uncertainty import parameter_uncertainty
+from .global_sample import DEFAULT_GLOBAL_CONFIGURATIONS, global_stage_parameters
 from .gwo import GreyWolfOptimizer, PackSettings, Progress
 from .igwo import ImprovedGreyWolfOptimizer
 from .lm import LmResult, LmSettings, levenberg_marquardt
@@ -93,6 +95,9 @@ class CalibrationSettings:
             ever is, while a gross error far above the noise always is).
         max_outlier_rounds: fit-and-reject rounds at most.
         uncertainty_samples: configurations for the predicted workspace accuracy (0: skip).
+        global_configurations: the global stage's fitness runs on a seeded sample of this
+            many configurations when there are more (None: on every row); LM uses every row
+            (:mod:`pincal.identification.global_sample`).
     """
 
     pack: PackSettings = field(default_factory=_default_pack)
@@ -105,6 +110,7 @@ class CalibrationSettings:
     outlier_threshold: float = 5.0
     max_outlier_rounds: int = 10
     uncertainty_samples: int = 250
+    global_configurations: int | None = DEFAULT_GLOBAL_CONFIGURATIONS
 
 
 class _Stages:
@@ -201,6 +207,7 @@ FRAMES = ("base", "tracker")
 OUTLIER_MODES = (None, "reject")
 
 
+@numeric_threads
 def calibrate(
     poe: PoeModel,
     measurements: MeasurementSet,
@@ -299,8 +306,11 @@ def calibrate(
         pack = s.pack if len(initial) > 1 else dataclasses.replace(s.pack, patience=None)
         optimizer_cls = ImprovedGreyWolfOptimizer if global_name == "igwo" else GreyWolfOptimizer
         optimizer = optimizer_cls(pack, seed=seed)
-        found = optimizer.minimize(free.fitness, lower, upper, np.array(initial), progress)
+        sampled = global_stage_parameters(free, s.global_configurations, seed)
+        found = optimizer.minimize(sampled.fitness, lower, upper, np.array(initial), progress)
         note = f"{'early stop' if found.stopped_early else 'budget'} after {found.n_iterations} iterations"
+        if sampled is not free:
+            note += f"; fitness on {sampled.problem.measurements.n_configurations} sampled configurations"
         run.record(
             global_name, found.x, found.history, found.wall_time_s, found.n_evaluations, found.n_iterations, note
         )

@@ -1,0 +1,67 @@
+"""BLAS threads of pincal's numerics (pincal.threads) and the global stage's sample of configurations."""
+
+import numpy as np
+import pytest
+from threadpoolctl import threadpool_info
+
+from pincal.datasets import load_default
+from pincal.error_model import Poe42
+from pincal.identifiability import FreeParameters
+from pincal.identification import CalibrationSettings, calibrate
+from pincal.identification.global_sample import global_stage_parameters
+from pincal.residuals import CalibrationProblem
+from pincal.threads import blas_threads
+
+
+def blas_thread_counts() -> list[int]:
+    return [pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas"]
+
+
+def test_calibrate_runs_on_one_blas_thread_and_restores_the_setting():
+    """Inside calibrate every BLAS pool has one thread; after it, the pools are as before."""
+    poe, data = load_default()
+    before = blas_thread_counts()
+    seen: list[list[int]] = []
+    calibrate(poe, data.subset(np.arange(40)), progress=lambda *a: seen.append(blas_thread_counts()))
+    assert seen and all(counts == [1] * len(before) for counts in seen)
+    assert blas_thread_counts() == before
+
+
+def test_blas_threads_none_leaves_the_libraries_setting():
+    """``with blas_threads(None)`` keeps the BLAS's own thread count inside calibrate."""
+    poe, data = load_default()
+    before = blas_thread_counts()
+    seen: list[list[int]] = []
+    with blas_threads(None):
+        calibrate(poe, data.subset(np.arange(40)), method="lm", progress=lambda *a: seen.append(blas_thread_counts()))
+    assert seen and all(counts == before for counts in seen)
+    with pytest.raises(ValueError, match="positive number"):
+        with blas_threads(0):
+            pass
+
+
+def test_global_sample_keeps_whole_configurations_and_the_parameters():
+    """Above the cap, the sample holds that many configurations, all rows of each, and the same parameters."""
+    poe, data = load_default()
+    doubled = data.subset(np.repeat(np.arange(len(data)), 2))  # two rows (e.g. reflectors) per configuration
+    free = FreeParameters(CalibrationProblem(Poe42(poe), doubled), np.ones(42, dtype=bool))
+    assert global_stage_parameters(free, None, 0) is free
+    assert global_stage_parameters(free, 160, 0) is free
+    sampled = global_stage_parameters(free, 50, 3)
+    m = sampled.problem.measurements
+    assert m.n_configurations == 50 and len(m) == 100 and sampled.n_params == free.n_params
+    assert np.all(np.bincount(m.configuration_ids) == 2)
+    assert np.all(np.diff(m.rows) >= 0)  # file order kept
+    again = global_stage_parameters(free, 50, 3).problem.measurements
+    assert np.array_equal(again.rows, m.rows)  # seeded
+
+
+def test_sampled_global_stage_reaches_the_full_fit():
+    """With the global stage on 60 of 160 configurations, the result fits as well as on all rows (to 1e-6 mm)."""
+    poe, data = load_default()
+    full = calibrate(poe, data, settings=CalibrationSettings(global_configurations=None))
+    sampled = calibrate(poe, data, settings=CalibrationSettings(global_configurations=60))
+    assert "60 sampled configurations" in sampled.stages[1].note
+    assert "sampled" not in full.stages[1].note
+    a, b = full.identification_after, sampled.identification_after
+    assert abs(a.acpe_mm - b.acpe_mm) < 1e-6
