@@ -5,11 +5,11 @@ Qiao et al. (2024) (improved grey wolf optimizer, then Levenberg-Marquardt), cal
 export and a Meshcat view. SI units inside (m, rad); twists in Pinocchio order (linear, angular).
 """
 
-from importlib.metadata import PackageNotFoundError, version
+from importlib import metadata as _metadata  # private: only __version__ is public
 
 try:
-    __version__ = version("pincal")
-except PackageNotFoundError:  # running from a source tree that is not installed
+    __version__ = _metadata.version("pincal")
+except _metadata.PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0+source"
 
 from .compensation import Compensation, CompensationSettings, compensate

@@ -20,7 +20,7 @@ solution outside them, or a target the arm cannot reach, is reported per target.
 
 The CSV written by :meth:`Compensation.write_csv` is described in the README ("The calibrated
 robot out"). The targets CSV and its reader ``read_targets`` (with ``Targets``) moved to
-:mod:`pincal.measurement_files`, beside the measurement files whose rules it follows; they stay
+:mod:`pincal.configurations` (one configurations format for every command); they stay
 importable from here.
 """
 
@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -37,16 +37,18 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from . import lie
+from .configurations import Targets, read_targets
 from .error_model import chain_products
 from .exceptions import InputError, ShapeError
 from .export import models_of
 from .files import require_folder, write_files_atomically
 from .lie import Array
-from .measurement_files import ANGLE_UNITS, JOINT_LIMIT_TOL, LENGTH_UNITS, Targets, read_targets
+from .measurement_files import ANGLE_UNITS, JOINT_LIMIT_TOL, LENGTH_UNITS
 from .poe import PRISMATIC, PoeModel
 from .threads import numeric_threads
 
 __all__ = [
+    "STATUSES",
     "Compensation",
     "CompensationSettings",
     "Targets",
@@ -57,6 +59,12 @@ __all__ = [
     "solve_ik",
     "tool_jacobian",
 ]
+
+
+#: A target's status, from worst to best (:attr:`Compensation.status`): the calibrated model does
+#: not reach it; reaches it outside the joint limits; reaches it with a joint change above
+#: :attr:`CompensationSettings.max_joint_change_rad` (near a singularity); or ``ok``.
+STATUSES = ("not reached", "outside the joint limits", "near a singularity", "ok")
 
 
 @dataclass(frozen=True)
@@ -73,6 +81,11 @@ class CompensationSettings:
             joint targets nor ``initial`` are given: the middle of the joint ranges, then
             random configurations inside the limits.
         seed: seed of those random configurations.
+        max_joint_change_rad: a compensated revolute joint may differ from the program by
+            this much [rad] (default 5 deg); beyond it the target is not ``ok`` ("near a
+            singularity": calibration errors of a tenth of a millimetre need corrections of
+            hundredths of a degree, except where the arm is close to losing a degree of freedom).
+        max_joint_change_m: the same for prismatic joints [m] (default 5 mm).
     """
 
     position_tol_m: float = 1e-10
@@ -81,6 +94,8 @@ class CompensationSettings:
     damping: float = 1e-6
     n_seeds: int = 16
     seed: int = 0
+    max_joint_change_rad: float = float(np.radians(5.0))
+    max_joint_change_m: float = 5e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,6 +119,7 @@ class Compensation:
         iterations: ``(N,)`` iterations of the calibrated solve.
         joint_names: the chain's joint names.
         joint_kinds: ``"revolute"``/``"prismatic"`` per joint.
+        max_joint_change: ``(n,)`` the largest correction per joint that counts as ``ok`` [rad or m].
     """
 
     joints: Array
@@ -119,6 +135,7 @@ class Compensation:
     iterations: np.ndarray
     joint_names: tuple[str, ...]
     joint_kinds: tuple[str, ...]
+    max_joint_change: Array = field(default_factory=lambda: np.full(0, np.inf))
 
     def __len__(self) -> int:
         return len(self.joints)
@@ -129,9 +146,24 @@ class Compensation:
         return ~np.any(self.limit_excess > 0, axis=1)
 
     @property
+    def small_change(self) -> np.ndarray:
+        """``(N,)`` every joint correction within ``max_joint_change`` (else: near a singularity)."""
+        if self.max_joint_change.size == 0:
+            return np.ones(len(self), dtype=bool)
+        return np.all(np.abs(self.corrections) <= self.max_joint_change, axis=1)
+
+    @property
     def ok(self) -> np.ndarray:
-        """``(N,)`` converged and within the joint limits: the command can be sent."""
-        return self.converged & self.within_limits
+        """``(N,)`` converged, within the joint limits and a small correction: the command can be sent."""
+        return self.converged & self.within_limits & self.small_change
+
+    @property
+    def status(self) -> list[str]:
+        """Per target, one of :data:`STATUSES`: the first of these that applies, else ``"ok"``."""
+        out = []
+        for reached, inside, small in zip(self.converged, self.within_limits, self.small_change, strict=True):
+            out.append(STATUSES[0 if not reached else 1 if not inside else 2 if not small else 3])
+        return out
 
     @property
     def corrections(self) -> Array:
@@ -139,22 +171,47 @@ class Compensation:
         return self.joints - self.program
 
     def summary(self) -> str:
-        """A few labelled lines: how many targets were reached and the errors before and after."""
+        """A few labelled lines: how many targets are usable, why the others are not, the errors before and after.
+
+        The counts add up to the number of targets (each target has one :attr:`status`);
+        positions are in mm and angles in deg throughout.
+        """
         N = len(self)
+        status = self.status
+        counts = [f"{status.count(name)} {name}" for name in reversed(STATUSES) if name == "ok" or name in status]
+        limit = self._change_limit_text()
+        if STATUSES[2] in status and limit:
+            counts[-1] += f" (a joint change above {limit})"
         dp, dphi = self.predicted_position_error_m * 1e3, np.degrees(self.predicted_angle_error_rad)
+        ok = self.ok
         lines = [
-            f"{N} targets: {int(self.converged.sum())} reached by the calibrated model, "
-            f"{int((~self.within_limits).sum())} outside the joint limits, {int((~self.ok).sum())} not usable",
+            f"{_plural(N, 'target')}: " + ", ".join(counts),
             f"uncompensated program, calibrated model's predicted error: mean {dp.mean():.4f} mm "
-            f"(max {dp.max():.4f}), mean {dphi.mean():.5f} deg (max {dphi.max():.5f})",
-            f"compensated: max residual {self.position_error_m.max() * 1e6:.3g} um, "
-            f"{self.angle_error_rad.max() * 1e6:.3g} urad",
+            f"(max {dp.max():.4f} mm), mean {dphi.mean():.5f} deg (max {dphi.max():.5f} deg)",
         ]
-        revolute = [k for k, kind in enumerate(self.joint_kinds) if kind != PRISMATIC]
-        if revolute:
-            largest = np.degrees(np.abs(self.corrections[:, revolute]).max())
-            lines[-1] += f"; largest revolute correction {largest:.4f} deg"
+        if ok.any():
+            line = (
+                f"compensated, ok targets: max residual {self.position_error_m[ok].max() * 1e3:.3g} mm, "
+                f"{np.degrees(self.angle_error_rad[ok].max()):.3g} deg"
+            )
+            revolute = [k for k, kind in enumerate(self.joint_kinds) if kind != PRISMATIC]
+            if revolute:
+                largest = np.degrees(np.abs(self.corrections[ok][:, revolute]).max())
+                line += f"; largest revolute correction {largest:.4f} deg"
+            lines.append(line)
         return "\n".join(lines)
+
+    def _change_limit_text(self) -> str:
+        """``5 deg`` (and ``5 mm`` for prismatic joints): the joint change that counts as near a singularity."""
+        if self.max_joint_change.size == 0:
+            return ""
+        prismatic = np.array([kind == PRISMATIC for kind in self.joint_kinds])
+        parts = []
+        if (~prismatic).any():
+            parts.append(f"{np.degrees(self.max_joint_change[~prismatic].max()):g} deg")
+        if prismatic.any():
+            parts.append(f"{self.max_joint_change[prismatic].max() * 1e3:g} mm")
+        return " or ".join(parts)
 
     def write_csv(
         self,
@@ -195,9 +252,10 @@ class Compensation:
         labels = [f"q{i + 1}" for i in range(len(units))]
         header = [f"{label}[{unit}]" for label, unit in zip(labels, units, strict=True)]
         header += ["converged", "outside_limits", "residual_position[mm]", "residual_angle[deg]"]
-        header += ["uncompensated_position_error[mm]", "uncompensated_angle_error[deg]"]
+        header += ["uncompensated_position_error[mm]", "uncompensated_angle_error[deg]", "status"]
         lines = [f"# {line}".rstrip() for line in (comment or "").splitlines()]
         lines.append(",".join(header))
+        status = self.status
         for k in range(len(self)):
             cells = [repr(float(x)) for x in self.joints[k] / scales]
             cells.append(str(int(self.converged[k])))
@@ -205,6 +263,7 @@ class Compensation:
             cells += [repr(float(self.position_error_m[k] * 1e3)), repr(float(np.degrees(self.angle_error_rad[k])))]
             cells.append(repr(float(self.predicted_position_error_m[k] * 1e3)))
             cells.append(repr(float(np.degrees(self.predicted_angle_error_rad[k]))))
+            cells.append(status[k])
             lines.append(",".join(cells))
         write_files_atomically({path: ("\n".join(lines) + "\n").encode("utf-8")})
         return path
@@ -434,7 +493,14 @@ def compensate(
         iterations=sol.iterations,
         joint_names=calibrated.joint_names,
         joint_kinds=calibrated.joint_kinds,
+        max_joint_change=np.array(
+            [s.max_joint_change_m if kind == PRISMATIC else s.max_joint_change_rad for kind in calibrated.joint_kinds]
+        ),
     )
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" + ("" if n == 1 else "s")
 
 
 def _is_pose_list(targets: Any) -> bool:

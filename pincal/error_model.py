@@ -55,6 +55,8 @@ class ErrorModel(ABC):
     """
 
     name: ClassVar[str]
+    #: How :meth:`describe` counts the parameters (e.g. ``6n + 6``).
+    count_rule: ClassVar[str] = ""
 
     def __init__(self, nominal: PoeModel) -> None:
         self.nominal = nominal
@@ -105,6 +107,12 @@ class ErrorModel(ABC):
     def zero(self) -> Array:
         """The parameter vector of the nominal model."""
         return np.zeros(self.n_params)
+
+    def describe(self) -> str:
+        """``poe42 (6n + 6 = 48 parameters for 7 joints)``: the name and how its parameters add up."""
+        n = self.nominal.n_joints
+        rule = f"{self.count_rule} = " if self.count_rule else ""
+        return f"{self.name} ({rule}{self.n_params} parameters for {n} joint{'s' if n != 1 else ''})"
 
     def _check(self, p: ArrayLike) -> Array:
         p = np.asarray(p, dtype=float)
@@ -160,6 +168,7 @@ class Poe42(ErrorModel):
     """The paper's model: all six twist coordinates of every joint free, plus the tool (6n + 6)."""
 
     name = "poe42"
+    count_rule = "6n + 6"  # the paper's name counts its 6-joint arm: 42 = 6 * 6 + 6
 
     def _joint_block_size(self, k: int) -> int:
         return 6
@@ -198,6 +207,7 @@ class RevoluteErrors(ErrorModel):
     """
 
     name = "revolute"
+    count_rule = "4 per revolute + 2 per prismatic joint + 6"
 
     def __init__(self, nominal: PoeModel) -> None:
         axes, points, bases, pitches = [], [], [], []

@@ -49,6 +49,11 @@ _QUATERNION = ("qx", "qy", "qz", "qw")
 _ROTVEC = ("rx", "ry", "rz")
 _POSE = _POSITION + _QUATERNION  # the pose columns of a targets file
 _JOINT_INDEX = re.compile(r"q([1-9][0-9]*)")
+#: The labels that say "simulated" at the start of a comment line, stripped before one is added
+#: again to a set's source (a file written from simulated rows and read back says it once).
+_SIMULATED_LABELS = re.compile(
+    r"^(?:\s*(?:simulated data, not real measurements|simulated, read from [^:]*|simulated)\s*:\s*)+", re.IGNORECASE
+)
 _COLUMN = re.compile(r"(?P<name>[^\[\]]*?)\s*(?:\[\s*(?P<unit>[^\[\]]*?)\s*\])?")
 
 
@@ -202,7 +207,7 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel) -> Measuremen
         targets=targets,
         weights=weights,
         joint_names=poe.joint_names,
-        source=f"simulated, read from {where}: {simulated[0]}" if simulated else where,
+        source=f"simulated, read from {where}: {_SIMULATED_LABELS.sub('', simulated[0])}" if simulated else where,
         rows=np.array([line_no for line_no, _ in data], dtype=int),
     )
 
@@ -473,101 +478,6 @@ def matrix_to_quaternion(R: ArrayLike) -> Array:
     return np.where(q[..., 3:] < 0, -q, q)
 
 
-# ---------------------------------------------------------------------- targets
-@dataclass(frozen=True)
-class Targets:
-    """Targets read from a CSV file: either joint values or tool poses (the other is None).
-
-    Attributes:
-        joints: ``(N, n)`` program joint values [rad or m], or None.
-        poses: ``(N, 4, 4)`` tool poses in the base frame [m], or None.
-        rows: ``(N,)`` line number of each row in the file.
-    """
-
-    joints: Array | None
-    poses: Array | None
-    rows: np.ndarray
-
-    @property
-    def values(self) -> Array:
-        """What :func:`~pincal.compensation.compensate` takes: the joints or the poses."""
-        return self.joints if self.joints is not None else self.poses  # type: ignore[return-value]
-
-
-def read_targets(path: str | os.PathLike[str], poe: PoeModel) -> Targets:
-    """Read a targets CSV: joint columns ``q1..qn`` (or joint names), or ``x, y, z, qx, qy, qz, qw``.
-
-    As in the measurement files: ``#`` lines are comments, blank lines are skipped, the first
-    other line is the header, a bracket suffix gives the unit (``q1[deg]``, ``x[mm]``; none
-    means SI), columns may come in any order. Joint values must lie inside the limits (within
-    1e-9); quaternions must have norm 1 within 1e-6 (they are normalised).
-
-    Raises:
-        DataError: one line naming the file, the line and the column of the first problem.
-    """
-    where = str(path)
-    lines = read_csv_lines(where)
-    numbered = _content_lines(lines)
-    joint_labels = _index_names(poe.n_joints)
-    expected = f"joint columns {', '.join(joint_labels)} or pose columns {', '.join(_POSE)}"
-    if not numbered:
-        raise DataError(where, f"no header row; expected {expected}")
-    header_line, header_text = numbered[0]
-    columns: list[tuple[str, str, int, float]] = []  # (header, role, slot, scale)
-    for k, cell in enumerate(csv_cells(where, header_line, header_text), start=1):
-        header = cell.strip()
-        m = _COLUMN.fullmatch(header)
-        name, unit = (m["name"], m["unit"]) if m else (header, None)
-        if name in joint_labels or name in poe.joint_names:
-            slot = joint_labels.index(name) if name in joint_labels else poe.joint_names.index(name)
-            prismatic = poe.joint_kinds[slot] == PRISMATIC
-            role, units = "joint", LENGTH_UNITS if prismatic else ANGLE_UNITS
-        elif name in _POSE:
-            slot = _POSE.index(name)
-            role, units = "pose", (LENGTH_UNITS if slot < 3 else {})
-        else:
-            raise DataError(where, f"unknown column (header cell {k}); expected {expected}", header_line, header)
-        if unit is not None and unit not in units:
-            accepted = ", ".join(units) if units else "none (a quaternion takes no unit)"
-            raise DataError(where, f"unit {unit!r}; expected {accepted}", header_line, header)
-        if any(c[1] == role and c[2] == slot for c in columns):
-            raise DataError(where, "duplicate column", header_line, header)
-        columns.append((header, role, slot, 1.0 if unit is None else units[unit]))
-    roles = {c[1] for c in columns}
-    role = roles.pop() if len(roles) == 1 else "mixed"
-    if role == "mixed" or len(columns) != (poe.n_joints if role == "joint" else len(_POSE)):
-        given = ", ".join(c[0] for c in columns)
-        raise DataError(where, f"columns {given}: expected either all {expected}", header_line)
-
-    data = numbered[1:]
-    if not data:
-        raise DataError(where, "the header has no data rows after it", header_line)
-    values = np.empty((len(data), len(columns)))
-    bounded = _bounded_joints(poe)
-    for r, (line_no, text) in enumerate(data):
-        cells = csv_cells(where, line_no, text)
-        if len(cells) != len(columns):
-            raise DataError(where, f"{len(cells)} cells, expected {len(columns)}", line_no)
-        for (header, _, slot, scale), cell in zip(columns, cells, strict=True):
-            values[r, slot] = _parse_number(cell.strip(), where, line_no, header) * scale
-            if role == "joint" and bounded[slot]:
-                _check_limit(poe, slot, values[r, slot], cell.strip(), where, line_no, header, scale)
-    rows = np.array([line_no for line_no, _ in data])
-    if role == "joint":
-        return Targets(joints=values, poses=None, rows=rows)
-    q = values[:, 3:]
-    norms = np.linalg.norm(q, axis=1)
-    bad = np.abs(norms - 1) > QUATERNION_NORM_TOL
-    if np.any(bad):
-        r = int(np.flatnonzero(bad)[0])
-        quaternion = [c[0] for c in columns if c[2] >= 3]
-        raise DataError(where, f"quaternion norm {norms[r]:.9g} is not 1 (within 1e-6)", int(rows[r]), quaternion)
-    poses = np.tile(np.eye(4), (len(values), 1, 1))
-    poses[:, :3, :3] = quaternion_to_matrix(q / norms[:, None])
-    poses[:, :3, 3] = values[:, :3]
-    return Targets(joints=None, poses=poses, rows=rows)
-
-
 # ---------------------------------------------------------------------- writing
 def write_measurements(
     path: str | os.PathLike[str],
@@ -657,3 +567,12 @@ def _write_atomically(where: str, text: str) -> None:
         write_bytes_atomic(text.encode("utf-8"), target)
     except OSError as exc:
         raise InputError(f"{where}: cannot write: {exc.strerror or exc}") from exc
+
+
+def __getattr__(name: str) -> object:
+    """``Targets`` and ``read_targets`` moved to :mod:`pincal.configurations`; they stay importable from here."""
+    if name in ("Targets", "read_targets"):
+        from . import configurations
+
+        return getattr(configurations, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -17,9 +17,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from .exceptions import InputError, ShapeError
@@ -83,7 +85,49 @@ class MeasurementSet:
     source: str = "in memory"
     rows: np.ndarray | None = None
 
+    @classmethod
+    def from_poses(
+        cls,
+        joints: ArrayLike,
+        poses: ArrayLike | Sequence[pin.SE3],
+        *,
+        weights: ArrayLike | None = None,
+        joint_names: Sequence[str] = (),
+        source: str = "in memory",
+    ) -> MeasurementSet:
+        """Full-pose rows from measured tool poses: ``(N, 4, 4)`` homogeneous matrices or ``pin.SE3`` objects.
+
+        Args:
+            joints: ``(N, n)`` joint values [rad or m].
+            poses: the measured tool poses in the base (or tracker) frame [m].
+            weights: ``(N,)`` per-row weights, or None.
+            joint_names: the chain's joint names.
+            source: where the rows came from.
+
+        Raises:
+            ShapeError: poses that are not ``(N, 4, 4)``.
+            InputError: a pose whose rotation is not orthonormal within 1e-6 (or is a reflection).
+        """
+        T = _as_matrices(poses)
+        R = T[:, :3, :3]
+        _require_finite("poses", T)
+        bad = (np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2)) > 1e-6) | (np.linalg.det(R) < 0)
+        if np.any(bad):
+            raise InputError(f"pose {int(np.flatnonzero(bad)[0])}: the rotation is not orthonormal (within 1e-6)")
+        return cls(
+            joints=np.asarray(joints, dtype=float),
+            positions=T[:, :3, 3],
+            rotations=R,
+            weights=None if weights is None else np.asarray(weights, dtype=float),
+            joint_names=tuple(joint_names),
+            source=source,
+        )
+
     def __post_init__(self) -> None:
+        if _is_se3_list(self.positions):
+            raise InputError(
+                "positions: got pin.SE3 poses; build the set with MeasurementSet.from_poses(joints, poses)"
+            )
         joints = np.asarray(self.joints, dtype=float)
         if joints.ndim != 2:
             raise ShapeError("joints", "(N, n)", joints.shape)
@@ -264,6 +308,22 @@ class MeasurementSet:
 
 
 # ---------------------------------------------------------------------- helpers
+def _is_se3_list(values: object) -> bool:
+    return isinstance(values, (list, tuple)) and len(values) > 0 and all(isinstance(v, pin.SE3) for v in values)
+
+
+def _as_matrices(poses: ArrayLike | Sequence[pin.SE3]) -> Array:
+    if isinstance(poses, pin.SE3):
+        poses = [poses]
+    if _is_se3_list(poses):
+        T = np.array([pose.homogeneous for pose in poses])  # type: ignore[union-attr]
+    else:
+        T = np.asarray(poses, dtype=float)
+    if T.ndim != 3 or T.shape[1:] != (4, 4):
+        raise ShapeError("poses", "(N, 4, 4) or a list of pin.SE3", T.shape)
+    return T
+
+
 def _is_int(value: object) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 

@@ -173,7 +173,9 @@ def _min_rotation(a: Array, b: Array) -> Array:
 
 def _resolve_frame(model: pin.Model, name: str, role: str) -> int:
     if not model.existFrame(name):
-        raise FrameNotFound(name, [f.name for f in model.frames], role=role)
+        from .robots import frames_tool_first  # the likely tool frames lead the list
+
+        raise FrameNotFound(name, frames_tool_first(model), role=role)
     return model.getFrameId(name)
 
 

@@ -111,3 +111,30 @@ def load_urdf(path: str | Path) -> pin.Model:
     except (RuntimeError, ValueError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise InputError(f"{path}: not a URDF Pinocchio can read ({first})") from exc
+
+
+#: Words in a frame name that suggest a tool frame (matched case-insensitively).
+TOOL_FRAME_WORDS = ("tcp", "tool", "flange", "eef", "ee_", "end_effector", "effector", "hand", "gripper")
+
+
+def likely_tool_frames(model: pin.Model) -> list[str]:
+    """Frames a tool frame is likely to be, most likely first.
+
+    The candidates are the ends of the kinematic tree: frames no other frame hangs from and
+    that move with at least one joint. Those whose name holds a word of
+    :data:`TOOL_FRAME_WORDS` come first; the rest keep the model's order.
+    """
+    parents = {f.parentFrame for f in model.frames}
+    ends = [k for k, f in enumerate(model.frames) if k not in parents and f.parentJoint != 0]
+    return [model.frames[k].name for k in sorted(ends, key=lambda k: not _tool_like(model.frames[k].name))]
+
+
+def frames_tool_first(model: pin.Model) -> list[str]:
+    """Every frame name of the model, :func:`likely_tool_frames` first, then the others in order."""
+    likely = likely_tool_frames(model)
+    return likely + [f.name for f in model.frames if f.name not in likely]
+
+
+def _tool_like(name: str) -> bool:
+    lowered = name.lower() + "_"
+    return any(word in lowered for word in TOOL_FRAME_WORDS)

@@ -153,14 +153,23 @@ def configurations_in_box(
     count, drawn = 0, 0
     while count < n:
         if drawn >= max_draws:
-            raise InputError(f"only {count} of {n} random configurations reach the box {lower}..{upper} m")
+            raise InputError(
+                f"only {count} of {n} random configurations put the tool in the box "
+                f"{np.round(lower, 4).tolist()}..{np.round(upper, 4).tolist()} m ({max_draws} drawn)"
+            )
         Q = rng.uniform(lo, hi, size=(4096, poe.n_joints))
         drawn += len(Q)
-        p = poe.forward(Q)[:, :3, 3]
-        keep = Q[np.all((p >= lower) & (p <= upper), axis=1)]
+        keep = Q[tool_in_box(poe, Q, (lower, upper))]
         found.append(keep)
         count += len(keep)
     return np.vstack(found)[:n]
+
+
+def tool_in_box(poe: PoeModel, Q: ArrayLike, box: tuple[ArrayLike, ArrayLike]) -> np.ndarray:
+    """``(N,)`` which configurations put the tool origin inside ``box`` (lower, upper corners [m], base frame)."""
+    lower, upper = (np.asarray(c, dtype=float) for c in box)
+    p = poe.forward(np.asarray(Q, dtype=float).reshape(-1, poe.n_joints))[:, :3, 3]
+    return np.all((p >= lower) & (p <= upper), axis=1)
 
 
 def gravity_deflection(poe: PoeModel, Q: ArrayLike, compliance_rad_per_nm: ArrayLike) -> Array:
@@ -192,6 +201,7 @@ def simulate_campaign(
     outlier_m: float = 5e-3,
     compliance_rad_per_nm: ArrayLike | None = None,
     label: str = "",
+    configurations: ArrayLike | None = None,
 ) -> SimulatedCampaign:
     """Simulate a tracker campaign on the truth robot.
 
@@ -211,10 +221,18 @@ def simulate_campaign(
         compliance_rad_per_nm: joint compliance (scalar or per joint) for an unmodelled
             gravity deflection, or None.
         label: text added to the set's description.
+        configurations: ``(N, n)`` joint values to measure at [rad or m] instead of random
+            ones (``n_poses``, ``workspace`` and ``joint_bounds`` are then not used).
     """
     noise = noise or TrackerNoise()
     rng = np.random.default_rng(seed)
-    Q = configurations_in_box(truth, n_poses, rng, workspace, joint_bounds)
+    if configurations is None:
+        Q = configurations_in_box(truth, n_poses, rng, workspace, joint_bounds)
+    else:
+        Q = np.asarray(configurations, dtype=float)
+        if Q.ndim != 2 or Q.shape[1] != nominal.n_joints or not np.all(np.isfinite(Q)):
+            raise InputError(f"configurations: expected finite (N, {nominal.n_joints}) joint values, got {Q.shape}")
+        n_poses, workspace, joint_bounds = len(Q), None, None
     Q_true = Q if compliance_rad_per_nm is None else Q + gravity_deflection(truth, Q, compliance_rad_per_nm)
     T = truth.forward(Q_true)
     if tool_points is not None:
@@ -239,7 +257,8 @@ def simulate_campaign(
         direction = rng.normal(size=(n_outliers, 3))
         positions[outliers] += outlier_m * direction / np.linalg.norm(direction, axis=1, keepdims=True)
     parts = [
-        f"simulated: {n_poses} configurations of {truth.tool_frame!r} in {truth.base_frame!r}",
+        f"simulated: {n_poses} {'given' if configurations is not None else 'random'} configurations "
+        f"of {truth.tool_frame!r} in {truth.base_frame!r}",
         "full pose" if orientation else f"position only, {K} reflector(s)",
         noise.describe(),
         f"seed {seed}",

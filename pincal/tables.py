@@ -24,7 +24,9 @@ def format_table(headers: Sequence[str], rows: Sequence[Sequence[object]], title
 
 
 def _f(x: float, digits: int = 4) -> str:
-    return f"{x:.{digits}f}" if abs(x) >= 5e-13 else f"{0.0:.{digits}f}"
+    """``x`` with ``digits`` decimals; a value that rounds to zero prints without a sign (never ``-0.000``)."""
+    text = f"{x:.{digits}f}"
+    return text[1:] if text.startswith("-") and float(text) == 0 else text
 
 
 def poe_table(poe: PoeModel) -> str:

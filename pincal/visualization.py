@@ -317,8 +317,8 @@ class CalibrationView:
             self.robots[name] = (poe, robot)
 
     # ------------------------------------------------------------------ drawing
-    def draw(self, pose: int = 0) -> CalibrationView:
-        """Draw everything, the robots at measured configuration ``pose`` (0-based)."""
+    def draw(self, pose: int = 1) -> CalibrationView:
+        """Draw everything, the robots at measured configuration number ``pose`` (from 1, as the labels)."""
         import meshcat.geometry as mg
 
         s, style = self.scene, self.style
@@ -373,24 +373,30 @@ class CalibrationView:
         for name, T in self.scene.tool_poses(theta).items():
             self.vis[PARTS["frames"]][f"{name}_tool"].set_transform(T)
 
-    def show_pose(self, index: int) -> str:
-        """Show measured configuration ``index`` (0-based) and mark its measured point; returns a label."""
+    def show_pose(self, number: int) -> str:
+        """Show measured configuration ``number`` (from 1, as the labels and ``pincal view --pose``); returns its label.
+
+        Its measured point is marked; :attr:`pose_index` becomes ``number - 1`` (the index into
+        the scene's arrays).
+        """
         s = self.scene
-        if not 0 <= index < s.n_configurations:
+        if not 1 <= number <= s.n_configurations:
             raise InputError(
-                f"pose {index + 1}: the data hold {s.n_configurations} configurations (1..{s.n_configurations})"
+                f"pose {number}: the data hold {s.n_configurations} configurations (1..{s.n_configurations})"
             )
+        index = number - 1
         self.pose_index = index
         self.show_configuration(s.configurations[index])
         rows = np.flatnonzero(s.row_configuration == index)
         marker = np.eye(4)
         marker[:3, 3] = s.measured[rows[0]]
         self.vis["pincal/current"].set_transform(marker)
-        return self.pose_label(index)
+        return self.pose_label(number)
 
-    def pose_label(self, index: int) -> str:
-        """``"pose 3/160 (identification): nominal 0.612 mm, calibrated 0.011 mm"`` for a configuration."""
+    def pose_label(self, number: int) -> str:
+        """``"pose 3/160 (identification): nominal 0.612 mm, calibrated 0.011 mm"`` for pose ``number`` (from 1)."""
         s = self.scene
+        index = number - 1
         rows = np.flatnonzero(s.row_configuration == index)
         err = {"nominal": np.linalg.norm(s.predicted_nominal[rows] - s.measured[rows], axis=1).max()}
         if s.predicted_calibrated is not None:
@@ -507,7 +513,7 @@ def open_view(
     scene: CalibrationScene,
     urdf: str | Path,
     port: int | None = None,
-    pose: int = 0,
+    pose: int = 1,
     style: ViewStyle | None = None,
     package_dirs: Sequence[str] | None = None,
 ) -> tuple[MeshcatServer, CalibrationView]:
@@ -517,7 +523,7 @@ def open_view(
         scene: what to draw (:func:`build_scene`).
         urdf: the nominal robot's URDF.
         port: web port, or None for a free one.
-        pose: measured configuration shown first (0-based).
+        pose: number of the measured configuration shown first (from 1).
         style: drawing settings.
         package_dirs: where ``package://`` meshes resolve.
 

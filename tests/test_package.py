@@ -62,7 +62,7 @@ def test_moved_names_stay_importable_from_their_old_modules():
                 "write_measurements",
             ]
         },
-        "pincal.compensation": {"pincal.measurement_files": ["Targets", "read_targets"]},
+        "pincal.compensation": {"pincal.configurations": ["Targets", "read_targets"]},
     }
     for old_name, homes in moved.items():
         old = importlib.import_module(old_name)

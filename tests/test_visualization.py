@@ -135,8 +135,8 @@ def test_show_pose_moves_both_robots_and_hiding_is_recorded(demo_view):
     link = tree["meshcat"]["pincal"]["nominal"]["visuals"]
     name = sorted(link)[-1]
     before = link[name].transform
-    label = view.show_pose(5)
-    assert label.startswith("pose 6/160 (") and "mm" in label
+    label = view.show_pose(5)  # numbered from 1, as the labels and `pincal view --pose 5`
+    assert label.startswith("pose 5/160 (") and "mm" in label and view.pose_index == 4
     assert link[name].transform != before
     view.set_visible("calibrated", False)
     assert server.scene_properties("meshcat/pincal/calibrated") == {"visible": False}
@@ -144,8 +144,11 @@ def test_show_pose_moves_both_robots_and_hiding_is_recorded(demo_view):
     assert server.scene_properties("meshcat/pincal/calibrated") == {"visible": True}
     assert tree.animation is not None  # the stepping animation
     with pytest.raises(ValueError, match="pose 161: the data hold 160 configurations"):
-        view.show_pose(160)
-    view.show_pose(0)
+        view.show_pose(161)
+    with pytest.raises(ValueError, match="pose 0: the data hold 160 configurations"):
+        view.show_pose(0)
+    assert view.show_pose(160).startswith("pose 160/160 (")
+    view.show_pose(1)
 
 
 def test_calibrated_geometry_follows_the_calibrated_joints(tx60):

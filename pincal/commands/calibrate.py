@@ -19,7 +19,13 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from ..exceptions import InputError
-from .common import add_robot_arguments, poe_from_arguments
+from .common import (
+    add_robot_arguments,
+    add_workspace_arguments,
+    describe_workspace,
+    poe_from_arguments,
+    workspace_from_arguments,
+)
 
 DEFAULT_DEMO_FOLDER = "pincal-demo"
 CALIBRATED_URDF = "calibrated.urdf"
@@ -133,7 +139,9 @@ def run_and_write(
         if bar is not None:
             bar.close()
     print(result.table())
-    files = write_result_folder(result, out, args.force, robot_name=robot_name, urdf=urdf, inputs=inputs)
+    n_split = getattr(args, "split", None)
+    split = None if n_split is None else {"identification_configurations": n_split, "seed": args.seed}
+    files = write_result_folder(result, out, args.force, robot_name=robot_name, urdf=urdf, inputs=inputs, split=split)
     _info(args, f"wrote {out}/: {', '.join(files)}")
     return result, out
 
@@ -146,6 +154,7 @@ def write_result_folder(
     robot_name: str | None = None,
     urdf: str | Path | None = None,
     inputs: tuple[str | Path, ...] = (),
+    split: dict[str, int] | None = None,
 ) -> list[str]:
     """Write a calibration's result folder whole or not at all; returns the file names written.
 
@@ -156,6 +165,8 @@ def write_result_folder(
         robot_name: the robot's name (``"tx60"``, an example-robot-data name), or None with ``urdf``.
         urdf: the nominal robot's URDF file, or None with ``robot_name``.
         inputs: files the command read (never inside ``out``).
+        split: ``{"identification_configurations": N, "seed": s}`` when the rows were split
+            (``--split N``), recorded as the report's ``split``; None otherwise.
     """
     from ..files import write_json_atomic
     from ..measurement_files import write_measurements
@@ -167,6 +178,7 @@ def write_result_folder(
     urdf_in = Path(urdf) if urdf is not None else robot_urdf_path(str(robot_name))
     with output_folder(out, force, inputs) as tmp:
         report = report_with_source(result, robot_name, urdf)
+        report["split"] = split
         files: dict[str, Any] = {}
         sets = {IDENTIFICATION_CSV: result.identification, VALIDATION_CSV: result.validation}
         for name, mset in sets.items():
@@ -207,9 +219,11 @@ def _export(result: Any, urdf_in: Path, folder: Path) -> dict[str, Any]:
 def cmd_demo(args: argparse.Namespace) -> int:
     """Calibrate the embedded simulated TX60 campaign (the README's first command)."""
     from ..datasets import DEFAULT_DATA_FILE, DEFAULT_NOISE, load_default
+    from ..output import check_output_folder
 
+    check_output_folder(args.out, args.force)  # refuse before printing anything
     poe, data = load_default()
-    identification, validation = data.split(110, seed=0)
+    identification, validation = data.split(args.split, seed=args.seed)
     print(f"pincal demo: SIMULATED data, not real measurements ({DEFAULT_DATA_FILE}, embedded in pincal):")
     print(
         f"  {data.n_configurations} poses of a TX60 with the paper's Table 2 errors plus tracker noise "
@@ -254,6 +268,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """Write a simulated measurement campaign as CSV (its header comment says it is simulated)."""
     import numpy as np
 
+    from ..configurations import read_configurations
     from ..measurement_files import write_measurements
     from ..simulation import (
         TX60_CAMPAIGN_BOX,
@@ -262,6 +277,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         random_truth,
         simulate_campaign,
         table2_truth,
+        tool_in_box,
     )
 
     out = Path(args.out)
@@ -269,14 +285,17 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise InputError(f"{out}: exists; use --force to replace it")
     if out.is_dir():
         raise InputError(f"{out}: is a folder; give a CSV file name")
-    if args.poses < 2:
+    if args.poses is not None and args.poses < 2:
         raise InputError(f"--poses {args.poses}: need at least 2 configurations")
     for option in ("noise_mm", "noise_deg", "error_mm", "error_mrad", "outliers"):
         if not getattr(args, option) >= 0:
             raise InputError(f"--{option.replace('_', '-')} {getattr(args, option)}: must be zero or positive")
-    if args.outliers > args.poses:
-        raise InputError(f"--outliers {args.outliers}: more than the {args.poses} rows")
     poe, label = poe_from_arguments(args)
+    given = read_configurations(args.configurations, poe).joints if args.configurations else None
+    n_poses = len(given) if given is not None else (args.poses or 160)
+    if args.outliers > n_poses:
+        raise InputError(f"--outliers {args.outliers}: more than the {n_poses} rows")
+    box = workspace_from_arguments(args)
     truth_name = args.truth or ("table2" if poe.n_joints == 6 else "random")
     if truth_name == "table2":
         truth = table2_truth(poe)
@@ -288,21 +307,30 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         )
     is_tx60 = not args.urdf and label == "tx60"
     limits = np.radians(TX60_CAMPAIGN_JOINT_RANGE_DEG)
+    if given is not None and box is not None:
+        outside = ~tool_in_box(poe, given, box)
+        if outside.any():
+            raise InputError(
+                f"{args.configurations}: {int(outside.sum())} of the {len(given)} configurations put the tool "
+                f"outside the workspace ({describe_workspace(box)}), the first at data row {int(outside.argmax()) + 1}"
+            )
     campaign = simulate_campaign(
         poe,
         truth,
-        n_poses=args.poses,
+        n_poses=n_poses,
         seed=args.seed,
         noise=TrackerNoise(args.noise_mm * 1e-3, float(np.radians(args.noise_deg))),
-        workspace=TX60_CAMPAIGN_BOX if is_tx60 else None,
+        workspace=box if box is not None else (TX60_CAMPAIGN_BOX if is_tx60 else None),
         joint_bounds=(-limits, limits) if is_tx60 else None,
         orientation=not args.position_only,
         n_outliers=args.outliers,
-        label=f"written by pincal simulate for {label}",
+        label=f"written by pincal simulate for {label}"
+        + (f" at the configurations of {args.configurations}" if given is not None else ""),
+        configurations=given,
     )
     comment = "\n".join(
         [
-            f"simulated data, not real measurements: {campaign.description}",
+            f"simulated data, not real measurements: {campaign.description.removeprefix('simulated: ')}",
             f"robot: {label}, chain {poe.base_frame} -> {poe.tool_frame}; rows in the base frame {poe.base_frame}",
             f"truth: {truth_text}",
             "columns: joints [deg], tool position [mm]" + ("" if args.position_only else ", orientation quaternion"),
@@ -345,7 +373,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_output_arguments(demo, DEFAULT_DEMO_FOLDER)
     demo.add_argument("--view", action="store_true", help="then open the Meshcat view (until Ctrl-C)")
     demo.add_argument("--port", type=int, default=None, help="web port of the view (default: a free one)")
-    demo.set_defaults(func=cmd_demo, method="igwo+lm", error_model="poe42", seed=0)
+    demo.set_defaults(func=cmd_demo, method="igwo+lm", error_model="poe42", seed=0, split=110)
 
     cal = sub.add_parser("calibrate", help="calibrate a robot from a measurement CSV and write a result folder")
     add_robot_arguments(cal)
@@ -355,14 +383,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--split",
         type=int,
         metavar="N",
-        help="identify on N configurations of --data drawn with --seed, validate on the rest",
+        help="identify on N configurations of --data drawn with --seed, validate on the rest (default: no split)",
     )
     _add_method_arguments(cal)
     cal.add_argument(
         "--frame",
         default="base",
         choices=("base", "tracker"),
-        help="frame of the measurements: the robot's base frame, or the tracker's own (registration estimated)",
+        help="frame of the measurements: the robot's base frame, or the tracker's own (registration estimated) "
+        "(default: base)",
     )
     cal.add_argument(
         "--tool-point",
@@ -372,14 +401,25 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar=("X", "Y", "Z"),
         help="measured point of target 0, 1, ... in the tool frame [mm], once per target (default: the tool origin)",
     )
-    cal.add_argument("--outliers", choices=("reject",), help="reject rows whose residual is far above the median")
+    cal.add_argument(
+        "--outliers",
+        choices=("reject",),
+        help="reject rows whose residual is far above the median (default: keep every row)",
+    )
     add_output_arguments(cal)
     cal.set_defaults(func=cmd_calibrate)
 
     sim = sub.add_parser("simulate", help="write a SIMULATED measurement campaign as CSV")
     add_robot_arguments(sim)
     sim.add_argument("--out", required=True, metavar="D.csv", help="CSV file to write")
-    sim.add_argument("--poses", type=int, default=160, help="configurations (default: 160)")
+    given = sim.add_mutually_exclusive_group()
+    given.add_argument("--poses", type=int, help="random configurations (default: 160)")
+    given.add_argument(
+        "--configurations",
+        metavar="C.csv",
+        help="measure at these configurations (a configurations file, e.g. from select-poses) instead",
+    )
+    add_workspace_arguments(sim)
     sim.add_argument("--seed", type=int, default=0, help="seed of poses, noise and random errors (default: 0)")
     sim.add_argument(
         "--truth",

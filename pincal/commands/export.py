@@ -22,8 +22,10 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 def cmd_compensate(args: argparse.Namespace) -> int:
     """Compensate a program's targets with the calibrated model of a result folder; exit 1 if some fail."""
-    from ..compensation import compensate
-    from ..measurement_files import read_targets
+    import numpy as np
+
+    from ..compensation import STATUSES, CompensationSettings, compensate
+    from ..configurations import read_targets
     from ..result_files import load_calibration
 
     out, targets_path = Path(args.out), Path(args.targets)
@@ -31,9 +33,12 @@ def cmd_compensate(args: argparse.Namespace) -> int:
         raise InputError(f"{out}: the output would replace the targets file; choose another file")
     if out.exists() and not args.force:
         raise InputError(f"{out} exists; remove it or give --force")
+    if not args.max_joint_change > 0:
+        raise InputError(f"--max-joint-change {args.max_joint_change}: expected a positive angle [deg]")
     loaded = load_calibration(args.result_dir)
     targets = read_targets(targets_path, loaded.nominal)
-    result = compensate(loaded, targets.values)
+    settings = CompensationSettings(max_joint_change_rad=float(np.radians(args.max_joint_change)))
+    result = compensate(loaded, targets.values, settings=settings)
     kind = "nominal-model joint values" if targets.joints is not None else "tool poses"
     comment = (
         f"pincal compensate: joint commands for which the calibrated model of {loaded.path} reaches the targets\n"
@@ -44,12 +49,15 @@ def cmd_compensate(args: argparse.Namespace) -> int:
     result.write_csv(out, joint_unit=args.joint_unit, comment=comment, overwrite=args.force)
     print(result.summary())
     print(f"wrote {out}")
-    failed = targets.rows[~result.ok]
-    if failed.size:
-        shown = ", ".join(str(int(r)) for r in failed[:20]) + (", ..." if failed.size > 20 else "")
-        print(f"{failed.size} targets not reached or outside the joint limits (lines {shown} of {targets_path})")
-        return 1
-    return 0
+    status = np.array(result.status)
+    for reason in STATUSES[:-1]:
+        lines = targets.rows[status == reason]
+        if lines.size:
+            shown = ", ".join(str(int(r)) for r in lines[:20]) + (", ..." if lines.size > 20 else "")
+            word = "target" if lines.size == 1 else "targets"
+            where = "line" if lines.size == 1 else "lines"
+            print(f"{lines.size} {word} {reason} ({where} {shown} of {targets_path})")
+    return 0 if result.ok.all() else 1
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -73,9 +81,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     comp.add_argument(
         "--targets",
         required=True,
-        help="CSV of targets: joint columns q1..qn (nominal program, e.g. q1[deg]) or x,y,z,qx,qy,qz,qw (e.g. x[mm])",
+        help="CSV of targets: a configurations file (joint columns q1..qn of the nominal program, e.g. "
+        "q1[deg]; select-poses writes one) or pose columns x,y,z,qx,qy,qz,qw (e.g. x[mm])",
     )
     comp.add_argument("--out", required=True, help="CSV of compensated joint values to write")
-    comp.add_argument("--joint-unit", choices=("deg", "rad"), default="deg", help="unit of the output joints")
+    comp.add_argument(
+        "--joint-unit", choices=("deg", "rad"), default="deg", help="unit of the output joints (default: deg)"
+    )
+    comp.add_argument(
+        "--max-joint-change",
+        type=float,
+        default=5.0,
+        metavar="DEG",
+        help="a revolute joint correction above this is not ok: near a singularity [deg] (default: 5)",
+    )
     comp.add_argument("--force", action="store_true", help="overwrite an existing output file")
     comp.set_defaults(func=cmd_compensate)

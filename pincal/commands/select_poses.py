@@ -8,47 +8,66 @@ from pathlib import Path
 import numpy as np
 
 from ..exceptions import InputError
-from ..poe import PRISMATIC
-from .common import add_robot_arguments, poe_from_arguments
+from .common import (
+    add_robot_arguments,
+    add_workspace_arguments,
+    describe_workspace,
+    poe_from_arguments,
+    workspace_from_arguments,
+)
 
 
 def cmd_select_poses(args: argparse.Namespace) -> int:
-    """Select poses and write them as a joint CSV (degrees, mm for prismatic joints)."""
-    from ..files import write_text_atomic
-    from ..measurement_files import read_targets
+    """Select poses and write them as a configurations CSV (degrees, mm for prismatic joints)."""
+    from ..configurations import read_configurations, write_configurations
     from ..pose_selection import select_poses
+    from ..simulation import configurations_in_box, tool_in_box
 
     out = Path(args.out)
     if out.exists() and not args.force:
         raise InputError(f"{out} exists; remove it or pass --force")
     if not out.parent.is_dir():
         raise InputError(f"{out}: the folder {str(out.parent)!r} does not exist")
+    if args.candidates and Path(args.candidates).resolve() == out.resolve():
+        raise InputError(f"{out}: the output would replace the candidates file; choose another file")
+    if args.k < 1:
+        raise InputError(f"--k {args.k}: choose at least 1 pose")
     poe, label = poe_from_arguments(args)
+    box = workspace_from_arguments(args)
+    where = "" if box is None else f", {describe_workspace(box)}"
     if args.candidates:
-        targets = read_targets(args.candidates, poe)
-        if targets.joints is None:
-            raise InputError(f"{args.candidates}: expected joint columns q1..q{poe.n_joints}, not poses")
-        candidates, source = targets.joints, str(args.candidates)
+        given = read_configurations(args.candidates, poe)
+        assert given.joints is not None
+        numbers = np.arange(len(given.joints)) if given.candidates is None else given.candidates
+        keep = np.ones(len(given.joints), dtype=bool) if box is None else tool_in_box(poe, given.joints, box)
+        if not keep.any():
+            raise InputError(f"{args.candidates}: none of the {len(keep)} candidates puts the tool{where}")
+        candidates, numbers = given.joints[keep], numbers[keep]
+        source = f"{args.candidates} ({int(keep.sum())} of {len(keep)} candidates{where})"
     else:
-        candidates = poe.random_configurations(args.n_candidates, np.random.default_rng(args.seed))
-        source = f"{args.n_candidates} random configurations inside the joint limits (seed {args.seed})"
+        if args.n_candidates < 1:
+            raise InputError(f"--n-candidates {args.n_candidates}: need at least 1")
+        rng = np.random.default_rng(args.seed)
+        candidates = configurations_in_box(poe, args.n_candidates, rng, box)
+        numbers = np.arange(len(candidates))
+        source = f"{args.n_candidates} random configurations inside the joint limits{where} (seed {args.seed})"
+    if args.k > len(candidates):
+        raise InputError(f"--k {args.k}: more than the {len(candidates)} candidates")
     selection = select_poses(
         poe, candidates, args.k, index=args.index, error_model=args.error_model, orientation=not args.position_only
     )
     o, r = selection.observability, selection.random_observability
-    units = ["mm" if kind == PRISMATIC else "deg" for kind in poe.joint_kinds]
-    scale = np.array([1e3 if u == "mm" else 180.0 / np.pi for u in units])
-    lines = [
-        f"# {args.k} poses selected by pincal select-poses from {source}",
-        f"# robot {label}, chain {poe.base_frame} -> {poe.tool_frame}, error model {args.error_model}, "
-        f"{'position-only' if args.position_only else 'full-pose'} measurements, maximising {args.index}",
-        f"# observability (unit column scaling): selected O1 {o.O1:.6g} O4 {o.O4:.6g}; "
-        f"a random set of the same size: O1 {r.O1:.6g} O4 {r.O4:.6g}",
-        ",".join(f"q{i + 1}[{u}]" for i, u in enumerate(units)) + ",candidate",
-    ]
-    for idx, q in zip(selection.indices, selection.configurations, strict=True):
-        lines.append(",".join(repr(float(x)) for x in q * scale) + f",{int(idx)}")
-    write_text_atomic("\n".join(lines) + "\n", out)
+    comment = "\n".join(
+        [
+            f"{args.k} poses selected by pincal select-poses from {source}",
+            f"robot {label}, chain {poe.base_frame} -> {poe.tool_frame}, error model {args.error_model}, "
+            f"{'position-only' if args.position_only else 'full-pose'} measurements, maximising {args.index}",
+            f"observability (unit column scaling): selected O1 {o.O1:.6g} O4 {o.O4:.6g}; "
+            f"a random set of the same size: O1 {r.O1:.6g} O4 {r.O4:.6g}",
+            "candidate: the row's index among the candidates (0-based)",
+        ]
+    )
+    write_configurations(out, poe, selection.configurations, candidates=numbers[selection.indices], comment=comment)
     print(
         f"selected {args.k} of {len(candidates)} candidates in {selection.wall_time_s:.2f} s: "
         f"O1 {o.O1:.4g} (random set: {r.O1:.4g}), O4 {o.O4:.3g} (random set: {r.O4:.3g}); wrote {out}"
@@ -62,16 +81,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_robot_arguments(p)
     source = p.add_mutually_exclusive_group()
     source.add_argument(
-        "--candidates", help="CSV of candidate configurations (joint columns q1..qn, units in brackets)"
+        "--candidates",
+        metavar="C.csv",
+        help="configurations file of candidates (joint columns q1..qn, units in brackets; README)",
     )
     source.add_argument(
-        "--n-candidates", type=int, default=2000, help="random candidates inside the limits (default 2000)"
+        "--n-candidates", type=int, default=2000, help="random candidates inside the limits (default: 2000)"
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the random candidates")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random candidates (default: 0)")
     p.add_argument("--k", type=int, required=True, help="number of poses to select")
-    p.add_argument("--index", choices=["O1", "O4"], default="O1", help="index to maximise (default O1)")
-    p.add_argument("--error-model", choices=["poe42", "revolute"], default="poe42")
+    add_workspace_arguments(p)
+    p.add_argument("--index", choices=["O1", "O4"], default="O1", help="index to maximise (default: O1)")
+    p.add_argument(
+        "--error-model", choices=["poe42", "revolute"], default="poe42", help="error model to identify (default: poe42)"
+    )
     p.add_argument("--position-only", action="store_true", help="the tracker will measure points, not poses")
-    p.add_argument("--out", required=True, help="output CSV of the selected configurations")
+    p.add_argument("--out", required=True, metavar="OUT.csv", help="configurations file to write (README)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.set_defaults(func=cmd_select_poses)

@@ -64,7 +64,7 @@ def scene_of_folder(
     return scene, loaded.urdf
 
 
-def serve(scene: Any, urdf: str | Path, port: int | None = None, pose: int = 0, duration: float | None = None) -> int:
+def serve(scene: Any, urdf: str | Path, port: int | None = None, pose: int = 1, duration: float | None = None) -> int:
     """Serve a scene until Ctrl-C (or ``duration`` seconds); step through poses on a terminal."""
     from ..visualization import open_view
 
@@ -90,7 +90,7 @@ def serve(scene: Any, urdf: str | Path, port: int | None = None, pose: int = 0, 
 def _step(view: Any) -> None:
     """Step through the measured configurations from the terminal."""
     n = view.scene.n_configurations
-    k = view.pose_index or 0
+    k = (view.pose_index or 0) + 1  # pose numbers from 1, as printed
     while True:
         print(view.pose_label(k))
         try:
@@ -100,11 +100,11 @@ def _step(view: Any) -> None:
         if answer == "q":
             return
         if answer == "p":
-            k = (k - 1) % n
+            k = (k - 2) % n + 1
         elif answer.isdigit() and 1 <= int(answer) <= n:
-            k = int(answer) - 1
+            k = int(answer)
         elif answer == "":
-            k = (k + 1) % n
+            k = k % n + 1
         else:
             print(f"not understood: {answer!r}")
             continue
@@ -145,8 +145,8 @@ def cmd_view(args: argparse.Namespace) -> int:
         data = read_measurements(args.data, poe)
         scene = build_scene(poe, None, data, factor=args.factor)
         urdf = Path(args.urdf) if args.urdf else robot_urdf_path(label)
-    pose = 0 if args.pose is None else args.pose - 1
-    if scene.n_configurations and pose >= scene.n_configurations:
+    pose = 1 if args.pose is None else args.pose
+    if scene.n_configurations and pose > scene.n_configurations:
         raise InputError(f"--pose {args.pose}: the data hold {scene.n_configurations} configurations")
     return serve(scene, urdf, port=args.port, pose=pose, duration=args.duration)
 

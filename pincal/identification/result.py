@@ -235,7 +235,7 @@ class IdentificationResult:
         n_va = 0 if self.validation is None else len(self.validation)
         simulated = " (SIMULATED data)" if self.identification.is_simulated else ""
         title = (
-            f"pincal {self.method}, error model {self.error_model.name} ({self.error_model.n_params} parameters), "
+            f"pincal {self.method}, error model {self.error_model.describe()}, "
             f"{n_id} identification / {n_va} validation rows{simulated}"
         )
         headers = ["stage", "ident ACPE [mm]", "ident ACAE [deg]", "valid ACPE [mm]", "valid ACAE [deg]"]
