@@ -45,7 +45,8 @@ def test_demo_prints_the_table_and_says_simulated(tmp_path, capsys):
     captured = capsys.readouterr()
     assert captured.out.startswith("pincal demo: SIMULATED data, not real measurements")
     assert "110 identification / 50 validation rows (SIMULATED data)" in captured.out
-    assert "nominal model" in captured.out and "lm *" in captured.out and "valid ACPE [mm]" in captured.out
+    assert "nominal model" in captured.out and "valid ACPE [mm]" in captured.out
+    assert "lm *" in captured.out or "lm-probe *" in captured.out  # the chosen stage is marked
     assert "igwo  [" in captured.err and "iterations, best fitness (eq. 13)" in captured.err
     assert f"wrote {tmp_path / 'd'}/" in captured.err
 

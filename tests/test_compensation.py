@@ -14,6 +14,7 @@ import pincal
 from pincal import lie
 from pincal.cli import main
 from pincal.compensation import (
+    CompensationSettings,
     compensate,
     read_targets,
     tool_jacobian,
@@ -148,7 +149,8 @@ def test_unreachable_and_out_of_limit_targets_are_reported_not_clipped():
     outside = np.abs(comp.joints) > 0.05 + 1e-9
     np.testing.assert_allclose(comp.limit_excess, np.where(outside, np.abs(comp.joints) - 0.05, 0.0), atol=1e-12)
     assert not comp.within_limits[1:].any() and not comp.ok.any()
-    assert "not usable" in comp.summary()
+    assert comp.summary().startswith("3 targets: 0 ok, 2 outside the joint limits, 1 not reached\n")
+    assert comp.status == ["not reached", "outside the joint limits", "outside the joint limits"]
 
 
 def test_bad_targets_are_refused():
@@ -250,7 +252,7 @@ def test_cli_compensate_joints_and_poses(tmp_path, capsys):
     q_csv = write_targets(tmp_path / "program.csv", [f"q{i}[deg]" for i in range(1, 7)], np.degrees(Q))
     out = tmp_path / "compensated.csv"
     assert main(["compensate", str(tmp_path), "--targets", str(q_csv), "--out", str(out)]) == 0
-    assert "10 targets: 10 reached" in capsys.readouterr().out
+    assert "10 targets: 10 ok\n" in capsys.readouterr().out
     values = np.radians([[float(c) for c in line.split(",")[:6]] for line in out.read_text().splitlines()[4:]])
     dp, dphi = pose_gaps(tx60_result().model.forward(values), nominal.forward(Q))
     assert dp.max() <= MICRO and dphi.max() <= MICRO
@@ -263,7 +265,8 @@ def test_cli_compensate_joints_and_poses(tmp_path, capsys):
         tmp_path / "poses.csv", ["x", "y", "z", "qx", "qy", "qz", "qw"], [[repr(float(x)) for x in r] for r in cells]
     )
     assert main(["compensate", str(tmp_path), "--targets", str(p_csv), "--out", str(out), "--force"]) == 1
-    assert "1 targets not reached or outside the joint limits (lines 3 of" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "1 target not reached (line 3 of" in printed and "10 targets: 9 ok, 1 not reached\n" in printed
     assert out.read_text().splitlines()[4].split(",")[6] == "0"
     bad = write_targets(tmp_path / "bad.csv", ["q1", "q2"], [[0, 0]])
     assert main(["compensate", str(tmp_path), "--targets", str(bad), "--out", str(tmp_path / "x.csv")]) == 2
@@ -283,3 +286,59 @@ def test_targets_near_singularities_are_reported():
     singular = np.linalg.svd(tool_jacobian(result.model, comp.program[~comp.converged]), compute_uv=False)[:, -1]
     assert np.all(singular < 0.01)
     assert np.all(comp.position_error_m[~comp.converged] > comp.position_error_m[comp.converged].max())
+
+
+def test_large_joint_changes_near_a_wrist_singularity_are_not_ok(tmp_path, capsys):
+    """At q5 ~ 0 (wrist singular) the correction of q4/q6 exceeds 5 deg: status "near a singularity", exit 1."""
+    result = tx60_result()
+    Q = program(4, seed=11)
+    Q[1, 4] = 1e-3  # 0.06 deg from the wrist singularity (axes 4 and 6 aligned at q5 = 0)
+    comp = compensate(result, Q)
+    assert comp.converged.all() and comp.within_limits.all()
+    large = np.degrees(np.abs(comp.corrections)).max(axis=1) > 5
+    assert large[1] and not large[[0, 2, 3]].any()
+    assert comp.status == ["ok", "near a singularity", "ok", "ok"]
+    assert list(comp.ok) == [True, False, True, True]
+    text = comp.summary()
+    assert text.startswith("4 targets: 3 ok, 1 near a singularity (a joint change above 5 deg)\n")
+    assert " um" not in text and "urad" not in text  # one unit per quantity: mm and deg
+    loose = compensate(result, Q, settings=CompensationSettings(max_joint_change_rad=np.pi))
+    assert loose.ok.all()
+    save_report(result, tmp_path / "report.json", robot_name="tx60")
+    q_csv = write_targets(tmp_path / "program.csv", [f"q{i}[deg]" for i in range(1, 7)], np.degrees(Q))
+    out = tmp_path / "c.csv"
+    assert main(["compensate", str(tmp_path), "--targets", str(q_csv), "--out", str(out)]) == 1
+    printed = capsys.readouterr().out
+    assert "1 target near a singularity (line 4 of" in printed
+    rows = [line.split(",") for line in out.read_text().splitlines() if not line.startswith("#")]
+    assert rows[0][-1] == "status" and [r[-1] for r in rows[1:]] == comp.status
+    assert (
+        main(
+            [
+                "compensate",
+                str(tmp_path),
+                "--targets",
+                str(q_csv),
+                "--out",
+                str(out),
+                "--force",
+                "--max-joint-change",
+                "180",
+            ]
+        )
+        == 0
+    )
+
+
+def test_summary_counts_add_up_and_plurals_agree():
+    """Every target has one status; the summary's counts sum to the targets, '1 target' singular."""
+    result = tx60_result()
+    Q = program(1, seed=12)
+    assert compensate(result, Q).summary().startswith("1 target: 1 ok\n")
+    T = result.nominal.forward(program(5, seed=13))
+    T[0, :3, 3] = [0.0, 0.0, 3.0]
+    narrow = dataclasses.replace(result.model, lower=np.full(6, -0.05), upper=np.full(6, 0.05))
+    comp = compensate(narrow, T, initial=program(5, seed=13))
+    first = comp.summary().splitlines()[0]
+    counts = [int(part.split()[0]) for part in first.split(": ", 1)[1].split(", ")]
+    assert sum(counts) == len(comp) == 5

@@ -72,7 +72,7 @@ def test_workspace_box_and_joint_bounds(tx60):
     assert Q.shape == (300, 6) and np.all(np.abs(Q) <= 1.0)
     p = tx60.forward(Q)[:, :3, 3]
     assert np.all(p >= TX60_CAMPAIGN_BOX[0]) and np.all(p <= TX60_CAMPAIGN_BOX[1])
-    with pytest.raises(InputError, match="reach the box"):
+    with pytest.raises(InputError, match="put the tool in the box"):
         configurations_in_box(tx60, 5, rng, (np.full(3, 5.0), np.full(3, 6.0)), max_draws=10_000)
 
 

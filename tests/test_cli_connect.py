@@ -1,0 +1,168 @@
+"""Commands that connect: frames of a URDF, one configurations file between commands, a workspace, namespace."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import pincal
+from pincal.cli import main
+from pincal.configurations import read_configurations, read_targets, write_configurations
+from pincal.datasets import tx60
+from pincal.measurement_files import DataError, read_measurements
+from pincal.measurements import MeasurementSet
+from pincal.robots import likely_tool_frames, load_robot, robot_urdf_path
+
+
+# ---------------------------------------------------------------------- 1. frames
+def test_info_frames_of_a_urdf_lists_likely_tool_frames_first(capsys):
+    """`info --urdf U --frames` lists the URDF's frames; likely tool frames (tree ends, tool-like names) first."""
+    urdf = str(robot_urdf_path("panda"))
+    assert likely_tool_frames(load_robot("panda"))[0] == "panda_hand_tcp"
+    assert likely_tool_frames(load_robot("ur10")) == ["ee_link", "tool0"]
+    assert main(["info", "--urdf", urdf, "--frames"]) == 0
+    out = capsys.readouterr().out
+    assert "likely tool frames: panda_hand_tcp" in out and "panda_link7" in out and "panda_joint4" in out
+    assert main(["info", "--urdf", urdf]) == 0  # no tool frame known: the frames, and what to give
+    out = capsys.readouterr().out
+    assert "panda_link3" in out and "give --tool-frame" in out
+    assert main(["info", "--urdf", urdf, "--list"]) == 2
+    assert "give --frames" in capsys.readouterr().err
+
+
+def test_every_give_tool_frame_error_lists_the_likely_frames(tmp_path, capsys):
+    """A command on a URDF without --tool-frame names the likely tool frames; a wrong frame lists them first."""
+    urdf = str(robot_urdf_path("panda"))
+    assert main(["simulate", "--urdf", urdf, "--out", str(tmp_path / "s.csv")]) == 2
+    err = capsys.readouterr().err
+    assert "give --tool-frame" in err and "likely tool frames: panda_hand_tcp" in err and "--frames" in err
+    assert main(["info", "--urdf", urdf, "--tool-frame", "hand"]) == 2
+    assert "valid frames: panda_hand_tcp, panda_leftfinger, panda_rightfinger, universe" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------- 2. one configurations format
+def test_select_poses_output_feeds_select_poses_simulate_and_compensate(tmp_path, capsys):
+    """The file select-poses writes is read by select-poses --candidates, simulate --configurations, compensate."""
+    first = tmp_path / "chosen.csv"
+    assert main(["select-poses", "--k", "30", "--n-candidates", "300", "--out", str(first)]) == 0
+    chosen = read_configurations(first, tx60())
+    assert chosen.joints is not None and chosen.joints.shape == (30, 6) and chosen.candidates is not None
+    again = tmp_path / "again.csv"
+    assert main(["select-poses", "--k", "12", "--candidates", str(first), "--out", str(again)]) == 0
+    sub = read_configurations(again, tx60())
+    assert sub.candidates is not None and set(sub.candidates) <= set(chosen.candidates)  # the original numbers
+    for q, c in zip(sub.joints, sub.candidates, strict=True):
+        np.testing.assert_allclose(q, chosen.joints[list(chosen.candidates).index(c)], atol=1e-12)
+    data = tmp_path / "d.csv"
+    assert main(["simulate", "--configurations", str(first), "--out", str(data), "--quiet"]) == 0
+    measured = read_measurements(data, tx60())
+    np.testing.assert_allclose(measured.joints, chosen.joints, atol=1e-12)
+    assert measured.is_simulated and "30 given configurations" in data.read_text()
+    result = tmp_path / "r"
+    assert main(["calibrate", "--data", str(data), "--split", "20", "--out", str(result), "--quiet"]) == 0
+    capsys.readouterr()
+    code = main(["compensate", str(result), "--targets", str(first), "--out", str(tmp_path / "c.csv")])
+    assert code in (0, 1) and "30 targets:" in capsys.readouterr().out
+    report = json.loads((result / "report.json").read_text())
+    assert report["split"] == {"identification_configurations": 20, "seed": 0}
+
+
+def test_configurations_file_round_trip_and_errors(tmp_path):
+    """write_configurations reads back to the same joints; a bad candidate cell names line and column."""
+    poe = tx60()
+    Q = poe.random_configurations(5, np.random.default_rng(1))
+    path = write_configurations(tmp_path / "c.csv", poe, Q, candidates=[4, 3, 2, 1, 0], comment="test")
+    got = read_targets(path, poe)
+    np.testing.assert_allclose(got.joints, Q, atol=1e-13)
+    assert list(got.candidates) == [4, 3, 2, 1, 0] and list(got.rows) == [3, 4, 5, 6, 7]
+    text = path.read_text().replace(",2\n", ",2.5\n")
+    (tmp_path / "bad.csv").write_text(text)
+    with pytest.raises(DataError, match=r"line 5, column 'candidate': '2.5': expected an integer index"):
+        read_configurations(tmp_path / "bad.csv", poe)
+    (tmp_path / "poses.csv").write_text("x,y,z,qx,qy,qz,qw\n0,0,0.5,0,0,0,1\n")
+    assert read_targets(tmp_path / "poses.csv", poe).poses is not None
+    with pytest.raises(DataError, match="unknown column"):
+        read_configurations(tmp_path / "poses.csv", poe)  # configurations are joints, not poses
+    from pincal import measurement_files
+
+    assert measurement_files.read_targets is read_targets  # the old home still works
+
+
+# ---------------------------------------------------------------------- 7. workspace
+def test_z_min_and_box_keep_the_tool_above_the_floor(tmp_path):
+    """Simulate and select-poses on a UR10 with --z-min keep every tool origin above it; --box bounds all axes."""
+    ur10 = pincal.PoeModel.from_pinocchio(load_robot("ur10"), "tool0")
+    data = tmp_path / "d.csv"
+    assert main(["simulate", "ur10", "--poses", "50", "--z-min", "-100", "--out", str(data), "--quiet"]) == 0
+    z = read_measurements(data, ur10).positions[:, 2]
+    assert z.min() >= -0.1 and "tool in the box" in data.read_text()
+    free = tmp_path / "free.csv"
+    assert main(["simulate", "ur10", "--poses", "50", "--out", str(free), "--quiet"]) == 0
+    assert read_measurements(free, ur10).positions[:, 2].min() < -0.1  # without it the floor is crossed
+    out = tmp_path / "sel.csv"
+    box = ["--box", "-800", "-800", "0", "800", "800", "1200"]
+    assert main(["select-poses", "ur10", "--k", "20", "--n-candidates", "300", *box, "--out", str(out)]) == 0
+    p = ur10.forward(read_configurations(out, ur10).joints)[:, :3, 3]
+    assert np.all(p >= [-0.8, -0.8, 0.0]) and np.all(p <= [0.8, 0.8, 1.2])
+    assert "tool origin in the box" in out.read_text()
+    bad = ["simulate", "--configurations", str(out), "--z-min", "5000", "--out", str(tmp_path / "x.csv")]
+    assert main(["simulate", "ur10", *bad[1:]]) == 2
+    assert main(["select-poses", "--k", "3", "--box", "0", "0", "0", "0", "1", "1", "--out", str(tmp_path / "y")]) == 2
+
+
+# ---------------------------------------------------------------------- 4, 6, 8
+def test_demo_refuses_an_existing_folder_before_printing(tmp_path, capsys):
+    """`pincal demo` into an existing folder fails before its banner."""
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "keep.txt").write_text("mine")
+    assert main(["demo", "--out", str(tmp_path / "x")]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and "exists" in captured.err
+    assert (tmp_path / "x" / "keep.txt").read_text() == "mine"
+
+
+def test_measurement_set_from_poses_and_a_clean_namespace():
+    """from_poses takes (N, 4, 4) or pin.SE3 lists; the namespace holds only __all__ (no importlib leaks)."""
+    poe = tx60()
+    Q = poe.random_configurations(4, np.random.default_rng(2))
+    T = poe.forward(Q)
+    a = MeasurementSet.from_poses(Q, T)
+    b = MeasurementSet.from_poses(Q, [pin.SE3(t) for t in T])
+    np.testing.assert_allclose(a.positions, T[:, :3, 3])
+    np.testing.assert_allclose(b.rotations, T[:, :3, :3])
+    with pytest.raises(pincal.InputError, match="from_poses"):
+        MeasurementSet(Q, [pin.SE3(t) for t in T])
+    with pytest.raises(pincal.ShapeError, match=r"\(N, 4, 4\)"):
+        MeasurementSet.from_poses(Q, T[:, :3])
+    skewed = T.copy()
+    skewed[1, :3, :3] *= 1.01
+    with pytest.raises(pincal.InputError, match="pose 1"):
+        MeasurementSet.from_poses(Q, skewed)
+    import types
+
+    public = {n for n in dir(pincal) if not n.startswith("_") and not isinstance(getattr(pincal, n), types.ModuleType)}
+    assert public == set(pincal.__all__) - {"__version__"}
+    assert not hasattr(pincal, "version") and not hasattr(pincal, "PackageNotFoundError")
+
+
+def test_sources_say_simulated_once_and_tables_have_no_negative_zero(tmp_path, capsys):
+    """A simulated file read back has one "simulated" label; info tables never print -0.000."""
+    data = tmp_path / "d.csv"
+    assert main(["simulate", "--poses", "10", "--out", str(data), "--quiet"]) == 0
+    source = read_measurements(data, tx60()).source
+    assert source.startswith(f"simulated, read from {data}: ")
+    assert "simulated" not in source.removeprefix(f"simulated, read from {data}: ").lower()
+    assert main(["info", "ur10"]) == 0
+    out = capsys.readouterr().out
+    assert not any(cell.strip("(),").startswith("-0.0") and float(cell.strip("(),")) == 0 for cell in out.split())
+
+
+def test_error_model_name_states_its_count():
+    """poe42 on a 7-joint arm says 6n + 6 = 48 parameters."""
+    panda = pincal.PoeModel.from_pinocchio(load_robot("panda"), "panda_hand_tcp")
+    assert pincal.make_error_model("poe42", panda).describe() == "poe42 (6n + 6 = 48 parameters for 7 joints)"
+    assert Path  # used by the fixtures above
