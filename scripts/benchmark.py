@@ -11,7 +11,14 @@ noise), error model poe42 (42 parameters), default settings:
 
 Times are medians over repeats in this process; the ratios are what to compare across machines.
 
-Usage: python scripts/benchmark.py [--repeats 5]
+``--busy`` runs instead the benchmark of a busy machine (pincal.threads): with one other process
+spinning on a core, (a) one 660 x 42 J^T J and (b) the default calibration of the embedded data
+(110 identification poses), each on pincal's default single BLAS thread and on the BLAS's own
+thread count; it asserts that the default calibration under the busy process stays within 1.5x
+of its quiet time. Then (c) the cost of the default calibration for 110 ... 7040 poses, with the
+time of each stage (the global stage's fitness runs on at most 440 sampled configurations).
+
+Usage: python scripts/benchmark.py [--repeats 5] [--busy]
 """
 
 from __future__ import annotations
@@ -19,18 +26,22 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import signal
+import subprocess
+import sys
 import time
 
 import numpy as np
 import scipy
 import scipy.optimize
 
-from pincal.datasets import tx60
+from pincal.datasets import load_default, tx60
 from pincal.error_model import Poe42
 from pincal.identification import calibrate, levenberg_marquardt
 from pincal.residuals import CalibrationProblem
 from pincal.simulation import TX60_CAMPAIGN_BOX, TX60_CAMPAIGN_JOINT_RANGE_DEG, simulate_campaign, table2_truth
 from pincal.tables import format_table
+from pincal.threads import blas_threads
 
 SIZES = (55, 110, 440, 1760)
 
@@ -44,16 +55,142 @@ def median_time(fn, repeats: int, *args, **kwargs):
     return float(np.median(times)), out
 
 
+BUSY_SIZES = (110, 440, 1760, 7040)
+BUSY_RATIO_LIMIT = 1.5  # the default calibration under a busy process, relative to its quiet time
+
+
+class BusyProcess:
+    """One other process spinning on a core, paused (SIGSTOP) and resumed (SIGCONT) by its own handle.
+
+    Quiet and busy runs alternate, so that a drift in the machine's other load (this benchmark
+    may not be alone on the machine) falls on both alike.
+    """
+
+    def __init__(self) -> None:
+        self.process = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+        time.sleep(0.3)  # let it start
+        self.pause()
+
+    def pause(self) -> None:
+        """Stop the spinner (the machine is quiet again)."""
+        self.process.send_signal(signal.SIGSTOP)
+
+    def resume(self) -> None:
+        """Let the spinner run."""
+        self.process.send_signal(signal.SIGCONT)
+        time.sleep(0.05)
+
+    def close(self) -> None:
+        """End the spinner."""
+        self.process.send_signal(signal.SIGCONT)
+        self.process.terminate()
+        self.process.wait()
+
+
+def busy_benchmark(repeats: int, sizes: list[int]) -> None:
+    poe, data = load_default()
+    identification, validation = data.split(110, seed=0)
+    J = np.random.default_rng(0).normal(size=(660, 42))
+
+    def product() -> np.ndarray:
+        return J.T @ J
+
+    def calibration() -> object:
+        return calibrate(poe, identification, validation=validation)
+
+    def reference() -> int:  # pure Python on one core: how much of a core this process gets
+        return sum(i * i for i in range(1_500_000))
+
+    cases = {
+        "reference: pure-Python loop [s] (no BLAS)": (reference, None, 1, 1.0),
+        "J^T J 660x42 [ms], 1 thread (default)": (product, 1, 200, 1e3),
+        "J^T J 660x42 [ms], BLAS's own threads": (product, None, 200, 1e3),
+        "calibrate() 110 poses [s], 1 thread (default)": (calibration, 1, 1, 1.0),
+        "calibrate() 110 poses [s], BLAS's own threads": (calibration, None, 1, 1.0),
+    }
+    load_before = os.getloadavg()[0]
+    calibration()  # warm up
+    quiet: dict[str, list[float]] = {k: [] for k in cases}
+    busy: dict[str, list[float]] = {k: [] for k in cases}
+    spinner = BusyProcess()
+    try:
+        for _ in range(repeats):
+            for key, (fn, threads, reps, scale) in cases.items():
+                with blas_threads(threads):
+                    quiet[key].append(median_time(fn, reps)[0] * scale)
+                    spinner.resume()
+                    busy[key].append(median_time(fn, reps)[0] * scale)
+                    spinner.pause()
+    finally:
+        spinner.close()
+    quiet_m = {k: float(np.median(v)) for k, v in quiet.items()}
+    busy_m = {k: float(np.median(v)) for k, v in busy.items()}
+    rows = [[k, f"{quiet_m[k]:.3f}", f"{busy_m[k]:.3f}", f"{busy_m[k] / quiet_m[k]:.2f}x"] for k in cases]
+    print(
+        format_table(
+            ["", "quiet", "one busy process", "busy / quiet"],
+            rows,
+            title="a./b. One busy process: BLAS threads and the default calibration (SIMULATED data; "
+            f"medians of {repeats} alternating quiet/busy runs)",
+        )
+    )
+    key = "calibrate() 110 poses [s], 1 thread (default)"
+    share = busy_m["reference: pure-Python loop [s] (no BLAS)"] / quiet_m["reference: pure-Python loop [s] (no BLAS)"]
+    raw = busy_m[key] / quiet_m[key]
+    # On a machine that other work already loads, the busy process also takes CPU time from this
+    # one, single-threaded or not; the reference loop measures that share, and the ratio is taken
+    # against it (on an otherwise idle machine the reference ratio is ~1 and changes nothing).
+    ratio = raw / max(share, 1.0)
+    print(f"load average before: {load_before:.2f} on {os.cpu_count()} cores")
+    print(
+        f"default calibration, busy / quiet: {raw:.2f}x; the reference loop's {share:.2f}x; "
+        f"calibration against the reference: {ratio:.2f}x (limit {BUSY_RATIO_LIMIT}x)"
+    )
+    print()
+    nominal = tx60()
+    limits = np.radians(TX60_CAMPAIGN_JOINT_RANGE_DEG)
+    big = simulate_campaign(
+        nominal, table2_truth(nominal), max(sizes), seed=7, workspace=TX60_CAMPAIGN_BOX, joint_bounds=(-limits, limits)
+    ).measurements
+    rows = []
+    for n in sizes:
+        mset = big.subset(np.arange(n))
+        runs = [calibrate(nominal, mset) for _ in range(repeats)]
+        stage_s = {k: np.median([r.stage(k).wall_time_s for r in runs]) for k in ("lm-probe", "igwo", "lm")}
+        total = float(np.median([r.total_time_s for r in runs]))
+        rows.append(
+            [
+                n,
+                *(f"{stage_s[k]:.3f}" for k in stage_s),
+                f"{total:.3f}",
+                f"{total / n * 1e3:.3f}",
+                runs[0].stage("igwo").note,
+            ]
+        )
+    print(
+        format_table(
+            ["poses", "lm-probe [s]", "igwo [s]", "lm [s]", "calibrate() total [s]", "per pose [ms]", "igwo"],
+            rows,
+            title="c. Default calibration against the pose count (SIMULATED TX60 campaigns, one BLAS thread)",
+        )
+    )
+    assert ratio <= BUSY_RATIO_LIMIT, f"the default calibration took {ratio:.2f}x its quiet time under a busy process"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--sizes", default=",".join(str(n) for n in SIZES), help="pose counts, comma separated")
+    parser.add_argument("--sizes", default=None, help="pose counts, comma separated")
+    parser.add_argument("--busy", action="store_true", help="the busy-machine benchmark and the cost against poses")
     args = parser.parse_args()
-    sizes = [int(n) for n in args.sizes.split(",")]
+    sizes = [int(n) for n in args.sizes.split(",")] if args.sizes else list(BUSY_SIZES if args.busy else SIZES)
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
         f"numpy {np.__version__}, scipy {scipy.__version__}"
     )
+    if args.busy:
+        busy_benchmark(args.repeats, sizes)
+        return
     nominal = tx60()
     limits = np.radians(TX60_CAMPAIGN_JOINT_RANGE_DEG)
     big = simulate_campaign(

@@ -91,6 +91,7 @@ def levenberg_marquardt(
     x0: ArrayLike,
     settings: LmSettings | None = None,
     progress: Callable[[str, int, int, float], None] | None = None,
+    at_start: tuple[Array, Array] | None = None,
 ) -> LmResult:
     """Minimise ``|r(x)|^2`` from ``x0``.
 
@@ -100,12 +101,14 @@ def levenberg_marquardt(
         x0: start.
         settings: stopping rules.
         progress: ``progress("lm", iteration, max_iterations, cost)`` after each iteration.
+        at_start: ``(r, J)`` at ``x0`` when the caller has them already (not counted in
+            ``n_jacobians``); None evaluates ``jacobian(x0)``.
     """
     start = time.perf_counter()
     s = settings or LmSettings()
     x = np.array(x0, dtype=float)
-    r, J = jacobian(x)
-    n_jac, n_res = 1, 0
+    r, J = jacobian(x) if at_start is None else at_start
+    n_jac, n_res = (1 if at_start is None else 0), 0
     cost = float(r @ r)
     history = [cost]
     JtJ, g = J.T @ J, J.T @ r

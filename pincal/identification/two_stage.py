@@ -146,8 +146,15 @@ class _Stages:
         self.records.append(stage)
         return stage
 
-    def lm(self, name: str, x0: Array, settings: LmSettings, progress: Progress | None) -> LmResult:
-        res = levenberg_marquardt(self.free.jacobian, self.free.residuals, x0, settings, progress)
+    def lm(
+        self,
+        name: str,
+        x0: Array,
+        settings: LmSettings,
+        progress: Progress | None,
+        at_start: tuple[Array, Array] | None = None,
+    ) -> LmResult:
+        res = levenberg_marquardt(self.free.jacobian, self.free.residuals, x0, settings, progress, at_start)
         self.record(name, res.x, res.history, res.wall_time_s, res.n_jacobians, res.n_iterations, f"stop: {res.reason}")
         return res
 
@@ -266,7 +273,7 @@ def calibrate(
 
     problem = CalibrationProblem(em, measurements, s.weighting, points, estimate, tracker0)
     validation_problem = None if validation is None else problem.with_measurements(validation)
-    _, J0 = problem.jacobian(problem.zero())
+    r0, J0 = problem.jacobian(problem.zero())
     free_mask = (
         observable_parameters(problem, tolerance=s.observability_tolerance, jacobian=J0)
         if s.fix_unobservable
@@ -278,7 +285,7 @@ def calibrate(
         keep, rejected = _reject_outliers(problem, free_mask, s)
         identification = measurements.subset(keep)
         problem = problem.with_measurements(identification)
-        _, J0 = problem.jacobian(problem.zero())
+        r0, J0 = problem.jacobian(problem.zero())
     free = FreeParameters(problem, free_mask)
     run = _Stages(free, validation_problem)
     zero = free.zero()
@@ -295,7 +302,8 @@ def calibrate(
         initial = [zero]
         lower, upper = s.box.bounds(free.param_units)
         if refine and s.seed_with_lm:
-            probe = run.lm("lm-probe", zero, s.lm, progress)
+            # The probe starts at the nominal model, where the observability analysis has the Jacobian.
+            probe = run.lm("lm-probe", zero, s.lm, progress, at_start=(r0, J0[:, free_mask]))
             candidates.append(("lm-probe", probe.x))
             solved["lm-probe"] = probe
             initial.append(probe.x)
