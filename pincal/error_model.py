@@ -41,7 +41,7 @@ from numpy.typing import ArrayLike
 from . import lie
 from .exceptions import InputError, ShapeError
 from .lie import Array
-from .poe import PRISMATIC, PoeModel
+from .poe import PRISMATIC, PoeModel, _joint_exp_soa
 
 ANGLE, LENGTH = "rad", "m"
 _AXES = "xyz"
@@ -334,11 +334,19 @@ def chain_products(twists: Array, Q: Array) -> Array:
         (``prefix[:, 0] = I``, ``prefix[:, n]`` the chain without the tool).
     """
     N, n = Q.shape
-    E = lie.exp6(twists[None] * Q[:, :, None])
     prefix = np.empty((N, n + 1, 4, 4))
     prefix[:, 0] = np.eye(4)
+    E = np.zeros((N, 4, 4))
+    E[:, 3, 3] = 1.0
     for i in range(n):
-        prefix[:, i + 1] = prefix[:, i] @ E[:, i]
+        # The exponential component by component (poe_forward_soa's kernel): ~3x faster than
+        # lie.exp6 on (N, 6) twists, equal to it within a few ulps.
+        R, p = _joint_exp_soa(twists[i], Q[:, i])
+        for a in range(3):
+            for b in range(3):
+                E[:, a, b] = R[a][b]
+            E[:, a, 3] = p[a]
+        np.matmul(prefix[:, i], E, out=prefix[:, i + 1])
     return prefix
 
 

@@ -2,14 +2,15 @@
 
 pincal's linear algebra is small: :math:`J^T J` of a few thousand residuals by 42 columns, 6 x 6
 solves per pose. A multi-threaded BLAS splits even these across cores and waits for all of
-them; on a machine whose other cores are busy, every call then waits for a time slice (on
-2 cores with one busy process, one 660 x 42 :math:`J^T J` took 16 ms instead of 0.05 ms, and a
-default calibration 0.76 s instead of 0.08 s). One thread is as fast on a quiet machine and
-steady on a busy one (``scripts/benchmark.py --busy``).
+them; on a machine whose other cores are busy, every call then waits for a time slice. On this
+project's 2-core machine (``scripts/benchmark.py --busy``, README "Measured") the default
+calibration of 110 poses took 0.24 s on one thread and 0.42 s on the BLAS's own two, and with
+one busy process 0.28 s against 0.78 s (issue 13 saw 0.08 s against 0.76 s). One thread is as
+fast on a quiet machine and steady on a busy one.
 
 :func:`calibrate <pincal.calibrate>`, :func:`compensate <pincal.compensate>` and
 :func:`select_poses <pincal.pose_selection.select_poses>` run under :func:`numeric_threads`
-(threadpoolctl limits the BLAS and OpenMP pools while they run, and restores them after).
+(threadpoolctl limits the BLAS pools while they run, and restores them after).
 Wrap a call in ``with blas_threads(n):`` to give them ``n`` threads, or ``None`` to leave the
 libraries' own setting.
 """
