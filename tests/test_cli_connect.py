@@ -166,3 +166,22 @@ def test_error_model_name_states_its_count():
     panda = pincal.PoeModel.from_pinocchio(load_robot("panda"), "panda_hand_tcp")
     assert pincal.make_error_model("poe42", panda).describe() == "poe42 (6n + 6 = 48 parameters for 7 joints)"
     assert Path  # used by the fixtures above
+
+
+def test_every_option_with_a_default_states_it_in_its_help():
+    """Each option that has a default value says "default" in its --help text."""
+    import argparse
+
+    from pincal.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    missing = []
+    for name, command in sub.choices.items():
+        for action in command._actions:
+            flags = isinstance(action, (argparse._StoreTrueAction, argparse._HelpAction))
+            if flags or not action.option_strings or action.default in (None, argparse.SUPPRESS):
+                continue
+            if "default" not in (action.help or ""):
+                missing.append(f"{name} {action.option_strings[0]}")
+    assert not missing, missing

@@ -65,3 +65,26 @@ def test_sampled_global_stage_reaches_the_full_fit():
     assert "sampled" not in full.stages[1].note
     a, b = full.identification_after, sampled.identification_after
     assert abs(a.acpe_mm - b.acpe_mm) < 1e-6
+
+
+def test_import_pincal_does_not_import_scipy_linalg():
+    """`import pincal` leaves scipy.linalg unloaded (LM's damped solve uses numpy's Cholesky)."""
+    import subprocess
+    import sys
+
+    code = "import sys, pincal; print('scipy.linalg' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
+
+
+def test_lm_reuses_a_given_start_jacobian():
+    """LM given (r, J) at the start skips that evaluation and reaches the same estimate."""
+    from pincal.identification import levenberg_marquardt
+
+    poe, data = load_default()
+    problem = CalibrationProblem(Poe42(poe), data.subset(np.arange(30)))
+    x0 = problem.zero()
+    plain = levenberg_marquardt(problem.jacobian, problem.residuals, x0)
+    given = levenberg_marquardt(problem.jacobian, problem.residuals, x0, at_start=problem.jacobian(x0))
+    assert given.n_jacobians == plain.n_jacobians - 1
+    np.testing.assert_array_equal(given.x, plain.x)
