@@ -16,7 +16,11 @@ gains and pitches). For fewer than 6 joints the equivalent
 :math:`(J^T J + \lambda^2 I)^{-1} J^T e` is used. A step is kept when it lowers
 :math:`|e_p|^2 + |e_\phi|^2` (m and rad, one metre weighing as one radian); :math:`\lambda`
 adapts per target (Nielsen's rule, :func:`solve_ik`). Joint limits are not enforced: a
-solution outside them, or a target the arm cannot reach, is reported per target.
+solution outside them, or a target the arm cannot reach, is reported per target. Nor is the
+size of the correction: one above :attr:`CompensationSettings.max_joint_change_rad` (5 deg by
+default; kinematic errors of a tenth of a millimetre need hundredths of a degree) means the
+target lies near a singularity, where a small pose change needs a large joint motion, and the
+target is reported as such (:attr:`Compensation.status`), not ``ok``.
 
 The CSV written by :meth:`Compensation.write_csv` is described in the README ("The calibrated
 robot out"). The targets CSV and its reader ``read_targets`` (with ``Targets``) moved to
