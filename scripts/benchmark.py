@@ -87,7 +87,7 @@ class BusyProcess:
         self.process.wait()
 
 
-def busy_benchmark(repeats: int, sizes: list[int]) -> None:
+def busy_benchmark(repeats: int, sizes: list[int], check: bool = True) -> None:
     poe, data = load_default()
     identification, validation = data.split(110, seed=0)
     J = np.random.default_rng(0).normal(size=(660, 42))
@@ -174,7 +174,8 @@ def busy_benchmark(repeats: int, sizes: list[int]) -> None:
             title="c. Default calibration against the pose count (SIMULATED TX60 campaigns, one BLAS thread)",
         )
     )
-    assert ratio <= BUSY_RATIO_LIMIT, f"the default calibration took {ratio:.2f}x its quiet time under a busy process"
+    if check:
+        assert ratio <= BUSY_RATIO_LIMIT, f"the default calibration took {ratio:.2f}x its quiet time when busy"
 
 
 def main() -> None:
@@ -182,6 +183,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--sizes", default=None, help="pose counts, comma separated")
     parser.add_argument("--busy", action="store_true", help="the busy-machine benchmark and the cost against poses")
+    parser.add_argument(
+        "--no-check", action="store_true", help="with --busy: print the figures without asserting the ratio"
+    )
     args = parser.parse_args()
     sizes = [int(n) for n in args.sizes.split(",")] if args.sizes else list(BUSY_SIZES if args.busy else SIZES)
     print(
@@ -189,7 +193,7 @@ def main() -> None:
         f"numpy {np.__version__}, scipy {scipy.__version__}"
     )
     if args.busy:
-        busy_benchmark(args.repeats, sizes)
+        busy_benchmark(args.repeats, sizes, check=not args.no_check)
         return
     nominal = tx60()
     limits = np.radians(TX60_CAMPAIGN_JOINT_RANGE_DEG)

@@ -13,7 +13,8 @@ SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
     ("script", "args", "expect"),
     [
         ("benchmark.py", ["--repeats", "1", "--sizes", "55"], "FD / pincal"),
-        ("benchmark.py", ["--busy", "--repeats", "1", "--sizes", "55"], "busy / quiet"),
+        # tests never time: the smoke run prints the busy-machine figures without asserting them
+        ("benchmark.py", ["--busy", "--no-check", "--repeats", "1", "--sizes", "55"], "busy / quiet"),
         ("benchmark_global.py", ["--quick"], "Part 3"),
         ("benchmark_peer.py", ["--seeds", "1"], "pincal lm, revolute"),
         ("benchmark_pose_selection.py", ["--ks", "8", "--draws", "1"], "O1-sel"),
