@@ -185,3 +185,18 @@ def test_every_option_with_a_default_states_it_in_its_help():
             if "default" not in (action.help or ""):
                 missing.append(f"{name} {action.option_strings[0]}")
     assert not missing, missing
+
+
+def test_view_pose_number_is_the_api_pose_number(demo_folder, monkeypatch):
+    """`pincal view DIR --pose 3` hands pose number 3 to the view, as CalibrationView.show_pose(3) takes it."""
+    import pincal.commands.view as view_command
+
+    served = {}
+
+    def fake_serve(scene, urdf, port=None, pose=1, duration=None):
+        served["pose"] = pose
+        return 0
+
+    monkeypatch.setattr(view_command, "serve", fake_serve)
+    assert main(["view", str(demo_folder)]) == 0 and served["pose"] == 1  # the first pose is number 1
+    assert main(["view", str(demo_folder), "--pose", "3"]) == 0 and served["pose"] == 3
