@@ -16,7 +16,8 @@ spinning on a core, (a) one 660 x 42 J^T J and (b) the default calibration of th
 (110 identification poses), each on pincal's default single BLAS thread and on the BLAS's own
 thread count; it asserts that the default calibration under the busy process stays within 1.5x
 of its quiet time. Then (c) the cost of the default calibration for 110 ... 7040 poses, with the
-time of each stage (the global stage's fitness runs on at most 440 sampled configurations).
+time of each stage (the global stage's fitness runs on at most 440 sampled configurations) and
+the process's CPU time (on one thread, the work itself; the wall time adds the machine's other load).
 
 Usage: python scripts/benchmark.py [--repeats 5] [--busy]
 """
@@ -155,7 +156,11 @@ def busy_benchmark(repeats: int, sizes: list[int], check: bool = True) -> None:
     rows = []
     for n in sizes:
         mset = big.subset(np.arange(n))
-        runs = [calibrate(nominal, mset) for _ in range(repeats)]
+        runs, cpu = [], []
+        for _ in range(repeats):
+            start = time.process_time()
+            runs.append(calibrate(nominal, mset))
+            cpu.append(time.process_time() - start)
         stage_s = {k: np.median([r.stage(k).wall_time_s for r in runs]) for k in ("lm-probe", "igwo", "lm")}
         total = float(np.median([r.total_time_s for r in runs]))
         rows.append(
@@ -163,13 +168,23 @@ def busy_benchmark(repeats: int, sizes: list[int], check: bool = True) -> None:
                 n,
                 *(f"{stage_s[k]:.3f}" for k in stage_s),
                 f"{total:.3f}",
+                f"{float(np.median(cpu)):.3f}",
                 f"{total / n * 1e3:.3f}",
                 runs[0].stage("igwo").note,
             ]
         )
     print(
         format_table(
-            ["poses", "lm-probe [s]", "igwo [s]", "lm [s]", "calibrate() total [s]", "per pose [ms]", "igwo"],
+            [
+                "poses",
+                "lm-probe [s]",
+                "igwo [s]",
+                "lm [s]",
+                "calibrate() total [s]",
+                "CPU time [s]",
+                "per pose [ms]",
+                "igwo",
+            ],
             rows,
             title="c. Default calibration against the pose count (SIMULATED TX60 campaigns, one BLAS thread)",
         )
