@@ -8,7 +8,7 @@ from pincal.datasets import load_default
 from pincal.error_model import Poe42
 from pincal.identifiability import FreeParameters
 from pincal.identification import CalibrationSettings, calibrate
-from pincal.identification.global_sample import global_stage_parameters
+from pincal.identification.global_sample import global_stage_fitness, sample_configurations
 from pincal.residuals import CalibrationProblem
 from pincal.threads import blas_threads
 
@@ -41,19 +41,23 @@ def test_blas_threads_none_leaves_the_libraries_setting():
 
 
 def test_global_sample_keeps_whole_configurations_and_the_parameters():
-    """Above the cap, the sample holds that many configurations, all rows of each, and the same parameters."""
+    """The sample holds that many configurations, all rows of each, in file order, seeded; the fitness is scaled."""
     poe, data = load_default()
     doubled = data.subset(np.repeat(np.arange(len(data)), 2))  # two rows (e.g. reflectors) per configuration
     free = FreeParameters(CalibrationProblem(Poe42(poe), doubled), np.ones(42, dtype=bool))
-    assert global_stage_parameters(free, None, 0) is free
-    assert global_stage_parameters(free, 160, 0) is free
-    sampled = global_stage_parameters(free, 50, 3)
+    assert global_stage_fitness(free, None, 0) == (free.fitness, None)
+    assert global_stage_fitness(free, 160, 0) == (free.fitness, None)
+    sampled = sample_configurations(free, 50, 3)
     m = sampled.problem.measurements
     assert m.n_configurations == 50 and len(m) == 100 and sampled.n_params == free.n_params
     assert np.all(np.bincount(m.configuration_ids) == 2)
     assert np.all(np.diff(m.rows) >= 0)  # file order kept
-    again = global_stage_parameters(free, 50, 3).problem.measurements
-    assert np.array_equal(again.rows, m.rows)  # seeded
+    assert np.array_equal(sample_configurations(free, 50, 3).problem.measurements.rows, m.rows)  # seeded
+    fitness, n = global_stage_fitness(free, 50, 3)
+    q = np.random.default_rng(4).normal(scale=1e-4, size=(3, 42))
+    assert n == 50
+    np.testing.assert_allclose(fitness(q), 320 / 100 * sampled.fitness(q))  # scaled to all 320 rows
+    np.testing.assert_allclose(fitness(q), free.fitness(q), rtol=0.3)  # an estimate of the full fitness
 
 
 def test_sampled_global_stage_reaches_the_full_fit():

@@ -133,6 +133,7 @@ def run_and_write(
             frame=getattr(args, "frame", "base"),
             tool_points=None if not points else np.array(points, dtype=float) * 1e-3,
             outliers=getattr(args, "outliers", None),
+            prior=getattr(args, "prior", "auto"),
             progress=bar,
         )
     finally:
@@ -247,10 +248,11 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     if args.validation and args.split is not None:
         raise InputError("give --validation or --split, not both")
     poe, label = poe_from_arguments(args)
-    data = read_measurements(args.data, poe)
+    check = not args.no_limit_check
+    data = read_measurements(args.data, poe, check_limits=check)
     inputs: list[str | Path] = [args.data]
     if args.validation:
-        identification, validation = data, read_measurements(args.validation, poe)
+        identification, validation = data, read_measurements(args.validation, poe, check_limits=check)
         inputs.append(args.validation)
     elif args.split is not None:
         identification, validation = data.split(args.split, seed=args.seed)
@@ -357,11 +359,37 @@ def _add_method_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--method", default="igwo+lm", choices=METHODS, help="identification method (default: igwo+lm)")
     parser.add_argument(
         "--error-model",
-        default="poe42",
-        choices=sorted(ERROR_MODELS),
-        help="poe42: the paper's 6n+6 twist coordinates; revolute: every estimate exactly a URDF (default: poe42)",
+        default="auto",
+        choices=["auto", *sorted(ERROR_MODELS)],
+        help="auto: whichever of poe42 and revolute predicts held-out configurations better (k-fold "
+        "cross-validation); poe42: the paper's 6n+6 twist coordinates; revolute: every estimate exactly a URDF "
+        "(default: auto)",
+    )
+    parser.add_argument(
+        "--prior",
+        default="auto",
+        type=_prior_argument,
+        metavar="auto|none|MM,MRAD",
+        help="prior toward the nominal model: auto (chosen by cross-validation among none, 10, 1 and 0.3 mm/mrad), "
+        "none (plain least squares, the paper's), or standard deviations 'MM,MRAD' of every length and angle "
+        "error (default: auto)",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the global stage and of --split (default: 0)")
+
+
+def _prior_argument(text: str) -> Any:
+    """``--prior``: ``auto``, ``none``, or ``MM,MRAD``."""
+    from ..identification.prior import Prior
+
+    if text in ("auto", "none"):
+        return None if text == "none" else "auto"
+    try:
+        length_mm, angle_mrad = (float(v) for v in text.split(","))
+        return Prior(angle_rad=angle_mrad * 1e-3, length_m=length_mm * 1e-3)
+    except (ValueError, InputError):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected auto, none, or two positive numbers 'MM,MRAD' (e.g. 1,1)"
+        ) from None
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -373,7 +401,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_output_arguments(demo, DEFAULT_DEMO_FOLDER)
     demo.add_argument("--view", action="store_true", help="then open the Meshcat view (until Ctrl-C)")
     demo.add_argument("--port", type=int, default=None, help="web port of the view (default: a free one)")
-    demo.set_defaults(func=cmd_demo, method="igwo+lm", error_model="poe42", seed=0, split=110)
+    demo.set_defaults(func=cmd_demo, method="igwo+lm", error_model="auto", prior="auto", seed=0, split=110)
 
     cal = sub.add_parser("calibrate", help="calibrate a robot from a measurement CSV and write a result folder")
     add_robot_arguments(cal)
@@ -399,7 +427,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=float,
         action="append",
         metavar=("X", "Y", "Z"),
-        help="measured point of target 0, 1, ... in the tool frame [mm], once per target (default: the tool origin)",
+        help="start value of a reflector's point in the tool frame [mm], once per reflector in the order of their "
+        "labels (1, 2, 3 or SMR1, SMR2, ...); default: a least-squares estimate on the nominal model",
+    )
+    cal.add_argument(
+        "--no-limit-check",
+        action="store_true",
+        help="accept joint values outside the URDF limits (by default values beyond a limit by up to 2%% of the "
+        "joint's range are accepted with a warning, further beyond are an error)",
     )
     cal.add_argument(
         "--outliers",
