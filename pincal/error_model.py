@@ -369,7 +369,8 @@ def spatial_jacobian(error_model: ErrorModel, p: ArrayLike, Q: ArrayLike) -> tup
     T = prefix[:, -1] @ error_model.tool(p)
     J = np.empty((len(Q), 6, error_model.n_params))
     X = twists[None] * Q[:, :, None]  # (N, n, 6): xi_i theta_i
-    A = Q[:, :, None, None] * lie.left_jacobian6(X)  # (N, n, 6, 6), eq. 6
+    A = lie.left_jacobian6(X)  # (N, n, 6, 6)
+    A *= Q[:, :, None, None]  # eq. 6, in place
     Ad = lie.adjoint(prefix[:, :-1])  # (N, n, 6, 6)
     AdA = Ad @ A
     for k, D in enumerate(error_model.twist_jacobians(p)):

@@ -275,7 +275,19 @@ def left_jacobian6(xi: ArrayLike) -> Array:
     O1 = ad(xi)
     O2 = O1 @ O1
     O3 = O2 @ O1
-    return np.eye(6) + a1 * O1 + a2 * O2 + a3 * O3 + a4 * (O2 @ O2)
+    O4 = O2 @ O2
+    # In place: the identification Jacobian calls this on (N, n) twists, where temporaries cost
+    # a third of the time.
+    O1 *= a1
+    O2 *= a2
+    O3 *= a3
+    O4 *= a4
+    O1 += O2
+    O1 += O3
+    O1 += O4
+    diagonal = np.arange(6)
+    O1[..., diagonal, diagonal] += 1.0
+    return O1
 
 
 def _left_jacobian6_coefficients(t: Array) -> tuple[Array, Array, Array, Array]:
