@@ -100,10 +100,9 @@ def busy_benchmark(repeats: int, sizes: list[int], check: bool = True) -> None:
         return calibrate(poe, identification, validation=validation)
 
     def reference() -> int:  # pure Python on one core: how much of a core this process gets
-        return sum(i * i for i in range(1_500_000))
+        return sum(i * i for i in range(2_000_000))
 
     cases = {
-        "reference: pure-Python loop [s] (no BLAS)": (reference, None, 1, 1.0),
         "J^T J 660x42 [ms], 1 thread (default)": (product, 1, 200, 1e3),
         "J^T J 660x42 [ms], BLAS's own threads": (product, None, 200, 1e3),
         "calibrate() 110 poses [s], 1 thread (default)": (calibration, 1, 1, 1.0),
@@ -111,22 +110,33 @@ def busy_benchmark(repeats: int, sizes: list[int], check: bool = True) -> None:
     }
     load_before = os.getloadavg()[0]
     calibration()  # warm up
-    quiet: dict[str, list[float]] = {k: [] for k in cases}
-    busy: dict[str, list[float]] = {k: [] for k in cases}
+    quiet: dict[str, list[float]] = {k: [] for k in ("reference: pure-Python loop [s] (no BLAS)", *cases)}
+    busy: dict[str, list[float]] = {k: [] for k in ("reference: pure-Python loop [s] (no BLAS)", *cases)}
+    ref_key = "reference: pure-Python loop [s] (no BLAS)"
+    key = "calibrate() 110 poses [s], 1 thread (default)"
+    normalised: list[float] = []
     spinner = BusyProcess()
     try:
         for _ in range(repeats):
-            for key, (fn, threads, reps, scale) in cases.items():
+            for case, (fn, threads, reps, scale) in cases.items():
                 with blas_threads(threads):
-                    quiet[key].append(median_time(fn, reps)[0] * scale)
+                    # the reference right before each case, in the same state: the share of a
+                    # core this process gets at that moment
+                    q_ref, q = median_time(reference, 1)[0], median_time(fn, reps)[0] * scale
                     spinner.resume()
-                    busy[key].append(median_time(fn, reps)[0] * scale)
+                    b_ref, b = median_time(reference, 1)[0], median_time(fn, reps)[0] * scale
                     spinner.pause()
+                quiet[case].append(q)
+                busy[case].append(b)
+                quiet[ref_key].append(q_ref)
+                busy[ref_key].append(b_ref)
+                if case == key:
+                    normalised.append((b / q) / max(b_ref / q_ref, 1.0))
     finally:
         spinner.close()
     quiet_m = {k: float(np.median(v)) for k, v in quiet.items()}
     busy_m = {k: float(np.median(v)) for k, v in busy.items()}
-    rows = [[k, f"{quiet_m[k]:.3f}", f"{busy_m[k]:.3f}", f"{busy_m[k] / quiet_m[k]:.2f}x"] for k in cases]
+    rows = [[k, f"{quiet_m[k]:.3f}", f"{busy_m[k]:.3f}", f"{busy_m[k] / quiet_m[k]:.2f}x"] for k in quiet]
     print(
         format_table(
             ["", "quiet", "one busy process", "busy / quiet"],
@@ -135,17 +145,16 @@ def busy_benchmark(repeats: int, sizes: list[int], check: bool = True) -> None:
             f"medians of {repeats} alternating quiet/busy runs)",
         )
     )
-    key = "calibrate() 110 poses [s], 1 thread (default)"
-    share = busy_m["reference: pure-Python loop [s] (no BLAS)"] / quiet_m["reference: pure-Python loop [s] (no BLAS)"]
     raw = busy_m[key] / quiet_m[key]
     # On a machine that other work already loads, the busy process also takes CPU time from this
-    # one, single-threaded or not; the reference loop measures that share, and the ratio is taken
-    # against it (on an otherwise idle machine the reference ratio is ~1 and changes nothing).
-    ratio = raw / max(share, 1.0)
+    # one, single-threaded or not; the reference loop, timed just before each run in the same
+    # state, measures that share, and each run's ratio is taken against it (on an otherwise idle
+    # machine the reference ratio is ~1 and changes nothing).
+    ratio = float(np.median(normalised))
     print(f"load average before: {load_before:.2f} on {os.cpu_count()} cores")
     print(
-        f"default calibration, busy / quiet: {raw:.2f}x; the reference loop's {share:.2f}x; "
-        f"calibration against the reference: {ratio:.2f}x (limit {BUSY_RATIO_LIMIT}x)"
+        f"default calibration, busy / quiet: {raw:.2f}x; against the reference loop run beside it: "
+        f"{ratio:.2f}x (median of {repeats}; limit {BUSY_RATIO_LIMIT}x)"
     )
     print()
     nominal = tx60()
