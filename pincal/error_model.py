@@ -41,7 +41,7 @@ from numpy.typing import ArrayLike
 from . import lie
 from .exceptions import InputError, ShapeError
 from .lie import Array
-from .poe import PRISMATIC, PoeModel
+from .poe import PRISMATIC, PoeModel, _joint_exp_soa
 
 ANGLE, LENGTH = "rad", "m"
 _AXES = "xyz"
@@ -55,6 +55,8 @@ class ErrorModel(ABC):
     """
 
     name: ClassVar[str]
+    #: How :meth:`describe` counts the parameters (e.g. ``6n + 6``).
+    count_rule: ClassVar[str] = ""
 
     def __init__(self, nominal: PoeModel) -> None:
         self.nominal = nominal
@@ -105,6 +107,12 @@ class ErrorModel(ABC):
     def zero(self) -> Array:
         """The parameter vector of the nominal model."""
         return np.zeros(self.n_params)
+
+    def describe(self) -> str:
+        """``poe42 (6n + 6 = 48 parameters for 7 joints)``: the name and how its parameters add up."""
+        n = self.nominal.n_joints
+        rule = f"{self.count_rule} = " if self.count_rule else ""
+        return f"{self.name} ({rule}{self.n_params} parameters for {n} joint{'s' if n != 1 else ''})"
 
     def _check(self, p: ArrayLike) -> Array:
         p = np.asarray(p, dtype=float)
@@ -160,6 +168,7 @@ class Poe42(ErrorModel):
     """The paper's model: all six twist coordinates of every joint free, plus the tool (6n + 6)."""
 
     name = "poe42"
+    count_rule = "6n + 6"  # the paper's name counts its 6-joint arm: 42 = 6 * 6 + 6
 
     def _joint_block_size(self, k: int) -> int:
         return 6
@@ -198,6 +207,7 @@ class RevoluteErrors(ErrorModel):
     """
 
     name = "revolute"
+    count_rule = "4 per revolute + 2 per prismatic joint + 6"
 
     def __init__(self, nominal: PoeModel) -> None:
         axes, points, bases, pitches = [], [], [], []
@@ -324,11 +334,19 @@ def chain_products(twists: Array, Q: Array) -> Array:
         (``prefix[:, 0] = I``, ``prefix[:, n]`` the chain without the tool).
     """
     N, n = Q.shape
-    E = lie.exp6(twists[None] * Q[:, :, None])
     prefix = np.empty((N, n + 1, 4, 4))
     prefix[:, 0] = np.eye(4)
+    E = np.zeros((N, 4, 4))
+    E[:, 3, 3] = 1.0
     for i in range(n):
-        prefix[:, i + 1] = prefix[:, i] @ E[:, i]
+        # The exponential component by component (poe_forward_soa's kernel): ~3x faster than
+        # lie.exp6 on (N, 6) twists, equal to it within a few ulps.
+        R, p = _joint_exp_soa(twists[i], Q[:, i])
+        for a in range(3):
+            for b in range(3):
+                E[:, a, b] = R[a][b]
+            E[:, a, 3] = p[a]
+        np.matmul(prefix[:, i], E, out=prefix[:, i + 1])
     return prefix
 
 
@@ -351,7 +369,8 @@ def spatial_jacobian(error_model: ErrorModel, p: ArrayLike, Q: ArrayLike) -> tup
     T = prefix[:, -1] @ error_model.tool(p)
     J = np.empty((len(Q), 6, error_model.n_params))
     X = twists[None] * Q[:, :, None]  # (N, n, 6): xi_i theta_i
-    A = Q[:, :, None, None] * lie.left_jacobian6(X)  # (N, n, 6, 6), eq. 6
+    A = lie.left_jacobian6(X)  # (N, n, 6, 6)
+    A *= Q[:, :, None, None]  # eq. 6, in place
     Ad = lie.adjoint(prefix[:, :-1])  # (N, n, 6, 6)
     AdA = Ad @ A
     for k, D in enumerate(error_model.twist_jacobians(p)):

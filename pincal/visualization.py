@@ -400,8 +400,8 @@ class CalibrationView:
         return geometry
 
     # ------------------------------------------------------------------ drawing
-    def draw(self, pose: int = 0) -> CalibrationView:
-        """Draw everything, the robots at measured configuration ``pose`` (0-based)."""
+    def draw(self, pose: int = 1) -> CalibrationView:
+        """Draw everything, the robots at measured configuration number ``pose`` (from 1, as the labels)."""
         import meshcat.geometry as mg
 
         s, style, extent = self.scene, self.style, self.extent
@@ -448,15 +448,20 @@ class CalibrationView:
         tools = self.scene.tool_poses(theta)
         self.vis[PARTS["frames"]]["tool"].set_transform(tools.get("calibrated", tools["nominal"]))
 
-    def show_pose(self, index: int) -> str:
-        """Show measured configuration ``index`` (0-based), its points and error vectors; returns its caption."""
+    def show_pose(self, number: int) -> str:
+        """Show measured configuration ``number`` (from 1, as the labels and ``pincal view --pose``); returns a caption.
+
+        Its measured point and both models' predictions are drawn large with their error vectors;
+        :attr:`pose_index` becomes ``number - 1`` (the index into the scene's arrays).
+        """
         import meshcat.geometry as mg
 
         s = self.scene
-        if not 0 <= index < s.n_configurations:
+        if not 1 <= number <= s.n_configurations:
             raise InputError(
-                f"pose {index + 1}: the data hold {s.n_configurations} configurations (1..{s.n_configurations})"
+                f"pose {number}: the data hold {s.n_configurations} configurations (1..{s.n_configurations})"
             )
+        index = number - 1
         with self._lock:
             self.pose_index = index
             self.show_configuration(s.configurations[index])
@@ -478,18 +483,18 @@ class CalibrationView:
                         cylinder = mg.Cylinder(length, self.style.vector_radius * self.extent)
                         pose[name][f"vector_{k}"].set_object(cylinder, material)
                         pose[name][f"vector_{k}"].set_transform(_segment_transform(m, tip))
-        return self.pose_label(index)
+        return self.pose_label(number)
 
-    def pose_errors_m(self, index: int) -> dict[str, float]:
-        """Largest position error [m] of each model over the rows of configuration ``index``."""
-        rows = self.scene.rows_of(index)
+    def pose_errors_m(self, number: int) -> dict[str, float]:
+        """Largest position error [m] of each model over the rows of configuration ``number`` (from 1)."""
+        rows = self.scene.rows_of(number - 1)
         return {name: float(self.scene.errors_m(name)[rows].max()) for name in self.scene.models}
 
-    def pose_label(self, index: int) -> str:
-        """``"pose 3 of 160 (identification): position error nominal 0.612 mm, calibrated 0.011 mm"``."""
+    def pose_label(self, number: int) -> str:
+        """``"pose 3 of 160 (identification): position error nominal 0.612 mm, calibrated 0.011 mm"`` (from 1)."""
         s = self.scene
-        errors = ", ".join(f"{k} {v * 1e3:.3f} mm" for k, v in self.pose_errors_m(index).items())
-        return f"pose {index + 1} of {s.n_configurations} ({s.configuration_sets[index]}): position error {errors}"
+        errors = ", ".join(f"{k} {v * 1e3:.3f} mm" for k, v in self.pose_errors_m(number).items())
+        return f"pose {number} of {s.n_configurations} ({s.configuration_sets[number - 1]}): position error {errors}"
 
     def summary_label(self) -> str:
         """``"all 160 poses: mean position error nominal 0.612 mm, calibrated 0.015 mm"``."""
@@ -512,7 +517,7 @@ class CalibrationView:
         return {
             "pose": index,
             "n_poses": s.n_configurations,
-            "caption": self.pose_label(index) if s.n_configurations else "",
+            "caption": self.pose_label(index + 1) if s.n_configurations else "",
             "summary": self.summary_label() if s.n_configurations else "",
             "labels": labels,
         }
@@ -520,7 +525,7 @@ class CalibrationView:
     def select(self, index: int) -> dict[str, Any]:
         """Show configuration ``index`` (0-based, wrapped around) and return :meth:`state` (the page's stepping)."""
         if self.scene.n_configurations:
-            self.show_pose(int(index) % self.scene.n_configurations)
+            self.show_pose(int(index) % self.scene.n_configurations + 1)
         return self.state()
 
     def error_range_m(self) -> tuple[float, float]:
@@ -700,7 +705,7 @@ def open_view(
     scene: CalibrationScene,
     urdf: str | Path,
     port: int | None = None,
-    pose: int = 0,
+    pose: int = 1,
     style: ViewStyle | None = None,
     package_dirs: Sequence[str] | None = None,
 ) -> tuple[MeshcatServer, CalibrationView]:
@@ -710,7 +715,7 @@ def open_view(
         scene: what to draw (:func:`build_scene`).
         urdf: the nominal robot's URDF.
         port: web port, or None for a free one.
-        pose: measured configuration shown first (0-based).
+        pose: number of the measured configuration shown first (from 1).
         style: drawing settings.
         package_dirs: where ``package://`` meshes resolve (default: the URDF's ancestors).
 

@@ -179,7 +179,7 @@ def test_chromium_shows_both_robots_both_models_errors_and_the_caption(browser, 
     assert caption(browser).startswith("pose 120 of 160 (validation)"), caption(browser)
     assert v.pose_index == 119
     later = colour_counts(capture(browser, shots / "demo_pose_120.png"))
-    v.show_pose(0)
+    v.show_pose(1)
     with capsys.disabled():
         print(f"\nscreenshots in {shots}\nbrowser pixels, empty {empty}\n  full view {full}\n  pose 120 {later}")
         for name, counts in alone.items():

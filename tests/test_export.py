@@ -36,14 +36,14 @@ N_CONFIGS = 1000
 
 @functools.cache
 def calibrated(robot: str, error_model: str) -> pincal.IdentificationResult:
-    """A calibration of the TX60 (embedded data) or the Panda (simulated truth), cached per session."""
+    """A rigid calibration of the TX60 (embedded data) or the Panda (simulated truth), cached per session."""
     if robot == "tx60":
         nominal, mset = load_default()
-        return pincal.calibrate(nominal, mset, method="lm", error_model=error_model)
+        return pincal.calibrate(nominal, mset, method="lm", error_model=error_model, compliance=None)
     nominal = cached_poe(robot)
     truth, _ = random_truth(nominal, 11, error_model=error_model)
     campaign = simulate_campaign(nominal, truth, n_poses=80, seed=12)
-    return pincal.calibrate(nominal, campaign.measurements, method="lm", error_model=error_model)
+    return pincal.calibrate(nominal, campaign.measurements, method="lm", error_model=error_model, compliance=None)
 
 
 def exported(tmp_path: Path, robot: str, error_model: str) -> tuple[pincal.IdentificationResult, pincal.ExportReport]:

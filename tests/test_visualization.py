@@ -226,11 +226,14 @@ def test_pose_steps_from_the_page_and_the_caption_follows(demo_view):
     assert request("/pincal/pose?index=160", "POST")["pose"] == 0  # wraps around
     with pytest.raises(urllib.error.HTTPError, match="400"):
         request("/pincal/pose?index=next", "POST")
-    assert view.show_pose(2).startswith("pose 3 of 160")  # the terminal's stepping
+    assert view.show_pose(3).startswith("pose 3 of 160")  # the terminal's stepping, numbered from 1
     assert request("/pincal/state")["pose"] == 2
     with pytest.raises(ValueError, match="pose 161: the data hold 160 configurations"):
-        view.show_pose(160)
-    view.show_pose(0)
+        view.show_pose(161)
+    with pytest.raises(ValueError, match="pose 0: the data hold 160 configurations"):
+        view.show_pose(0)
+    assert view.show_pose(160).startswith("pose 160 of 160 (")
+    view.show_pose(1)
 
 
 def test_layers_toggle_by_name(demo_view):
@@ -336,7 +339,7 @@ def test_terminal_steps_through_the_poses(demo_view, monkeypatch, capsys):
     from pincal.commands.view import _step
 
     server, view = demo_view
-    view.show_pose(0)
+    view.show_pose(1)
     answers = iter(["", "", "p", "7", "x", "q"])
     monkeypatch.setattr("builtins.input", lambda prompt: next(answers))
     _step(view)
@@ -351,4 +354,4 @@ def test_terminal_steps_through_the_poses(demo_view, monkeypatch, capsys):
     ]
     assert "not understood: 'x'" in out and view.pose_index == 6
     assert json.loads(urllib.request.urlopen(server.url + "state", timeout=10).read())["pose"] == 6
-    view.show_pose(0)
+    view.show_pose(1)

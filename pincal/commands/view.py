@@ -74,7 +74,7 @@ def serve(
     scene: Any,
     urdf: str | Path,
     port: int | None = None,
-    pose: int = 0,
+    pose: int = 1,
     duration: float | None = None,
     package_dirs: list[str] | None = None,
 ) -> int:
@@ -109,7 +109,7 @@ def serve(
 def _step(view: Any) -> None:
     """Step through the measured configurations from the terminal."""
     n = view.scene.n_configurations
-    k = view.pose_index or 0
+    k = (view.pose_index or 0) + 1  # pose numbers from 1, as printed
     while True:
         print(view.pose_label(k))
         try:
@@ -119,11 +119,11 @@ def _step(view: Any) -> None:
         if answer == "q":
             return
         if answer == "p":
-            k = (k - 1) % n
+            k = (k - 2) % n + 1
         elif answer.isdigit() and 1 <= int(answer) <= n:
-            k = int(answer) - 1
+            k = int(answer)
         elif answer == "":
-            k = (k + 1) % n
+            k = k % n + 1
         else:
             print(f"not understood: {answer!r}")
             continue
@@ -168,8 +168,8 @@ def cmd_view(args: argparse.Namespace) -> int:
         data = read_measurements(args.data, poe)
         scene = build_scene(poe, None, data, factor=args.factor)
         urdf = Path(args.urdf) if args.urdf else robot_urdf_path(label)
-    pose = 0 if args.pose is None else args.pose - 1
-    if scene.n_configurations and pose >= scene.n_configurations:
+    pose = 1 if args.pose is None else args.pose
+    if scene.n_configurations and pose > scene.n_configurations:
         raise InputError(f"--pose {args.pose}: the data hold {scene.n_configurations} configurations")
     return serve(scene, urdf, port=args.port, pose=pose, duration=args.duration, package_dirs=args.package_dir)
 
@@ -207,7 +207,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=[],
         metavar="DIR",
         help="folder holding the packages of package:// mesh paths (repeatable, like ROS's package path); "
-        "meshes that still cannot be read are drawn as capsules",
+        "meshes that still cannot be read are drawn as capsules (default: none, the URDF's own folders only)",
     )
     view.add_argument("--port", type=int, help="web port (default: a free one); the server listens on 127.0.0.1")
     view.add_argument("--duration", type=float, help="serve this many seconds, then exit (default: until Ctrl-C)")

@@ -11,8 +11,8 @@ returns a :class:`~pincal.diagnostics.Diagnostic` with its evidence and the like
 - ``predicted-accuracy``: the accuracy predicted over the workspace from the parameters'
   uncertainty is worse than the fit's own residual or than the nominal model's error (the
   parameters are poorly determined by these poses);
-- ``urdf-loses-improvement``: the URDF alone (without the sidecar's gains and pitches) keeps
-  less than half of the improvement.
+- ``urdf-loses-improvement``: the URDF alone (without the sidecar's gains, pitches and
+  compliance) keeps less than half of the improvement.
 """
 
 from __future__ import annotations
@@ -135,11 +135,22 @@ def predicted_accuracy(uncertainty: Any, residual: ErrorStats, nominal: ErrorSta
 def urdf_keeps_improvement(
     problem: CalibrationProblem, p_final: Array, p_nominal: Array, urdf_kinematics: Array | None
 ) -> Diagnostic | None:
-    """The URDF alone keeps less than half of the improvement on the identification rows."""
-    if urdf_kinematics is None:
+    """The URDF alone (nearest URDF kinematics, no compliance) keeps less than half of the improvement.
+
+    Args:
+        problem: the calibration problem.
+        p_final: the result's parameters.
+        p_nominal: the registered nominal model's.
+        urdf_kinematics: the kinematic parameters of the nearest URDF model (poe42), or None
+            when the kinematics are a URDF already (revolute).
+    """
+    has_compliance = problem.compliance_block.stop > problem.compliance_block.start
+    if urdf_kinematics is None and not has_compliance:
         return None
     p_urdf = p_final.copy()
-    p_urdf[problem.kinematic_block] = urdf_kinematics
+    if urdf_kinematics is not None:
+        p_urdf[problem.kinematic_block] = urdf_kinematics
+    p_urdf[problem.compliance_block] = 0.0  # a URDF holds no compliance
     before, after, urdf = (error_stats(*problem.errors(p)) for p in (p_nominal, p_final, p_urdf))
     gained = before.acpe_mm - after.acpe_mm
     if gained <= 0:
@@ -150,12 +161,16 @@ def urdf_keeps_improvement(
     return Diagnostic(
         code="urdf-loses-improvement",
         message=(
-            f"the calibrated URDF alone keeps {max(kept, 0.0):.0%} of the improvement: the joint gains and pitches "
-            "of the poe42 model do not fit in a URDF."
+            f"the calibrated URDF alone keeps {max(kept, 0.0):.0%} of the improvement: "
+            + ("the joint gains and pitches of the poe42 model" if urdf_kinematics is not None else "the compliance")
+            + " cannot be held by a URDF."
         ),
         evidence=(
             f"identification mean position error {before.acpe_mm:.4g} mm nominal, {after.acpe_mm:.4g} mm calibrated, "
             f"{urdf.acpe_mm:.4g} mm with the URDF alone"
         ),
-        fix="load the URDF with its sidecar (pincal.load_calibrated), or calibrate with --error-model revolute",
+        fix=(
+            "load the URDF with its sidecar (pincal.load_calibrated); for a URDF-only model calibrate with "
+            "--error-model revolute --compliance none"
+        ),
     )

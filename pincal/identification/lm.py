@@ -18,7 +18,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import ArrayLike
 
 from ..exceptions import InputError
@@ -92,6 +91,7 @@ def levenberg_marquardt(
     x0: ArrayLike,
     settings: LmSettings | None = None,
     progress: Callable[[str, int, int, float], None] | None = None,
+    at_start: tuple[Array, Array] | None = None,
 ) -> LmResult:
     """Minimise ``|r(x)|^2`` from ``x0``.
 
@@ -101,12 +101,14 @@ def levenberg_marquardt(
         x0: start.
         settings: stopping rules.
         progress: ``progress("lm", iteration, max_iterations, cost)`` after each iteration.
+        at_start: ``(r, J)`` at ``x0`` when the caller has them already (not counted in
+            ``n_jacobians``); None evaluates ``jacobian(x0)``.
     """
     start = time.perf_counter()
     s = settings or LmSettings()
     x = np.array(x0, dtype=float)
-    r, J = jacobian(x)
-    n_jac, n_res = 1, 0
+    r, J = jacobian(x) if at_start is None else at_start
+    n_jac, n_res = (1 if at_start is None else 0), 0
     cost = float(r @ r)
     history = [cost]
     JtJ, g = J.T @ J, J.T @ r
@@ -173,7 +175,9 @@ def _floored_diagonal(JtJ: Array) -> Array:
 def _solve_damped(JtJ: Array, diag: Array, mu: float, g: Array) -> Array:
     A = JtJ + mu * np.diag(diag)
     try:
-        c = scipy.linalg.cho_factor(A, check_finite=False)
-        return np.asarray(-scipy.linalg.cho_solve(c, g, check_finite=False), dtype=float)
+        # Cholesky A = L L^T (fails unless A is positive definite), then L y = g and L^T x = y.
+        # numpy's, not scipy.linalg's: importing scipy.linalg costs more than all these solves.
+        L = np.linalg.cholesky(A)
+        return np.asarray(-np.linalg.solve(L.T, np.linalg.solve(L, g)), dtype=float)
     except np.linalg.LinAlgError:
         return np.asarray(-np.linalg.lstsq(A, g, rcond=None)[0], dtype=float)

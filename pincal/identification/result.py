@@ -259,7 +259,7 @@ class IdentificationResult:
         if self.chosen == "nominal":
             fit = ", kinematics kept nominal"
         title = (
-            f"pincal {self.method}, error model {self.error_model.name} ({self.error_model.n_params} parameters)"
+            f"pincal {self.method}, error model {self.error_model.describe()}"
             f"{fit}, {n_id} identification / {n_va} validation rows{simulated}"
         )
         headers = ["stage", "ident ACPE [mm]", "ident ACAE [deg]", "valid ACPE [mm]", "valid ACAE [deg]"]

@@ -45,9 +45,11 @@ from ..metrics import ErrorStats, error_stats
 from ..observability import observability_of_jacobian
 from ..poe import PoeModel
 from ..residuals import CalibrationProblem, Weighting
+from ..threads import numeric_threads
 from ..tracker import align_to_nominal, initial_registration, point_estimates, rebase
 from ..uncertainty import parameter_uncertainty
 from . import checks
+from .global_sample import DEFAULT_GLOBAL_CONFIGURATIONS, global_stage_fitness
 from .gwo import GreyWolfOptimizer, PackSettings, Progress
 from .igwo import ImprovedGreyWolfOptimizer
 from .lm import LmResult, LmSettings, levenberg_marquardt
@@ -109,6 +111,9 @@ class CalibrationSettings:
             prior (``error_model="auto"`` or ``prior="auto"``) and the cross-validated error.
         priors: the priors toward the nominal model that ``prior="auto"`` compares (beside
             plain least squares and the nominal model itself).
+        global_configurations: the global stage's fitness runs on a seeded sample of this
+            many configurations when there are more (None: on every row); LM uses every row
+            (:mod:`pincal.identification.global_sample`).
     """
 
     pack: PackSettings = field(default_factory=_default_pack)
@@ -123,6 +128,7 @@ class CalibrationSettings:
     uncertainty_samples: int = 250
     cv_folds: int = 5
     priors: tuple[Prior, ...] = DEFAULT_PRIORS
+    global_configurations: int | None = DEFAULT_GLOBAL_CONFIGURATIONS
 
 
 class _Stages:
@@ -220,6 +226,7 @@ FRAMES = ("base", "tracker")
 OUTLIER_MODES = (None, "reject")
 
 
+@numeric_threads
 def calibrate(
     poe: PoeModel,
     measurements: MeasurementSet,
@@ -399,8 +406,11 @@ def calibrate(
         pack = s.pack if len(initial) > 1 else dataclasses.replace(s.pack, patience=None)
         optimizer_cls = ImprovedGreyWolfOptimizer if global_name == "igwo" else GreyWolfOptimizer
         optimizer = optimizer_cls(pack, seed=seed)
-        found = optimizer.minimize(free.fitness, lower, upper, np.array(initial), progress)
+        fitness, n_sampled = global_stage_fitness(free, s.global_configurations, seed)
+        found = optimizer.minimize(fitness, lower, upper, np.array(initial), progress)
         note = f"{'early stop' if found.stopped_early else 'budget'} after {found.n_iterations} iterations"
+        if n_sampled is not None:
+            note += f"; fitness on {n_sampled} sampled configurations"
         run.record(
             global_name, found.x, found.history, found.wall_time_s, found.n_evaluations, found.n_iterations, note
         )
