@@ -310,6 +310,7 @@ class ComplianceBasis:
             basis = "torque" if (settings.payload_kg > 0 or _has_mass(nominal)) else "regressor"
         self.basis = basis
         Y = gravity_regressor(nominal, Q)  # (N, n, nb * 4)
+        self._regressor = (Q.copy(), Y)  # the identification rows' columns need it again
         self._params = gravity_parameters(nominal, settings.payload_kg, settings.payload_com_m).reshape(-1)
         if basis == "torque":
             if not np.any(self._params):
@@ -379,11 +380,23 @@ class ComplianceBasis:
         return sorted(set(chosen))
 
     def columns(self, Q: ArrayLike) -> Array:
-        r"""``(N, n, n_c)`` :math:`B(\theta)`: deflection of every joint per unit parameter [rad/rad]."""
-        Y = gravity_regressor(self.nominal, Q)
+        r"""``(N, n, n_c)`` :math:`B(\theta)`: deflection of every joint per unit parameter [rad/rad].
+
+        The last result is kept: the problems of one calibration (error models, folds) ask for
+        the same rows again, and each evaluation of the regressor is one Pinocchio call per row.
+        """
+        Q = np.asarray(Q, dtype=float)
+        cached = getattr(self, "_last", None)
+        if cached is not None and cached[0].shape == Q.shape and np.array_equal(cached[0], Q):
+            return cached[1]
+        known_Q, Y = self._regressor
+        if known_Q.shape != Q.shape or not np.array_equal(known_Q, Q):
+            Y = gravity_regressor(self.nominal, Q)
         B = np.zeros(Y.shape[:2] + (self.n_params,))
         for k, (i, w) in enumerate(zip(self._owners, self._directions, strict=True)):
             B[:, i, k] = -Y[:, i] @ w
+        B.setflags(write=False)
+        self._last = (Q.copy(), B)
         return B
 
     def model(self, p: ArrayLike) -> GravityDeflection:

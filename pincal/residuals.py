@@ -282,7 +282,8 @@ class CalibrationProblem:
             return dp, None
         return dp, lie.log3(m.rotations @ np.swapaxes(R, -1, -2))
 
-    def _weigh(self, dp: Array, dphi: Array | None) -> Array:
+    def weigh(self, dp: Array, dphi: Array | None) -> Array:
+        """Weighted residuals per row, ``(..., N, 6)`` or ``(..., N, 3)``, of errors from :meth:`errors`."""
         s_p, s_phi = self.weighting.scales
         w = self._row_weights[:, None]
         if dphi is None:
@@ -291,7 +292,7 @@ class CalibrationProblem:
 
     def weighted_errors(self, p: ArrayLike) -> Array:
         """Weighted residuals per row, ``(..., N, 6)`` or ``(..., N, 3)``."""
-        return self._weigh(*self.errors(p))
+        return self.weigh(*self.errors(p))
 
     def residuals(self, p: ArrayLike) -> Array:
         """The weighted residual vector ``(N * m,)`` of one parameter vector (row-major)."""
@@ -393,7 +394,7 @@ class CalibrationProblem:
             # log3(R_meas R^T exp(-dw)) = dphi - Jr^-1(dphi) dw to first order.
             blocks.append(-(s_phi * w) * (lie.right_jacobian3_inv(dphi) @ Jw))
         J = np.concatenate(blocks, axis=1).reshape(-1, self.n_params)
-        return self._weigh(m.positions - y, dphi).reshape(-1), J
+        return self.weigh(m.positions - y, dphi).reshape(-1), J
 
     def jacobian_matrix(self, p: ArrayLike) -> Array:
         """Only the Jacobian ``(N * m, B)`` of :meth:`jacobian` (for solvers that ask for it separately)."""

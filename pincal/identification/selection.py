@@ -16,7 +16,7 @@ values, so a held-out configuration is a truly new pose.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -31,6 +31,21 @@ from .prior import Prior, PriorParameters, residual_sigma
 
 #: Fewer configurations than this and no cross-validation is run (the folds would be too small).
 MIN_CONFIGURATIONS_FOR_CV = 8
+
+#: Above this many configurations the comparison runs on a seeded sample of them (its cost then
+#: stops growing with the data; which model predicts best is settled long before, and the final
+#: fit uses every row).
+MAX_CV_CONFIGURATIONS = 300
+
+
+def sample_configurations(measurements: MeasurementSet, n: int, seed: int = 0) -> np.ndarray:
+    """Boolean mask of the rows of ``n`` configurations drawn without replacement (all rows if fewer)."""
+    ids = measurements.configuration_ids
+    n_conf = int(ids.max()) + 1 if len(ids) else 0
+    if n_conf <= n:
+        return np.ones(len(ids), dtype=bool)
+    chosen = np.random.default_rng(seed).choice(n_conf, size=n, replace=False)
+    return np.isin(ids, chosen)
 
 
 @dataclass(frozen=True)
@@ -109,12 +124,19 @@ class Selection:
         chosen: the candidate with the lowest held-out cost.
         n_folds: folds of configurations.
         n_configurations: configurations split into folds.
+        sigmas: per problem key, the weighted-residual sigma of its plain fit (the prior's scale).
+        solutions: per problem key, the whole parameter vector of its plain fit.
+        sampled_from: the identification's configurations when the comparison ran on a seeded
+            sample of them (large sets, :data:`MAX_CV_CONFIGURATIONS`), else None.
     """
 
     scores: tuple[CandidateScore, ...]
     chosen: Candidate
     n_folds: int
     n_configurations: int
+    sigmas: dict[str, float] = field(default_factory=dict)
+    solutions: dict[str, Array] = field(default_factory=dict)
+    sampled_from: int | None = None
 
     def score(self, name: str) -> CandidateScore:
         """The score of the candidate called ``name``."""
@@ -132,8 +154,9 @@ class Selection:
         """JSON-ready dict."""
         return {
             "meaning": (
-                f"{self.n_folds}-fold cross-validation by configuration ({self.n_configurations} configurations): "
-                "each candidate fitted on the other folds predicts the held-out rows"
+                f"{self.n_folds}-fold cross-validation by configuration ({self.n_configurations} configurations"
+                + ("" if self.sampled_from is None else f", a seeded sample of the {self.sampled_from}")
+                + "): each candidate fitted on the other folds predicts the held-out rows"
             ),
             "chosen": self.chosen.name,
             "n_folds": self.n_folds,
@@ -215,6 +238,7 @@ def select_model(
     plain: dict[str, _Linearised] = {}
     at_start: dict[str, _Linearised] = {}
     sigmas: dict[str, float] = {}
+    solutions: dict[str, Array] = {}
     for name, problem in problems.items():
         start = starts[name]
         known = (start_jacobians or {}).get(name)
@@ -227,6 +251,7 @@ def select_model(
         res = levenberg_marquardt(fitted.jacobian, fitted.residuals, fitted.zero(), settings)
         plain[name] = _Linearised.at(fitted, res.x, res.residuals, res.jacobian)
         sigmas[name] = residual_sigma(res.cost, problem.n_residuals, fitted.n_params)
+        solutions[name] = fitted.expand(res.x)
         # The nominal model: only the frame and reflector points move (kinematic columns dropped).
         frame_mask = mask.copy()
         frame_mask[problem.kinematic_block] = False
@@ -246,7 +271,9 @@ def select_model(
             weights[prior.prior_columns] = prior.prior_weights**2
         scores.append(_score(candidate, lin, weights, held_out))
     chosen = choose(scores, allow_nominal).candidate
-    return Selection(scores=tuple(scores), chosen=chosen, n_folds=k, n_configurations=n_conf)
+    return Selection(
+        scores=tuple(scores), chosen=chosen, n_folds=k, n_configurations=n_conf, sigmas=sigmas, solutions=solutions
+    )
 
 
 def _solve(H: Array, b: Array) -> Array:
@@ -262,27 +289,26 @@ def _score(candidate: Candidate, lin: _Linearised, prior_weights: Array, held_ou
     m = problem.residuals_per_row
     P = np.diag(prior_weights)
     pull = prior_weights * lin.q  # gradient of the prior term at q0 (zero error: the nominal model)
-    configuration = problem.measurements.configuration_ids
+    configuration = np.asarray(problem.measurements.configuration_ids, dtype=int)
     per_configuration = np.zeros(int(configuration.max()) + 1)
-    cost, n_rows, dp_all, dphi_all = 0.0, 0, [], []
+    steps = []
     for test in held_out:
         rows = np.repeat(test, m)
         J_f, r_f = lin.J[rows], lin.r[rows]
-        step = _solve(lin.A - J_f.T @ J_f + P, -(lin.g - J_f.T @ r_f) - pull)
-        p = fitted.expand(lin.q + step)
-        check = problem.with_measurements(problem.measurements.subset(test))
-        dp, dphi = check.errors(p)
-        w = check.weighted_errors(p)
-        np.add.at(per_configuration, configuration[test], np.sum(w**2, axis=1))
-        cost += float(np.sum(w**2))
-        n_rows += len(w)
-        dp_all.append(dp)
-        if dphi is not None:
-            dphi_all.append(dphi)
-    pos_mm, ang_deg = per_pose_errors(np.vstack(dp_all), np.vstack(dphi_all) if dphi_all else None)
+        steps.append(_solve(lin.A - J_f.T @ J_f + P, -(lin.g - J_f.T @ r_f) - pull))
+    # Every fold's estimate predicts every row in one batched pass; each row is scored by the
+    # estimate of the fold that held it out.
+    dp_k, dphi_k = problem.errors(fitted.expand(lin.q + np.array(steps)))
+    fold_of = np.argmax(np.array(held_out), axis=0)
+    every = np.arange(len(fold_of))
+    dp = dp_k[fold_of, every]
+    dphi = None if dphi_k is None else dphi_k[fold_of, every]
+    w = problem.weigh(dp, dphi)
+    np.add.at(per_configuration, configuration, np.sum(w**2, axis=1))
+    pos_mm, ang_deg = per_pose_errors(dp, dphi)
     return CandidateScore(
         candidate=candidate,
-        cost_per_row=cost / max(n_rows, 1),
+        cost_per_row=float(np.sum(w**2)) / max(len(w), 1),
         rms_mm=float(np.sqrt(np.mean(pos_mm**2))),
         rms_deg=None if ang_deg is None else float(np.sqrt(np.mean(ang_deg**2))),
         configuration_costs=per_configuration,

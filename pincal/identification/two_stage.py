@@ -55,7 +55,16 @@ from .igwo import ImprovedGreyWolfOptimizer
 from .lm import LmResult, LmSettings, levenberg_marquardt
 from .prior import Prior, PriorParameters, residual_sigma
 from .result import IdentificationResult, StageResult
-from .selection import MIN_CONFIGURATIONS_FOR_CV, Candidate, Selection, default_candidates, problems_for, select_model
+from .selection import (
+    MAX_CV_CONFIGURATIONS,
+    MIN_CONFIGURATIONS_FOR_CV,
+    Candidate,
+    Selection,
+    default_candidates,
+    problems_for,
+    sample_configurations,
+    select_model,
+)
 
 METHODS = ("igwo+lm", "lm", "igwo", "gwo", "gwo+lm")
 
@@ -333,19 +342,28 @@ def calibrate(
     selection: Selection | None = None
     if identification.n_configurations >= MIN_CONFIGURATIONS_FOR_CV and s.cv_folds >= 2:
         tolerance = s.observability_tolerance if s.fix_unobservable else None
-        if outliers == "reject":
-            _, J0 = problem.jacobian(p_start)  # on the kept rows
+        sample = sample_configurations(identification, MAX_CV_CONFIGURATIONS, seed)
+        if sample.all():
+            cv_problems, cv_starts = problems, starts
+            known = {_key(problem): J0} if outliers != "reject" else None  # J0 is of all rows
+        else:
+            cv_problems, cv_starts = problems_for(
+                problem.with_measurements(identification.subset(sample)), model_candidates, p_start
+            )
+            known = None
         selection = select_model(
-            problems,
-            starts,
+            cv_problems,
+            cv_starts,
             model_candidates,
             s.lm,
             k=s.cv_folds,
             seed=seed,
             observability_tolerance=tolerance,
-            start_jacobians={_key(problem): J0},
+            start_jacobians=known,
             allow_nominal=auto_model or auto_prior,
         )
+        if not sample.all():
+            selection = dataclasses.replace(selection, sampled_from=identification.n_configurations)
     chosen_candidate = model_candidates[0]
     if selection is not None and not auto:
         selection = dataclasses.replace(selection, chosen=chosen_candidate)  # the user's choice, scored
@@ -361,22 +379,31 @@ def calibrate(
         more, more_starts = problems_for(problem, [chosen_candidate], p_start)
         problems.update(more)
         starts.update(more_starts)
+    base_key = _key(problem)
     problem, p_start = problems[chosen_candidate.key], starts[chosen_candidate.key]
     em = problem.error_model
     validation_problem = None if validation is None else problem.with_measurements(validation)
-    _, J0 = problem.jacobian(p_start)
-    observable = _free_mask(problem, s, J0)
+    if chosen_candidate.key != base_key or outliers == "reject":  # else J0 and the scan are this problem's
+        _, J0 = problem.jacobian(p_start)
+        free_mask = _free_mask(problem, s, J0)
+    observable = free_mask
     free_mask = observable.copy()
     if chosen_candidate.nominal:
         free_mask[problem.kinematic_block] = False
         free_mask[problem.compliance_block] = False  # the nominal robot is rigid
     free = FreeParameters(problem, free_mask, p_start)
     if chosen_candidate.prior is not None and not chosen_candidate.nominal:
-        plain = levenberg_marquardt(free.jacobian, free.residuals, free.zero(), s.lm)
-        sigma = residual_sigma(float(free.cost(plain.x)), problem.n_residuals, free.n_params)
+        sigma = None if selection is None else selection.sigmas.get(chosen_candidate.key)
+        if sigma is None:
+            plain = levenberg_marquardt(free.jacobian, free.residuals, free.zero(), s.lm)
+            sigma = residual_sigma(float(free.cost(plain.x)), problem.n_residuals, free.n_params)
         free = PriorParameters(problem, free_mask, p_start, chosen_candidate.prior, max(sigma, 1e-12))
     run = _Stages(free, validation_problem)
     zero = free.zero()
+    # LM starts from the cross-validation's plain fit of this model where it has one (the same
+    # optimum, fewer iterations); the global stage's pack keeps the nominal model too.
+    fitted = None if selection is None else selection.solutions.get(chosen_candidate.key)
+    lm_start = zero if fitted is None or chosen_candidate.nominal else free.reduce(fitted)
 
     global_name = method.split("+")[0] if method != "lm" else None
     refine = method == "lm" or method.endswith("+lm")
@@ -388,14 +415,14 @@ def calibrate(
             "nominal", zero, np.array([free.cost(zero)]), 0.0, 0, 0, "kept: cross-validation found nothing better"
         )
     elif global_name is None:
-        res = run.lm("lm", zero, s.lm, progress)
+        res = run.lm("lm", lm_start, s.lm, progress)
         candidates.append(("lm", res.x))
         solved["lm"] = res
     else:
         initial = [zero]
         _, half = s.box.bounds(free.param_units)  # around the start (nominal kinematics, fitted frame/points)
         if refine and s.seed_with_lm:
-            probe = run.lm("lm-probe", zero, s.lm, progress)
+            probe = run.lm("lm-probe", lm_start, s.lm, progress)
             candidates.append(("lm-probe", probe.x))
             solved["lm-probe"] = probe
             initial.append(probe.x)
@@ -414,7 +441,12 @@ def calibrate(
         run.record(
             global_name, found.x, found.history, found.wall_time_s, found.n_evaluations, found.n_iterations, note
         )
-        if refine:
+        if refine and "lm-probe" in solved and np.array_equal(found.x, solved["lm-probe"].x):
+            # The pack found nothing better than the probe: LM from there would repeat the probe.
+            run.record(
+                "lm", found.x, solved["lm-probe"].history[-1:], 0.0, 0, 0, "not run: the global stage kept the probe"
+            )
+        elif refine:
             res = run.lm("lm", found.x, s.lm, progress)
             candidates.append(("lm", res.x))
             solved["lm"] = res
