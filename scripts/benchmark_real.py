@@ -20,10 +20,9 @@ Rows printed per frame (mean position error [mm], the data's own figure of merit
   twist coordinates, the 3 reflector points (and 6 frame coordinates), started from least-squares
   reflector points on the nominal model: the figure to beat (README of the data: 0.18 mm on the
   identification rows, 0.29 / 0.32 mm on the test sets);
-- *pincal default*: ``pincal.calibrate`` with every default and no start values;
-- *pincal default + compliance*: the same with the joint-compliance block
-  (``compliance=ComplianceSettings()``: the URDF has no inertias, so the model-free basis on every
-  joint whose gravity torque varies; README, "Joint compliance under gravity");
+- *pincal default*: ``pincal.calibrate`` with every default and no start values (error model,
+  prior and the joint-compliance block chosen by cross-validation; the row names the choice);
+- *pincal default, rigid*: the same with ``compliance=None`` (geometry only);
 - further pincal variants with ``--variants`` (each error model with and without compliance, and
   the compliance block on a guess of the link masses instead of the model-free basis).
 
@@ -205,8 +204,8 @@ def with_guessed_masses(poe: PoeModel) -> PoeModel:
 
 
 VARIANTS = {
-    "pincal poe42, plain": dict(error_model="poe42", prior=None),
-    "pincal revolute, plain": dict(error_model="revolute", prior=None),
+    "pincal poe42, plain": dict(error_model="poe42", prior=None, compliance=None),
+    "pincal revolute, plain": dict(error_model="revolute", prior=None, compliance=None),
     "pincal poe42, plain + compliance": dict(error_model="poe42", prior=None, compliance=ComplianceSettings()),
     "pincal revolute, plain + compliance": dict(error_model="revolute", prior=None, compliance=ComplianceSettings()),
     "pincal revolute, plain + compliance j2, j3": dict(
@@ -232,9 +231,11 @@ def main() -> None:
     print("REAL measurements: ABB IRB 120, Wu et al. (2015); mean position error [mm]")
     for campaign in load_campaigns(args.data):
         (nominal_row, default_row), result = pincal_rows(campaign, "pincal default")
+        if result.selection is not None:
+            default_row[0] = f"pincal default ({result.selection.chosen.name})"
         model, X, ident_mm, t = plain_lm(campaign)
         rows = [nominal_row, _row("plain LM (scipy, FD)", ident_mm, model, X, campaign, t), default_row]
-        rows.append(pincal_rows(campaign, "pincal default + compliance", compliance=ComplianceSettings())[0][1])
+        rows.append(pincal_rows(campaign, "pincal default, rigid", compliance=None)[0][1])
         if args.variants:
             for name, kwargs in VARIANTS.items():
                 kwargs = dict(kwargs)

@@ -38,6 +38,10 @@ MIN_CONFIGURATIONS_FOR_CV = 8
 MAX_CV_CONFIGURATIONS = 300
 
 
+#: Standard errors by which the compliance block must improve the held-out cost to be kept.
+COMPLIANCE_STANDARD_ERRORS = 2.0
+
+
 def sample_configurations(measurements: MeasurementSet, n: int, seed: int = 0) -> np.ndarray:
     """Boolean mask of the rows of ``n`` configurations drawn without replacement (all rows if fewer)."""
     ids = measurements.configuration_ids
@@ -349,8 +353,10 @@ def choose(scores: Sequence[CandidateScore], allow_nominal: bool = True) -> Cand
     model itself) the one-standard-error rule picks the strongest regularisation the data cannot
     tell from the best: a prior is loosened, and the nominal model left, only when held-out poses
     show that it pays. Between the geometric models' picks the lower cross-validated cost wins;
-    the compliance block is added only when its pick beats that by more than one standard error
-    (a non-geometric effect must show itself in held-out poses). Chosen from measurement (README,
+    the compliance block is added only when its pick beats that by more than
+    :data:`COMPLIANCE_STANDARD_ERRORS` standard errors (a non-geometric effect must show itself
+    clearly in held-out poses: on the simulated stress cases a real compliance showed 3.3-5.4
+    standard errors, a spurious one up to 1.4; on the IRB 120, 3.0 and 3.2). Chosen from measurement (README,
     "A default that generalises"): on 14 simulated sparse, noisy, compliant, other-region and
     other-day campaigns, never worse than the registered nominal model on validation; plain
     minimum-CV choices were up to 13 % worse. With ``allow_nominal=False`` (the user fixed the
@@ -370,7 +376,7 @@ def choose(scores: Sequence[CandidateScore], allow_nominal: bool = True) -> Cand
     compliant = min(picks[True], key=lambda s: s.cost_per_row)
     diff = rigid.configuration_costs - compliant.configuration_costs
     se = float(np.std(diff, ddof=1) / np.sqrt(len(diff))) if len(diff) > 1 else 0.0
-    return compliant if diff.mean() > se else rigid
+    return compliant if diff.mean() > COMPLIANCE_STANDARD_ERRORS * se else rigid
 
 
 def default_candidates(
