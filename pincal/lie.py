@@ -315,3 +315,35 @@ def _left_jacobian6_coefficients(t: Array) -> tuple[Array, Array, Array, Array]:
 def right_jacobian6(xi: ArrayLike) -> Array:
     """Right Jacobian of SE(3), ``pin.Jexp6(xi)``: ``exp(xi + d) = exp(xi) exp(J_r d)``."""
     return left_jacobian6(-np.asarray(xi, dtype=float))
+
+
+#: A matrix is accepted as a rotation when :math:`|R^T R - I|_{max}` and :math:`|\det R - 1|` are below this.
+ROTATION_TOL = 1e-6
+
+
+def rotation_defect(R: ArrayLike) -> Array:
+    r"""How far each ``(..., 3, 3)`` matrix is from a rotation: :math:`\max(|R^T R - I|_{max}, |\det R - 1|)`.
+
+    0 for a rotation; about 1 for a reflection (det -1), a zero or a scaled matrix; NaN stays NaN.
+    """
+    R = np.asarray(R, dtype=float)
+    gram = np.swapaxes(R, -1, -2) @ R - np.eye(3)
+    return np.maximum(np.abs(gram).max(axis=(-2, -1)), np.abs(np.linalg.det(R) - 1.0))
+
+
+def check_rotations(R: ArrayLike, what: str = "rotations") -> None:
+    """Raise ``InputError`` naming the first of the ``(N, 3, 3)`` matrices that is not a rotation.
+
+    Raises:
+        InputError: a matrix is not orthonormal with determinant +1 within :data:`ROTATION_TOL`.
+    """
+    from .exceptions import InputError
+
+    defect = rotation_defect(R)
+    bad = np.flatnonzero(~(defect.reshape(-1) <= ROTATION_TOL))
+    if bad.size:
+        k = int(bad[0])
+        raise InputError(
+            f"{what}: matrix {k} is not a rotation (orthonormal with det +1 within {ROTATION_TOL:g}; "
+            f"its defect is {float(defect.reshape(-1)[k]):.3g}); {bad.size} of {defect.size} matrices fail"
+        )

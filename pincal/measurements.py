@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import lie
 from .exceptions import InputError, ShapeError
 from .lie import Array
 from .measurement_files import (
@@ -100,6 +101,7 @@ class MeasurementSet:
             if rotations.shape != (N, 3, 3):
                 raise ShapeError("rotations", f"({N}, 3, 3)", rotations.shape)
             _require_finite("rotations", rotations)
+            lie.check_rotations(rotations, f"{self.source}: rotations")
             object.__setattr__(self, "rotations", rotations)
         targets = np.zeros(N, dtype=int) if self.targets is None else np.asarray(self.targets)
         if targets.shape != (N,):

@@ -578,3 +578,33 @@ def test_random_splits_small_set():
         mset.random_splits(7, n_identification=2)
     with pytest.raises(InputError, match="positive integer"):
         mset.random_splits(0)
+
+
+@pytest.mark.parametrize(
+    "matrix",
+    [np.zeros((3, 3)), 2.0 * np.eye(3), np.diag([1.0, 1.0, -1.0]), np.random.default_rng(0).normal(size=(3, 3))],
+    ids=["zero", "scaled", "reflection", "random"],
+)
+def test_measurement_set_refuses_matrices_that_are_not_rotations(matrix):
+    """Zero, scaled, reflected and random 3x3 matrices are refused as orientations, naming the matrix."""
+    rotations = np.repeat(np.eye(3)[None], 4, axis=0)
+    rotations[2] = matrix
+    with pytest.raises(InputError, match=r"matrix 2 is not a rotation"):
+        MeasurementSet(np.zeros((4, 6)), np.zeros((4, 3)), rotations)
+
+
+def test_rotations_within_the_tolerance_are_accepted():
+    """A rotation perturbed by 1e-9 (rounding in a file) is accepted."""
+    rotations = np.repeat(np.eye(3)[None], 2, axis=0) + 1e-9
+    assert MeasurementSet(np.zeros((2, 6)), np.zeros((2, 3)), rotations).has_orientation
+
+
+def test_rows_of_another_robot_are_refused(tx60):
+    """Rows naming other joints than the chain's are refused by the calibration problem."""
+    from pincal.error_model import make_error_model
+    from pincal.residuals import CalibrationProblem
+
+    names = ("shoulder_pan_joint", "a", "b", "c", "d", "e")
+    rows = MeasurementSet(np.zeros((20, 6)), np.zeros((20, 3)), joint_names=names, source="ur5.csv")
+    with pytest.raises(InputError, match=r"ur5.csv: joints \['shoulder_pan_joint'"):
+        CalibrationProblem(make_error_model("poe42", tx60), rows)
