@@ -155,3 +155,33 @@ def write_text_atomic(text: str, path: str | Path) -> Path:
 def write_json_atomic(data: Any, path: str | Path) -> Path:
     """Write JSON to ``path`` whole or not at all (as :func:`write_bytes_atomic`)."""
     return write_text_atomic(json.dumps(data, indent=1, allow_nan=False) + "\n", path)
+
+
+# ---------------------------------------------------------------------- reading JSON
+#: Reports and sidecars larger than this are refused before parsing [bytes].
+MAX_JSON_BYTES = 50_000_000
+
+
+def read_json_file(path: Path, what: str) -> Any:
+    """Parse a JSON file pincal wrote; any failure is one ``InputError`` naming the file.
+
+    Refuses what is not a regular file (a FIFO, a device), files over :data:`MAX_JSON_BYTES`,
+    invalid UTF-8 or JSON, ``NaN``/``Infinity`` literals and nesting deep enough to exhaust the stack.
+    """
+    try:
+        if not path.is_file():
+            raise InputError(f"{path}: no such {what} file")
+        if path.stat().st_size > MAX_JSON_BYTES:
+            raise InputError(f"{path}: {path.stat().st_size} bytes, larger than any {what} pincal writes")
+        text = path.read_text(encoding="utf-8")
+        return json.loads(text, parse_constant=_reject_constant)
+    except InputError:
+        raise
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise InputError(f"{path}: not a JSON {what} ({exc})") from exc
+    except RecursionError:
+        raise InputError(f"{path}: not a JSON {what} (nested too deeply)") from None
+
+
+def _reject_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a number pincal writes")

@@ -115,10 +115,10 @@ class CalibrationProblem:
             raise InputError(
                 f"{measurements.source}: {measurements.joints.shape[1]} joint values per row, the chain has {n}"
             )
-        names = error_model.nominal.joint_names
-        if measurements.joint_names and tuple(measurements.joint_names) != tuple(names):
+        chain = error_model.nominal.joint_names
+        if measurements.joint_names and tuple(measurements.joint_names) != tuple(chain):
             raise InputError(
-                f"{measurements.source}: joints {list(measurements.joint_names)}, the chain's are {list(names)}"
+                f"{measurements.source}: joints {list(measurements.joint_names)}, the chain's are {list(chain)}"
             )
         if len(measurements) == 0:
             raise InputError(f"{measurements.source}: no measurement rows")

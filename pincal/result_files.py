@@ -11,15 +11,15 @@ whole or not at all); they stay importable from here.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from .error_model import ErrorModel, make_error_model
+from .error_model import ERROR_MODELS, ErrorModel, make_error_model
 from .exceptions import InputError
-from .files import write_json_atomic, write_text_atomic
+from .files import read_json_file, write_json_atomic, write_text_atomic
 from .identification.result import IdentificationResult
 from .lie import Array
 from .poe import PoeModel
@@ -99,18 +99,27 @@ def load_calibration(path: str | Path) -> LoadedCalibration:
         path = path / REPORT_FILE
     if not path.is_file():
         raise InputError(f"{path}: no such report file (expected a result folder with {REPORT_FILE})")
-    try:
-        report = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: not a JSON report ({exc})") from exc
-    try:
-        robot = report["robot"]
-        name, urdf = robot.get("name"), robot.get("urdf")
-        tool, base = robot["tool_frame"], robot["base_frame"]
-        em_name = report["error_model"]
-        values = np.asarray(report["parameters"]["values"], dtype=float)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InputError(f"{path}: report lacks {exc} (written by an older or other program?)") from exc
+    report = read_json_file(path, "report")
+    robot = _field(report, "robot", dict, path)
+    name, urdf = (
+        _field(robot, "name", (str, type(None)), path, "robot."),
+        _field(robot, "urdf", (str, type(None)), path, "robot."),
+    )
+    tool = _field(robot, "tool_frame", str, path, "robot.")
+    base = _field(robot, "base_frame", (str, type(None)), path, "robot.")
+    em_name = _field(report, "error_model", str, path)
+    if em_name not in ERROR_MODELS:
+        raise InputError(f"{path}: error_model {em_name!r} is not one of {', '.join(sorted(ERROR_MODELS))}")
+    values = finite_array(
+        _field(_field(report, "parameters", dict, path), "values", list, path, "parameters."), path, "parameters.values"
+    )
+    if values.ndim != 1:
+        raise InputError(f"{path}: parameters.values must be a list of numbers, got shape {values.shape}")
+    for key, shape in (("target_points_m", (-1, 3)), ("tracker_from_base", (4, 4))):
+        if report.get(key) is not None:
+            array = finite_array(report[key], path, key)
+            if array.ndim != 2 or array.shape[1] != shape[1] or (shape[0] > 0 and array.shape[0] != shape[0]):
+                raise InputError(f"{path}: {key} must have shape {shape} (-1: any), got {array.shape}")
     if name is None and urdf is None:
         raise InputError(f"{path}: the report names neither a robot nor a URDF")
     model = load_robot(name) if name is not None else load_urdf(urdf)
@@ -118,8 +127,30 @@ def load_calibration(path: str | Path) -> LoadedCalibration:
     em = make_error_model(em_name, nominal)
     if values.shape != (em.n_params,):
         raise InputError(f"{path}: {values.size} parameters, the {em_name} model of this robot has {em.n_params}")
-    if list(robot.get("joint_names", nominal.joint_names)) != list(nominal.joint_names):
+    if robot.get("joint_names", list(nominal.joint_names)) != list(nominal.joint_names):
         raise InputError(f"{path}: the report's joints {robot.get('joint_names')} are not the robot's")
     return LoadedCalibration(
         nominal=nominal, model=em.poe(values), error_model=em, parameters=values, report=report, path=path
     )
+
+
+def _field(data: Any, key: str, kind: type | tuple[type, ...], path: Path, prefix: str = "") -> Any:
+    """``data[key]``, checked to be of ``kind``; a missing key or another type is an ``InputError``."""
+    if not isinstance(data, dict) or key not in data:
+        raise InputError(f"{path}: the report lacks {prefix}{key} (written by an older or other program?)")
+    value = data[key]
+    if not isinstance(value, kind) or isinstance(value, bool):
+        names = " or ".join(k.__name__ for k in (kind if isinstance(kind, tuple) else (kind,)))
+        raise InputError(f"{path}: {prefix}{key} must be {names}, got {type(value).__name__}")
+    return value
+
+
+def finite_array(value: Any, path: Path | str, what: str) -> Array:
+    """``value`` as a float array of finite numbers; anything else is an ``InputError`` naming ``what``."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InputError(f"{path}: {what} must be numbers ({type(exc).__name__}: {exc})") from exc
+    if not np.all(np.isfinite(array)):
+        raise InputError(f"{path}: {what} holds a value that is not a finite number")
+    return array

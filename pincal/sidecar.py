@@ -19,7 +19,6 @@ it beside the URDF.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import dataclass
@@ -29,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from .exceptions import InputError
+from .files import read_json_file
 from .metrics import ErrorStats
 from .poe import PRISMATIC, PoeModel
 from .robots import load_urdf
@@ -38,6 +38,8 @@ SIDECAR_FORMAT = "pincal-calibration-sidecar"
 SIDECAR_VERSION = 1
 #: The sidecar of ``robot.urdf`` is ``robot.calibration.json`` unless named otherwise.
 SIDECAR_SUFFIX = ".calibration.json"
+#: A joint gain in a sidecar must lie in this range (a calibrated gain is within a few percent of 1).
+GAIN_RANGE = (0.5, 2.0)
 #: Reloaded files must reproduce the model within this [m and rad] (the export checks itself).
 ROUND_TRIP_TOL = 1e-9
 
@@ -186,10 +188,16 @@ def _residues_from(data: Any, where: str, poe: PoeModel) -> tuple[JointResidue, 
                 pitch_m_per_rad=0.0 if prismatic else float(e["pitch_m_per_rad"]),
                 rotation_rad_per_m=rotation,  # type: ignore[arg-type]
             )
-            if residue.kind != poe.joint_kinds[k] or len(rotation) != 3 or not math.isfinite(residue.gain):
+            if residue.kind != poe.joint_kinds[k] or len(rotation) != 3:
                 raise InputError(f"{where}: joint {residue.name!r}: type or values do not fit the URDF's joint")
-            gap = float(np.abs(np.asarray(e["urdf_twist"], dtype=float) - poe.twists[k]).max())
-            if gap > ROUND_TRIP_TOL:
+            _check_residue(residue, where)
+            twist = np.asarray(e["urdf_twist"], dtype=float)
+            if twist.shape != (6,):
+                raise InputError(
+                    f"{where}: joint {residue.name!r}: urdf_twist must be 6 numbers, got shape {twist.shape}"
+                )
+            gap = float(np.abs(twist - poe.twists[k]).max())
+            if not gap <= ROUND_TRIP_TOL:  # NaN fails too
                 raise InputError(
                     f"{where}: joint {residue.name!r} of the URDF differs by {gap:.3g} from the one this sidecar "
                     "was written for; export the URDF and sidecar again"
@@ -200,6 +208,18 @@ def _residues_from(data: Any, where: str, poe: PoeModel) -> tuple[JointResidue, 
             raise
         raise InputError(f"{where}: not a pincal sidecar ({type(exc).__name__}: {exc})") from exc
     return tuple(residues)
+
+
+def _check_residue(r: JointResidue, where: str) -> None:
+    """Refuse values no calibration gives: a gain outside :data:`GAIN_RANGE`, non-finite pitches or rotations."""
+    lo, hi = GAIN_RANGE
+    if not lo <= r.gain <= hi:
+        raise InputError(
+            f"{where}: joint {r.name!r}: gain {r.gain!r} outside [{lo:g}, {hi:g}] (a calibrated gain is near 1)"
+        )
+    values = (r.pitch_m_per_rad, *r.rotation_rad_per_m)
+    if not all(math.isfinite(v) for v in values):
+        raise InputError(f"{where}: joint {r.name!r}: pitch or rotation is not a finite number")
 
 
 def _load_checked(urdf: Path, data: Any, where: str) -> PoeModel:
@@ -246,12 +266,7 @@ def load_calibrated(
         if tool_frame is None:
             raise InputError(f"{urdf}: no sidecar {path.name} beside it; give tool_frame to load the URDF alone")
         return PoeModel.from_pinocchio(load_urdf(urdf), tool_frame, base_frame)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such sidecar file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: not a JSON sidecar ({exc})") from exc
+    data = read_json_file(path, "sidecar")
     for given, key in ((tool_frame, "tool_frame"), (base_frame, "base_frame")):
         if given is not None and isinstance(data, dict) and given != data.get(key):
             raise InputError(f"{path}: the sidecar's {key} is {data.get(key)!r}, not {given!r}")

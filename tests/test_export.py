@@ -313,3 +313,29 @@ def test_cli_export_writes_then_refuses_to_overwrite(tmp_path, capsys):
     )
     assert main(["export", str(tmp_path / "nowhere"), "--out", str(tmp_path / "z.urdf")]) == 2
     assert "no such report" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "key, value",
+    [
+        ("gain", 0.0),
+        ("gain", -1.0),
+        ("gain", 1e308),
+        ("gain", "NaN"),
+        ("pitch_m_per_rad", "NaN"),
+        ("urdf_twist", "NaN"),
+    ],
+)
+def test_sidecars_with_impossible_values_are_refused(tmp_path, key, value):
+    """Gains of 0, -1, 1e308 or NaN, a NaN pitch and a NaN URDF twist in a sidecar are refused, naming the joint."""
+    _, report = exported(tmp_path, "tx60", "poe42")
+    data = json.loads(report.sidecar.read_text())
+    joint = data["joints"][2]
+    if key == "urdf_twist":
+        joint[key][0] = value
+    else:
+        joint[key] = value
+    text = json.dumps(data).replace('"NaN"', "NaN")
+    report.sidecar.write_text(text)
+    with pytest.raises(InputError, match=r"joint .joint_3.: gain|NaN is not a number"):
+        load_calibrated(report.urdf)

@@ -35,3 +35,60 @@ def test_bad_reports_are_named(tmp_path):
         load_calibration(tmp_path)
     with pytest.raises(InputError, match="exactly one"):
         save_report(None, tmp_path / "x.json")  # type: ignore[arg-type]
+
+
+def _tampered(report: dict, change: str) -> str:
+    """The report's JSON text after one tampering."""
+    r = json.loads(json.dumps(report))
+    if change == "nan-parameter":
+        return json.dumps(r).replace(str(r["parameters"]["values"][3]), "NaN", 1)
+    if change == "string-parameters":
+        r["parameters"]["values"] = "0.1"
+    elif change == "nested-parameters":
+        r["parameters"]["values"] = [[0.0, 1.0]] * 3
+    elif change == "short-parameters":
+        r["parameters"]["values"] = r["parameters"]["values"][:-1]
+    elif change == "robot-a-list":
+        r["robot"] = ["tx60"]
+    elif change == "frame-a-number":
+        r["robot"]["tool_frame"] = 7
+    elif change == "unknown-error-model":
+        r["error_model"] = "poe99"
+    elif change == "bool-parameter":
+        r["parameters"]["values"][0] = True
+        return json.dumps(r)
+    elif change == "tracker-shape":
+        r["tracker_from_base"] = [[1.0, 0.0], [0.0, 1.0]]
+    elif change == "points-infinite":
+        r["target_points_m"] = [[1e309, 0.0, 0.0]]
+    elif change == "deep-nesting":
+        return "[" * 100000 + "]" * 100000
+    elif change == "not-an-object":
+        return "[1, 2, 3]"
+    return json.dumps(r)
+
+
+TAMPERING = [
+    "nan-parameter",
+    "string-parameters",
+    "nested-parameters",
+    "short-parameters",
+    "robot-a-list",
+    "frame-a-number",
+    "unknown-error-model",
+    "tracker-shape",
+    "points-infinite",
+    "deep-nesting",
+    "not-an-object",
+]
+
+
+@pytest.mark.parametrize("change", TAMPERING)
+def test_tampered_reports_are_one_line_errors(tmp_path, change):
+    """Wrong types, NaN, wrong shapes and deep nesting in report.json raise InputError, not a crash."""
+    nominal, mset = load_default()
+    result = calibrate(nominal, mset.subset(np.arange(60)), method="lm")
+    report = save_report(result, tmp_path / "report.json", robot_name="tx60")
+    (tmp_path / "report.json").write_text(_tampered(report, change))
+    with pytest.raises(InputError, match=str(tmp_path / "report.json")):
+        load_calibration(tmp_path)
