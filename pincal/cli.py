@@ -11,8 +11,11 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
+from typing import Any
 
 from . import __version__
 from .exceptions import PincalError
@@ -37,25 +40,56 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``pincal`` command; returns the exit code."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    func: Command | None = getattr(args, "func", None)
-    if func is None:
-        parser.print_help()
-        return 2
+    """Entry point of the ``pincal`` command; returns the exit code.
+
+    Ctrl-C anywhere (even in a dependency that catches it) exits 130 with one line and leaves
+    no partial or replaced output: the SIGINT handler sets :data:`pincal.files.INTERRUPTED`,
+    which every writer checks before its final rename.
+    """
+    from .files import INTERRUPTED
+    from .output import release_all
+
+    INTERRUPTED.clear()
+    previous = _install_interrupt_handler(INTERRUPTED)
+    command = "COMMAND"
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        command = args.command or command
+        func: Command | None = getattr(args, "func", None)
+        if func is None:
+            parser.print_help()
+            return 2
         return func(args)
     except PincalError as exc:
-        print(f"pincal {args.command}: error: {exc}", file=sys.stderr)
+        print(f"pincal {command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"pincal {args.command}: interrupted", file=sys.stderr)
+        print(f"pincal {command}: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # e.g. `pincal demo | head`: the reader left; say nothing more
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 0
+    finally:
+        release_all()
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+
+
+def _install_interrupt_handler(flag: threading.Event) -> Any:
+    """Make SIGINT set ``flag`` and raise ``KeyboardInterrupt``; returns the previous handler.
+
+    Returns None (and changes nothing) off the main thread, where Python allows no handler.
+    """
+
+    def handler(signum: int, frame: Any) -> None:
+        flag.set()
+        raise KeyboardInterrupt
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGINT, handler)
 
 
 if __name__ == "__main__":

@@ -21,11 +21,22 @@ import json
 import os
 import stat
 import tempfile
+import threading
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 from .exceptions import InputError
+
+#: Set by the command line's SIGINT handler. Writers check it before their final rename, so that
+#: a Ctrl-C that a dependency caught and swallowed still leaves no replaced output.
+INTERRUPTED = threading.Event()
+
+
+def check_interrupt() -> None:
+    """Raise ``KeyboardInterrupt`` if Ctrl-C was pressed (:data:`INTERRUPTED`), even if someone swallowed it."""
+    if INTERRUPTED.is_set():
+        raise KeyboardInterrupt
 
 
 def current_umask() -> int:
@@ -66,6 +77,7 @@ def write_files_atomically(files: Mapping[Path, bytes], check: Callable[[dict[Pa
         for path, content in files.items():
             staged[path] = _stage(path, content)
         value = check(staged) if check is not None else None
+        check_interrupt()
         for path, tmp in staged.items():
             os.replace(tmp, path)
         return value
@@ -85,6 +97,7 @@ def write_bytes_atomic(data: bytes, path: Path) -> Path:
     """
     tmp = _stage(path, data)
     try:
+        check_interrupt()
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
@@ -140,6 +153,7 @@ def replaced_on_success(path: str | Path, *, prefix: str | None = None, suffix: 
     os.close(fd)
     try:
         yield Path(name)
+        check_interrupt()
         os.chmod(name, _final_mode(path))
         os.replace(name, path)
     finally:

@@ -255,6 +255,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ..measurement_files import write_measurements
+    from ..output import check_output_file
     from ..simulation import (
         TX60_CAMPAIGN_BOX,
         TX60_CAMPAIGN_JOINT_RANGE_DEG,
@@ -264,11 +265,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         table2_truth,
     )
 
-    out = Path(args.out)
-    if out.exists() and not args.force:
-        raise InputError(f"{out}: exists; use --force to replace it")
-    if out.is_dir():
-        raise InputError(f"{out}: is a folder; give a CSV file name")
+    out = check_output_file(args.out, args.force)
     if args.poses < 2:
         raise InputError(f"--poses {args.poses}: need at least 2 configurations")
     for option in ("noise_mm", "noise_deg", "error_mm", "error_mrad", "outliers"):

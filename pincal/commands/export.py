@@ -5,16 +5,19 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..exceptions import InputError
-
 
 def cmd_export(args: argparse.Namespace) -> int:
     """Write the calibrated URDF of a result folder (and its sidecar)."""
-    from ..export import export_urdf
+    from ..export import default_sidecar_path, export_urdf
+    from ..output import check_output_file
     from ..result_files import load_calibration
 
     loaded = load_calibration(args.result_dir)
     urdf_in = Path(args.urdf_in) if args.urdf_in else loaded.urdf
+    inputs = (loaded.path, urdf_in)
+    check_output_file(args.out, args.force, inputs)
+    sidecar = args.sidecar if args.sidecar else default_sidecar_path(args.out)
+    check_output_file(sidecar, args.force, (*inputs, args.out), option="--sidecar")
     report = export_urdf(loaded, urdf_in, args.out, sidecar=args.sidecar, overwrite=args.force)
     print(report.summary())
     return 0
@@ -24,14 +27,13 @@ def cmd_compensate(args: argparse.Namespace) -> int:
     """Compensate a program's targets with the calibrated model of a result folder; exit 1 if some fail."""
     from ..compensation import compensate
     from ..measurement_files import read_targets
+    from ..output import check_output_file
     from ..result_files import load_calibration
 
     out, targets_path = Path(args.out), Path(args.targets)
-    if out.exists() and out.resolve() == targets_path.resolve():
-        raise InputError(f"{out}: the output would replace the targets file; choose another file")
-    if out.exists() and not args.force:
-        raise InputError(f"{out} exists; remove it or give --force")
+    check_output_file(out, args.force, (targets_path,))
     loaded = load_calibration(args.result_dir)
+    check_output_file(out, args.force, (targets_path, loaded.path))
     targets = read_targets(targets_path, loaded.nominal)
     result = compensate(loaded, targets.values)
     kind = "nominal-model joint values" if targets.joints is not None else "tool poses"

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import numpy as np
 
@@ -16,13 +15,10 @@ def cmd_select_poses(args: argparse.Namespace) -> int:
     """Select poses and write them as a joint CSV (degrees, mm for prismatic joints)."""
     from ..files import write_text_atomic
     from ..measurement_files import read_targets
+    from ..output import check_output_file
     from ..pose_selection import select_poses
 
-    out = Path(args.out)
-    if out.exists() and not args.force:
-        raise InputError(f"{out} exists; remove it or pass --force")
-    if not out.parent.is_dir():
-        raise InputError(f"{out}: the folder {str(out.parent)!r} does not exist")
+    out = check_output_file(args.out, args.force, (args.candidates,))
     poe, label = poe_from_arguments(args)
     if args.candidates:
         targets = read_targets(args.candidates, poe)
