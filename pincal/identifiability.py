@@ -65,7 +65,12 @@ def observable_parameters(
     # the columns before it (the Gram-Schmidt distance), computed stably by Householder.
     R = np.linalg.qr(J[:, columns] / norms[columns], mode="r")
     free = np.zeros(problem.n_params, dtype=bool)
-    free[columns] = np.abs(np.diag(R)) > tolerance
+    # With fewer residuals m than columns, R is (m, n): the columns after the first m lie in
+    # the span of those before them (distance 0).
+    distance = np.zeros(len(columns))
+    diagonal = np.abs(np.diag(R))
+    distance[: len(diagonal)] = diagonal
+    free[columns] = distance > tolerance
     return free
 
 

@@ -214,7 +214,7 @@ def read_csv_lines(where: str) -> list[str]:
         DataError: the file is missing, a folder, unreadable or not UTF-8 (named, with the line).
     """
     try:
-        raw = Path(where).read_bytes()
+        raw = _read_regular_file(Path(where))
     except FileNotFoundError:
         raise DataError(where, "no such file") from None
     except IsADirectoryError:
@@ -229,7 +229,21 @@ def read_csv_lines(where: str) -> list[str]:
             f"not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); save the file as UTF-8 CSV",
             line=raw[: exc.start].count(b"\n") + 1,
         ) from None
-    return [line.rstrip("\r") for line in text.split("\n")]
+    return re.split(r"\r\n|\r|\n", text)  # Windows, Unix and old Mac (CR-only) line ends
+
+
+#: CSV files larger than this are refused before reading [bytes] (a campaign is a few MB).
+MAX_CSV_BYTES = 500_000_000
+
+
+def _read_regular_file(path: Path) -> bytes:
+    """The bytes of a regular file; a pipe, a device or a huge file is a ``DataError`` (a hang, or memory full)."""
+    if path.exists() and not path.is_dir():
+        if not path.is_file():
+            raise DataError(str(path), "is not a regular file (a pipe or a device?); expected a CSV file")
+        if path.stat().st_size > MAX_CSV_BYTES:
+            raise DataError(str(path), f"{path.stat().st_size} bytes, more than the {MAX_CSV_BYTES} a CSV may have")
+    return path.read_bytes()
 
 
 def csv_cells(where: str, line_no: int, text: str) -> list[str]:
@@ -384,7 +398,7 @@ def _unit_scale(col: _Column, poe: PoeModel, where: str, line: int) -> float:
 def _parse_number(cell: str, where: str, line: int, header: str) -> float:
     """The finite number in a (stripped) cell of column ``header``; an empty cell "is not a number"."""
     try:
-        if "_" in cell:  # float() reads "1_000"; a CSV number does not have digit separators
+        if "_" in cell or not cell.isascii():  # float() reads "1_000", "١٢" and full-width digits
             raise ValueError(cell)
         value = float(cell)
     except ValueError:

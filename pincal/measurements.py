@@ -55,6 +55,11 @@ __all__ = [
     "write_measurements",
 ]
 
+#: Row weights must lie in [1 / MAX_WEIGHT, MAX_WEIGHT] (beyond, the least-squares scaling breaks down).
+MAX_WEIGHT = 1e6
+#: Measured positions must be smaller than this [m] (no tracker measures 1000 km).
+MAX_POSITION_M = 1e6
+
 #: Default share of configurations that identify: the paper uses 110 of its 160 poses.
 IDENTIFICATION_SHARE = 110 / 160
 
@@ -93,7 +98,7 @@ class MeasurementSet:
         if positions.shape != (N, 3):
             raise ShapeError("positions", f"({N}, 3)", positions.shape)
         _require_finite("joints", joints)
-        _require_finite("positions", positions)
+        _require_finite(f"{self.source}: positions", positions, MAX_POSITION_M)
         object.__setattr__(self, "joints", joints)
         object.__setattr__(self, "positions", positions)
         if self.rotations is not None:
@@ -115,8 +120,8 @@ class MeasurementSet:
         weights = np.ones(N) if self.weights is None else np.asarray(self.weights, dtype=float)
         if weights.shape != (N,):
             raise ShapeError("weights", f"({N},)", weights.shape)
-        if np.any(~np.isfinite(weights)) or np.any(weights <= 0):
-            raise InputError("weights must be finite and positive")
+        if not np.all((weights >= 1 / MAX_WEIGHT) & (weights <= MAX_WEIGHT)):
+            raise InputError(f"{self.source}: weights must be finite, between {1 / MAX_WEIGHT:g} and {MAX_WEIGHT:g}")
         object.__setattr__(self, "weights", weights)
         rows = np.arange(1, N + 1) if self.rows is None else np.asarray(self.rows, dtype=int)
         if rows.shape != (N,):
@@ -270,8 +275,9 @@ def _is_int(value: object) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 
 
-def _require_finite(what: str, values: Array) -> None:
-    bad = ~np.all(np.isfinite(values), axis=tuple(range(1, values.ndim)))
+def _require_finite(what: str, values: Array, bound: float = math.inf) -> None:
+    bad = ~np.all(np.abs(values) < bound, axis=tuple(range(1, values.ndim)))  # NaN fails too
     if np.any(bad):
         k = int(np.flatnonzero(bad)[0])
-        raise InputError(f"{what} must be finite; row {k} holds NaN or inf")
+        limit = "" if bound == math.inf else f" (and below {bound:g} in size)"
+        raise InputError(f"{what} must be finite; row {k} holds {values[k].tolist()}{limit}")

@@ -330,7 +330,12 @@ def output_folder(path: str | Path, force: bool = False, inputs: Iterable[str | 
         except OSError as exc:
             raise InputError(f"{path}: cannot create the output folder: {exc.strerror or exc}") from exc
         try:
-            yield tmp
+            try:
+                yield tmp
+            except OSError as exc:  # e.g. the disk is full: one line, exit 2, nothing written
+                raise InputError(
+                    f"{path}: cannot write the result ({exc.strerror or exc}); nothing was written"
+                ) from exc
             # mkdtemp/mkstemp make 0700/0600: give the folder and its files the usual modes.
             mask = current_umask()
             os.chmod(tmp, 0o777 & ~mask)

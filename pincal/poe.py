@@ -271,6 +271,8 @@ class PoeModel:
             if joint.nv != 1 or joint.shortname().startswith("JointModelMimic"):
                 raise UnsupportedJoint(name, joint.shortname(), "only 1-DoF joints (revolute, prismatic) form a chain")
             S = np.array(data.joints[j].S).reshape(6)
+            if not np.linalg.norm(S) > 1e-9:
+                raise UnsupportedJoint(name, joint.shortname(), "its axis is zero (a URDF axis of 0 0 0)")
             if np.linalg.norm(S[3:]) > 0.5:
                 kinds.append(REVOLUTE)
             else:

@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+import re
+import sys
+import tempfile
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -106,8 +112,66 @@ def load_urdf(path: str | Path) -> pin.Model:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such URDF file")
+    with _captured_stderr() as said:
+        try:
+            return pin.buildModelFromUrdf(str(path))
+        except (RuntimeError, ValueError) as exc:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            reason = "; ".join(said())
+            raise InputError(
+                f"{path}: not a URDF Pinocchio can read ({first}{': ' if reason else ''}{reason})"
+            ) from exc
+
+
+def error_reason(exc: BaseException) -> str:
+    """The message of a C++ exception without its source locations (file, function, line), in one line.
+
+    coal's mesh loader raises ``From file: .../assimp.cpp / in function: ... / at line: 91 /
+    message: Could not load resource ...``: only what follows ``message:`` tells the user anything.
+    """
+    kept = []
+    for line in str(exc).strip().splitlines():
+        line = line.strip()
+        if not line or re.match(r"(From file:|in function:|at line:?\s*\d+)", line):
+            continue
+        kept.append(line.removeprefix("message:").strip())
+    return "; ".join(kept) if kept else type(exc).__name__
+
+
+@contextlib.contextmanager
+def _captured_stderr() -> Iterator[Callable[[], list[str]]]:
+    """Capture what C++ code (urdfdom) prints on file descriptor 2; yields a function returning its lines.
+
+    urdfdom prints ``Error: ...`` and ``at line N in .../model.cpp`` before raising; pincal puts
+    the reason into its own one-line error instead and drops the C++ source locations. What was
+    printed by a parse that succeeds is passed on to stderr (without the source locations).
+    """
+    sys.stderr.flush()
     try:
-        return pin.buildModelFromUrdf(str(path))
-    except (RuntimeError, ValueError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise InputError(f"{path}: not a URDF Pinocchio can read ({first})") from exc
+        saved = os.dup(2)
+    except OSError:  # no file descriptor 2: nothing to capture
+        yield lambda: []
+        return
+    lines: list[str] = []
+    with tempfile.TemporaryFile() as capture:
+        os.dup2(capture.fileno(), 2)
+
+        def read() -> list[str]:
+            capture.seek(0)
+            text = capture.read().decode("utf-8", "replace")
+            lines[:] = [
+                line.strip().removeprefix("Error:").strip()
+                for line in text.splitlines()
+                if line.strip() and not re.match(r"\s*at line \d+ in \S+\.(cpp|hpp|h|hxx)\s*$", line)
+            ]
+            return lines
+
+        failed = True
+        try:
+            yield read
+            failed = False
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            if not failed and read():
+                print("\n".join(lines), file=sys.stderr)

@@ -271,8 +271,9 @@ def visual_geometry(urdf: str | Path, model: pin.Model, package_dirs: Sequence[s
     try:
         return pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.VISUAL, package_dirs=dirs)
     except (RuntimeError, ValueError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise InputError(f"{urdf}: cannot load the robot's visual geometry ({first})") from exc
+        from .robots import error_reason
+
+        raise InputError(f"{urdf}: cannot load the robot's visual geometry ({error_reason(exc)})") from exc
 
 
 # ---------------------------------------------------------------------- view

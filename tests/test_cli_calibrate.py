@@ -105,15 +105,15 @@ def test_existing_folder_needs_force_and_force_replaces_it_whole(demo_folder, ca
 
 
 def test_failure_leaves_no_folder(tmp_path, monkeypatch, capsys):
-    """An error while writing leaves neither the output folder nor a temporary one."""
+    """An error while writing (exit 2, one line) leaves neither the output folder nor a temporary one."""
     import pincal.plots
 
     def broken(*args, **kwargs):
         raise OSError("disk full")
 
     monkeypatch.setattr(pincal.plots, "write_result_plots", broken)
-    with pytest.raises(OSError, match="disk full"):
-        main(["demo", "--out", str(tmp_path / "out"), "--quiet"])
+    assert main(["demo", "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    one_error_line(capsys, "disk full", "nothing was written")
     assert list(tmp_path.iterdir()) == []
 
 

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from ..exceptions import InputError
-from .common import add_robot_arguments, poe_from_arguments
+from .common import add_robot_arguments, poe_from_arguments, port_value, seed_value
 
 DEFAULT_DEMO_FOLDER = "pincal-demo"
 CALIBRATED_URDF = "calibrated.urdf"
@@ -330,7 +330,9 @@ def _add_method_arguments(parser: argparse.ArgumentParser) -> None:
         choices=sorted(ERROR_MODELS),
         help="poe42: the paper's 6n+6 twist coordinates; revolute: every estimate exactly a URDF (default: poe42)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the global stage and of --split (default: 0)")
+    parser.add_argument(
+        "--seed", type=seed_value, default=0, help="seed of the global stage and of --split (default: 0)"
+    )
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -341,7 +343,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_output_arguments(demo, DEFAULT_DEMO_FOLDER)
     demo.add_argument("--view", action="store_true", help="then open the Meshcat view (until Ctrl-C)")
-    demo.add_argument("--port", type=int, default=None, help="web port of the view (default: a free one)")
+    demo.add_argument("--port", type=port_value, default=None, help="web port of the view (default: a free one)")
     demo.set_defaults(func=cmd_demo, method="igwo+lm", error_model="poe42", seed=0)
 
     cal = sub.add_parser("calibrate", help="calibrate a robot from a measurement CSV and write a result folder")
@@ -377,7 +379,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_robot_arguments(sim)
     sim.add_argument("--out", required=True, metavar="D.csv", help="CSV file to write")
     sim.add_argument("--poses", type=int, default=160, help="configurations (default: 160)")
-    sim.add_argument("--seed", type=int, default=0, help="seed of poses, noise and random errors (default: 0)")
+    sim.add_argument("--seed", type=seed_value, default=0, help="seed of poses, noise and random errors (default: 0)")
     sim.add_argument(
         "--truth",
         choices=("table2", "random"),

@@ -40,3 +40,48 @@ def poe_from_arguments(args: argparse.Namespace) -> tuple[PoeModel, str]:
         raise InputError(f"{label}: give --tool-frame (no default tool frame is known for it)")
     base = args.base_frame or (frames.base if frames and not args.tool_frame else None)
     return PoeModel.from_pinocchio(model, tool, base), label
+
+
+# ---------------------------------------------------------------------- argument types
+def seed_value(text: str) -> int:
+    """A ``--seed``: an integer from 0 to 2**63 - 1 (numpy's generators take no negative seed)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if not 0 <= value < 2**63:
+        raise argparse.ArgumentTypeError(f"{text}: a seed is an integer from 0 to 2**63 - 1")
+    return value
+
+
+def port_value(text: str) -> int:
+    """A ``--port``: a TCP port from 1 to 65535."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if not 1 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"{text}: a port is an integer from 1 to 65535")
+    return value
+
+
+def seconds_value(text: str) -> float:
+    """A ``--duration``: a finite number of seconds, zero or more."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0 <= value < 1e9:
+        raise argparse.ArgumentTypeError(f"{text}: a duration is a finite number of seconds, zero or more")
+    return value
+
+
+def positive_value(text: str) -> float:
+    """A finite positive number (``--factor``)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0 < value < 1e12:
+        raise argparse.ArgumentTypeError(f"{text}: expected a finite positive number")
+    return value

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..exceptions import InputError
 from ..poe import PRISMATIC
-from .common import add_robot_arguments, poe_from_arguments
+from .common import add_robot_arguments, poe_from_arguments, seed_value
 
 
 def cmd_select_poses(args: argparse.Namespace) -> int:
@@ -63,7 +63,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     source.add_argument(
         "--n-candidates", type=int, default=2000, help="random candidates inside the limits (default 2000)"
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the random candidates")
+    p.add_argument("--seed", type=seed_value, default=0, help="seed of the random candidates")
     p.add_argument("--k", type=int, required=True, help="number of poses to select")
     p.add_argument("--index", choices=["O1", "O4"], default="O1", help="index to maximise (default O1)")
     p.add_argument("--error-model", choices=["poe42", "revolute"], default="poe42")

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from ..exceptions import InputError
-from .common import poe_from_arguments
+from .common import poe_from_arguments, port_value, positive_value, seconds_value
 
 
 def _stop_on_sigterm() -> None:
@@ -168,7 +168,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     view.add_argument("--base-frame", help="base frame {S} (with --data)")
     view.add_argument("--data", metavar="D.csv", help="measurements to show (default: the result folder's rows)")
     view.add_argument("--pose", type=int, help="measured configuration shown first, from 1 (default: 1)")
-    view.add_argument("--factor", type=float, help="magnification of the drawn errors (default: automatic, e.g. 200)")
-    view.add_argument("--port", type=int, help="web port (default: a free one); the server listens on 127.0.0.1")
-    view.add_argument("--duration", type=float, help="serve this many seconds, then exit (default: until Ctrl-C)")
+    view.add_argument(
+        "--factor", type=positive_value, help="magnification of the drawn errors (default: automatic, e.g. 200)"
+    )
+    view.add_argument("--port", type=port_value, help="web port (default: a free one); the server listens on 127.0.0.1")
+    view.add_argument(
+        "--duration", type=seconds_value, help="serve this many seconds, then exit (default: until Ctrl-C)"
+    )
     view.set_defaults(func=cmd_view, default_robot="tx60", robot=None)
