@@ -3,7 +3,9 @@
 meshcat's own bridge (``meshcat.servers.zmqserver.ZMQWebSocketBridge``) binds its ZeroMQ
 socket to the host it is given but opens its web port with ``app.listen(port)``, which listens
 on every interface. :class:`MeshcatServer` runs the same bridge in a background thread with both
-sockets on the loopback address and free ports, and adds the page ``/pincal/``: meshcat's viewer
+sockets on the loopback address and free ports, serves only requests whose ``Host`` header is
+``127.0.0.1``, ``localhost`` or ``[::1]`` with its port (a web page elsewhere cannot reach it by
+DNS rebinding), stays quiet when a client leaves early, and adds the page ``/pincal/``: meshcat's viewer
 under a title and a legend (:mod:`pincal.visualization` fills them). The page loads three.js from
 meshcat's bundled ``main.min.js``, so it works without internet.
 """
@@ -14,6 +16,7 @@ import asyncio
 import contextlib
 import html
 import io
+import logging
 import threading
 from typing import Any
 
@@ -34,6 +37,8 @@ class MeshcatServer:
     HOST = "127.0.0.1"
 
     def __init__(self, port: int | None = None) -> None:
+        if port is not None and (isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535):
+            raise InputError(f"port {port!r}: a web port is an integer from 1 to 65535 (or None for a free one)")
         self._requested_port = port
         self._thread: threading.Thread | None = None
         self._bridge: Any = None
@@ -188,17 +193,39 @@ def _local_bridge(server: MeshcatServer, port: int) -> Any:
     import tornado.httpserver
     import tornado.netutil
     import tornado.web
+    import tornado.websocket
     import zmq
 
     zmqserver: Any = import_meshcat().servers.zmqserver
+    bound: dict[str, int] = {}  # the web port, once listening
 
-    class PageHandler(tornado.web.RequestHandler):
+    class LocalOnly(tornado.web.RequestHandler):
+        """Serves only requests whose ``Host`` is this machine's loopback name and port (no DNS rebinding)."""
+
+        def prepare(self) -> None:
+            if self.request.host.lower() not in allowed_hosts(bound.get("port", -1)):
+                self.set_status(403)
+                self.finish("pincal view: this server answers only to 127.0.0.1, localhost and [::1]\n")
+
+    class StaticFiles(LocalOnly, zmqserver.StaticFileHandlerNoCache):
+        pass
+
+    class PageHandler(LocalOnly):
         def get(self) -> None:
             self.set_header("Cache-Control", "no-store")
             self.write(_page(server.page_title, server.legend_html))
 
-    class QuietWebSocket(zmqserver.WebSocketHandler):
-        """meshcat's handler without its "opened:"/"closed:" lines on stderr."""
+    class QuietWebSocket(LocalOnly, zmqserver.WebSocketHandler):
+        """meshcat's handler without its "opened:"/"closed:" lines, quiet when a client leaves early."""
+
+        def write_message(self, message: Any, binary: bool = False) -> Any:
+            try:
+                future = super().write_message(message, binary=binary)
+            except tornado.websocket.WebSocketClosedError:
+                self.bridge.websocket_pool.discard(self)
+                return None
+            future.add_done_callback(_retrieve)  # a client gone meanwhile: no "never retrieved" log
+            return future
 
         def open(self) -> None:
             self.bridge.websocket_pool.add(self)
@@ -212,7 +239,7 @@ def _local_bridge(server: MeshcatServer, port: int) -> Any:
             static = {"path": zmqserver.VIEWER_ROOT, "default_filename": zmqserver.VIEWER_HTML}
             app = tornado.web.Application(
                 [
-                    (r"/static/(.*)", zmqserver.StaticFileHandlerNoCache, static),
+                    (r"/static/(.*)", StaticFiles, static),
                     (r"/pincal/?", PageHandler),
                     (r"/", QuietWebSocket, {"bridge": self}),
                 ],
@@ -225,7 +252,7 @@ def _local_bridge(server: MeshcatServer, port: int) -> Any:
                 http_server = tornado.httpserver.HTTPServer(app, **kwargs)
                 http_server.add_sockets(sockets)
                 self.http_server = http_server
-                self.bound_port = sockets[0].getsockname()[1]
+                self.bound_port = bound["port"] = sockets[0].getsockname()[1]
                 return http_server
 
             app.listen = listen  # type: ignore[method-assign,assignment]
@@ -235,10 +262,49 @@ def _local_bridge(server: MeshcatServer, port: int) -> Any:
             socket, stream, _ = super().setup_zmq(url)
             return socket, stream, socket.getsockopt(zmq.LAST_ENDPOINT).decode()
 
+    _quiet_disconnects()
     bridge = LocalBridge(zmq_url=f"tcp://{MeshcatServer.HOST}:*", host=MeshcatServer.HOST, port=port)
     bridge.fileserver_port = bridge.bound_port
     bridge.web_url = f"http://{MeshcatServer.HOST}:{bridge.bound_port}/static/"
     return bridge
+
+
+def allowed_hosts(port: int) -> frozenset[str]:
+    """The ``Host`` header values the view serves: the loopback names with the port."""
+    return frozenset(f"{host}:{port}" for host in ("127.0.0.1", "localhost", "[::1]"))
+
+
+def _retrieve(future: Any) -> None:
+    """Mark a write's failure (a client that left) as seen."""
+    if not future.cancelled():
+        future.exception()
+
+
+class _DisconnectFilter(logging.Filter):
+    """Drops tornado's and asyncio's tracebacks for clients that closed their connection."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        import tornado.iostream
+        import tornado.websocket
+
+        error = record.exc_info[1] if record.exc_info else None
+        if error is None and record.args and isinstance(record.args, dict):
+            error = record.args.get("exception")
+        quiet = (
+            tornado.iostream.StreamClosedError,
+            tornado.websocket.WebSocketClosedError,
+            ConnectionResetError,
+            BrokenPipeError,
+        )
+        return not isinstance(error, quiet)
+
+
+def _quiet_disconnects() -> None:
+    """Install :class:`_DisconnectFilter` on the loggers that would print a client's early disconnect."""
+    for name in ("tornado.application", "tornado.general", "asyncio"):
+        logger = logging.getLogger(name)
+        if not any(isinstance(f, _DisconnectFilter) for f in logger.filters):
+            logger.addFilter(_DisconnectFilter())
 
 
 def _page(title: str, legend_html: str) -> str:

@@ -1,0 +1,84 @@
+"""The view server: only loopback Host headers served (no DNS rebinding), quiet disconnects, valid ports."""
+
+from __future__ import annotations
+
+import http.client
+import socket
+import time
+
+import pytest
+
+from pincal.exceptions import InputError
+from pincal.meshcat_server import MeshcatServer, import_meshcat
+
+UPGRADE = (
+    "GET / HTTP/1.1\r\nHost: {host}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+    "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n"
+)
+
+
+def status(port: int, path: str, host: str) -> int:
+    """The HTTP status of a GET with the given Host header."""
+    connection = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+    try:
+        connection.putrequest("GET", path, skip_host=True)
+        connection.putheader("Host", host)
+        connection.endheaders()
+        return connection.getresponse().status
+    finally:
+        connection.close()
+
+
+def upgrade_status(port: int, host: str) -> str:
+    """The status line of a websocket upgrade request with the given Host header."""
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
+        s.sendall(UPGRADE.format(host=host).encode())
+        return s.recv(4096).decode("latin-1").split("\r\n")[0]
+
+
+@pytest.fixture(scope="module")
+def server():
+    """A running view server holding one object."""
+    with MeshcatServer() as running:
+        geometry = import_meshcat().geometry
+        running.visualizer()["box"].set_object(geometry.Box([0.1, 0.1, 0.1]))
+        yield running
+
+
+@pytest.mark.parametrize("host", ["evil.example:{port}", "attacker.test", "127.0.0.1.nip.io:{port}", "127.0.0.1:1"])
+def test_foreign_host_headers_are_refused(server, host):
+    """A page, a static file and a websocket upgrade with a foreign Host header get 403 (DNS rebinding)."""
+    host = host.format(port=server.port)
+    assert status(server.port, "/pincal/", host) == 403
+    assert status(server.port, "/static/main.min.js", host) == 403
+    assert upgrade_status(server.port, host).startswith("HTTP/1.1 403")
+
+
+@pytest.mark.parametrize("name", ["127.0.0.1", "localhost", "[::1]", "LOCALHOST"])
+def test_loopback_host_headers_are_served(server, name):
+    """127.0.0.1, localhost and [::1] with the server's port are served, the websocket upgrades."""
+    host = f"{name}:{server.port}"
+    assert status(server.port, "/pincal/", host) == 200
+    assert upgrade_status(server.port, host).startswith("HTTP/1.1 101")
+
+
+def test_clients_that_leave_early_are_quiet(server, capfd):
+    """Clients that close right after the upgrade, while the scene streams, print nothing on stderr."""
+    geometry = import_meshcat().geometry
+    visualizer = server.visualizer()
+    for k in range(5):
+        with socket.create_connection(("127.0.0.1", server.port), timeout=10) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, b"\x01\x00\x00\x00\x00\x00\x00\x00")  # reset
+            s.sendall(UPGRADE.format(host=f"127.0.0.1:{server.port}").encode())
+        visualizer[f"more/{k}"].set_object(geometry.Box([0.1, 0.1, 0.1]))  # streamed to the gone client
+    time.sleep(0.5)
+    assert status(server.port, "/pincal/", f"127.0.0.1:{server.port}") == 200  # still serving
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "Error" not in err, err
+
+
+@pytest.mark.parametrize("port", [0, -1, 65536, 99999, 1.5, True])
+def test_invalid_ports_are_refused(port):
+    """A port outside 1..65535 (or not an integer) is refused, not bound as some other port."""
+    with pytest.raises(InputError, match="a web port is an integer from 1 to 65535"):
+        MeshcatServer(port=port)
