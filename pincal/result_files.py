@@ -11,6 +11,7 @@ whole or not at all); they stay importable from here.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,9 +27,12 @@ from .poe import PoeModel
 from .robots import load_robot, load_urdf
 
 __all__ = [
+    "NOMINAL_URDF",
     "REPORT_FILE",
     "LoadedCalibration",
     "load_calibration",
+    "copy_nominal_urdf",
+    "file_sha256",
     "report_with_source",
     "save_report",
     "write_json_atomic",
@@ -70,6 +74,9 @@ class LoadedCalibration:
         parameters: the identified parameters.
         report: the whole report dict.
         path: the report file.
+        nominal_urdf: the URDF the nominal model was built from: the result folder's copy
+            (:data:`NOMINAL_URDF`) when it has one, else the original; None for a robot name.
+        notes: what the user should know (e.g. the original URDF changed since the calibration).
     """
 
     nominal: PoeModel
@@ -78,14 +85,23 @@ class LoadedCalibration:
     parameters: Array
     report: dict
     path: Path
+    nominal_urdf: Path | None = None
+    notes: tuple[str, ...] = ()
 
     @property
     def urdf(self) -> Path:
-        """The nominal URDF the calibration started from (the packaged or example-robot-data file for a name)."""
+        """The nominal URDF to export from and draw meshes with.
+
+        The original file while it is unchanged (its relative mesh paths resolve there), else
+        the result folder's copy; the packaged or example-robot-data file for a robot name.
+        """
         from .robots import robot_urdf_path
 
         value = self.report["robot"].get("urdf")
-        return Path(value) if value is not None else robot_urdf_path(self.report["robot"]["name"])
+        if value is None:
+            return robot_urdf_path(self.report["robot"]["name"])
+        original = Path(value)
+        return self.nominal_urdf if self.nominal_urdf is not None and not _same_bytes(original, self) else original
 
 
 def load_calibration(path: str | Path) -> LoadedCalibration:
@@ -122,7 +138,13 @@ def load_calibration(path: str | Path) -> LoadedCalibration:
                 raise InputError(f"{path}: {key} must have shape {shape} (-1: any), got {array.shape}")
     if name is None and urdf is None:
         raise InputError(f"{path}: the report names neither a robot nor a URDF")
-    model = load_robot(name) if name is not None else load_urdf(urdf)
+    nominal_urdf: Path | None = None
+    notes: tuple[str, ...] = ()
+    if name is not None:
+        model = load_robot(name)
+    else:
+        nominal_urdf, notes = _nominal_urdf(path, robot, Path(str(urdf)))
+        model = load_urdf(nominal_urdf)
     nominal = PoeModel.from_pinocchio(model, tool, base)
     em = make_error_model(em_name, nominal)
     if values.shape != (em.n_params,):
@@ -130,8 +152,61 @@ def load_calibration(path: str | Path) -> LoadedCalibration:
     if robot.get("joint_names", list(nominal.joint_names)) != list(nominal.joint_names):
         raise InputError(f"{path}: the report's joints {robot.get('joint_names')} are not the robot's")
     return LoadedCalibration(
-        nominal=nominal, model=em.poe(values), error_model=em, parameters=values, report=report, path=path
+        nominal=nominal,
+        model=em.poe(values),
+        error_model=em,
+        parameters=values,
+        report=report,
+        path=path,
+        nominal_urdf=nominal_urdf,
+        notes=notes,
     )
+
+
+def _same_bytes(original: Path, loaded: LoadedCalibration) -> bool:
+    """Whether ``original`` still holds the bytes the calibration was made from."""
+    digest = loaded.report["robot"].get("urdf_sha256")
+    return digest is None or (original.is_file() and file_sha256(original) == digest)
+
+
+def _nominal_urdf(path: Path, robot: dict, original: Path) -> tuple[Path, tuple[str, ...]]:
+    """The URDF to rebuild the nominal model from: the folder's copy, checked by its hash; and notes."""
+    copy_name = robot.get("urdf_copy")
+    if copy_name is None:  # a folder written before copies were made
+        return original, ()
+    digest = _field(robot, "urdf_sha256", str, path, "robot.")
+    if not isinstance(copy_name, str) or Path(copy_name).name != copy_name:
+        raise InputError(f"{path}: robot.urdf_copy must be a file name in the result folder, got {copy_name!r}")
+    copy = path.parent / copy_name
+    if not copy.is_file():
+        raise InputError(f"{path}: the result folder lacks {copy_name}, its copy of the nominal URDF")
+    if file_sha256(copy) != digest:
+        raise InputError(f"{copy}: changed since the calibration (SHA-256 differs from report.json's); restore it")
+    if not original.is_file():
+        return copy, (f"note: {original} is gone; using the result folder's copy {copy}",)
+    if file_sha256(original) != digest:
+        return copy, (f"warning: {original} changed since the calibration; using the result folder's copy {copy}",)
+    return copy, ()
+
+
+#: The result folder's copy of the nominal URDF (written when the robot came from a URDF file).
+NOMINAL_URDF = "nominal.urdf"
+
+
+def file_sha256(path: Path) -> str:
+    """The SHA-256 of a file's bytes, in hex."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def copy_nominal_urdf(urdf: str | Path, folder: Path) -> dict[str, str]:
+    """Copy the nominal URDF into a result folder (bytes as given, mesh paths unchanged).
+
+    Returns:
+        The report's ``robot`` entries: ``urdf_copy`` (:data:`NOMINAL_URDF`) and ``urdf_sha256``.
+    """
+    data = Path(urdf).read_bytes()
+    (folder / NOMINAL_URDF).write_bytes(data)
+    return {"urdf_copy": NOMINAL_URDF, "urdf_sha256": hashlib.sha256(data).hexdigest()}
 
 
 def _field(data: Any, key: str, kind: type | tuple[type, ...], path: Path, prefix: str = "") -> Any:

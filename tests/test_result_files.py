@@ -1,6 +1,7 @@
 """Result reports on disk and the models rebuilt from them."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -92,3 +93,39 @@ def test_tampered_reports_are_one_line_errors(tmp_path, change):
     (tmp_path / "report.json").write_text(_tampered(report, change))
     with pytest.raises(InputError, match=str(tmp_path / "report.json")):
         load_calibration(tmp_path)
+
+
+def test_result_folders_keep_a_copy_of_the_nominal_urdf(tmp_path, capsys):
+    """A URDF edited after the calibration: load_calibration, export and compensate use the folder's copy and warn."""
+    import shutil
+
+    from pincal.cli import main
+    from pincal.result_files import NOMINAL_URDF
+
+    urdf = tmp_path / "robot.urdf"
+    shutil.copyfile(Path(__file__).parents[1] / "urdf" / "tx60.urdf", urdf)
+    data = tmp_path / "d.csv"
+    assert main(["simulate", "--out", str(data), "--poses", "30", "--quiet"]) == 0
+    frames = ["--tool-frame", "flange", "--base-frame", "shoulder"]
+    out = tmp_path / "R"
+    argv = ["calibrate", "--urdf", str(urdf), *frames, "--data", str(data), "--out", str(out), "--method", "lm"]
+    assert main([*argv, "--quiet"]) == 0
+    capsys.readouterr()
+    before = load_calibration(out)
+    assert (out / NOMINAL_URDF).read_bytes() == urdf.read_bytes() and before.notes == ()
+    assert before.urdf == urdf  # unchanged: the original (its relative mesh paths resolve there)
+    Q = before.nominal.random_configurations(20, 0)
+
+    text = urdf.read_text()
+    urdf.write_text(text.replace('xyz="0 0 0.375"', 'xyz="0 0 0.385"', 1))  # 10 mm off
+    assert text != urdf.read_text()
+    after = load_calibration(out)
+    np.testing.assert_array_equal(after.nominal.forward(Q), before.nominal.forward(Q))
+    np.testing.assert_array_equal(after.model.forward(Q), before.model.forward(Q))
+    assert after.urdf == out / NOMINAL_URDF and "changed since the calibration" in after.notes[0]
+    assert main(["export", str(out), "--out", str(tmp_path / "x.urdf")]) == 0
+    assert "changed since the calibration" in capsys.readouterr().err
+
+    (out / NOMINAL_URDF).write_text(text.replace("0.375", "0.395", 1))  # the copy tampered with
+    with pytest.raises(InputError, match="changed since the calibration"):
+        load_calibration(out)

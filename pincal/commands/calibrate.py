@@ -161,13 +161,16 @@ def write_result_folder(
     from ..measurement_files import write_measurements
     from ..output import output_folder
     from ..plots import write_result_plots
-    from ..result_files import REPORT_FILE, report_with_source
+    from ..result_files import REPORT_FILE, copy_nominal_urdf, report_with_source
     from ..robots import robot_urdf_path
 
     urdf_in = Path(urdf) if urdf is not None else robot_urdf_path(str(robot_name))
     with output_folder(out, force, inputs) as tmp:
         report = report_with_source(result, robot_name, urdf)
         files: dict[str, Any] = {}
+        if urdf is not None:  # self-contained: later commands use the copy, and warn if the original changed
+            report["robot"].update(copy_nominal_urdf(urdf, tmp))
+            files["nominal_urdf"] = report["robot"]["urdf_copy"]
         sets = {IDENTIFICATION_CSV: result.identification, VALIDATION_CSV: result.validation}
         for name, mset in sets.items():
             if mset is None:

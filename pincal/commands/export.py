@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 
@@ -13,6 +14,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     from ..result_files import load_calibration
 
     loaded = load_calibration(args.result_dir)
+    print_notes(loaded)
     urdf_in = Path(args.urdf_in) if args.urdf_in else loaded.urdf
     inputs = (loaded.path, urdf_in)
     check_output_file(args.out, args.force, inputs)
@@ -33,6 +35,7 @@ def cmd_compensate(args: argparse.Namespace) -> int:
     out, targets_path = Path(args.out), Path(args.targets)
     check_output_file(out, args.force, (targets_path,))
     loaded = load_calibration(args.result_dir)
+    print_notes(loaded)
     check_output_file(out, args.force, (targets_path, loaded.path))
     targets = read_targets(targets_path, loaded.nominal)
     result = compensate(loaded, targets.values)
@@ -52,6 +55,12 @@ def cmd_compensate(args: argparse.Namespace) -> int:
         print(f"{failed.size} targets not reached or outside the joint limits (lines {shown} of {targets_path})")
         return 1
     return 0
+
+
+def print_notes(loaded: object) -> None:
+    """Print a loaded calibration's notes (e.g. its original URDF changed) on stderr."""
+    for note in getattr(loaded, "notes", ()):
+        print(note, file=sys.stderr)
 
 
 def register(sub: argparse._SubParsersAction) -> None:

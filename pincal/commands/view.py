@@ -40,6 +40,8 @@ def scene_of_folder(
     from .calibrate import IDENTIFICATION_CSV, VALIDATION_CSV
 
     loaded = load_calibration(folder)
+    for note in loaded.notes:
+        print(note, file=sys.stderr)
     root = loaded.path.parent
     if data is not None:
         identification, validation = read_measurements(data, loaded.nominal), None
