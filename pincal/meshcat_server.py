@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import html
 import io
 import logging
 import threading
 from typing import Any
 
 from .exceptions import InputError
+from .view_page import page_html, view_routes
 
 
 class MeshcatServer:
@@ -47,6 +47,10 @@ class MeshcatServer:
         self._clients: list[Any] = []
         self.page_title = "pincal"
         self.legend_html = ""
+        #: Camera and stepping set-up of the page (:func:`pincal.view_page.page_html`).
+        self.page_options: dict[str, Any] = {}
+        #: What answers the page's pose requests (:func:`pincal.view_page.view_routes`), or None.
+        self.controller: Any = None
 
     # ------------------------------------------------------------------ life cycle
     def start(self) -> MeshcatServer:
@@ -203,9 +207,21 @@ def _local_bridge(server: MeshcatServer, port: int) -> Any:
         """Serves only requests whose ``Host`` is this machine's loopback name and port (no DNS rebinding)."""
 
         def prepare(self) -> None:
-            if self.request.host.lower() not in allowed_hosts(bound.get("port", -1)):
+            hosts = allowed_hosts(bound.get("port", -1))
+            origin = self.request.headers.get("Origin")
+            foreign_post = (
+                self.request.method != "GET"
+                and origin is not None
+                and origin.lower() not in {f"http://{host}" for host in hosts}
+            )
+            if self.request.host.lower() not in hosts or foreign_post:
                 self.set_status(403)
                 self.finish("pincal view: this server answers only to 127.0.0.1, localhost and [::1]\n")
+
+    def local(route: tuple) -> tuple:
+        """A route whose handler also checks the Host header."""
+        pattern, handler, *rest = route
+        return (pattern, type(handler.__name__, (LocalOnly, handler), {}), *rest)
 
     class StaticFiles(LocalOnly, zmqserver.StaticFileHandlerNoCache):
         pass
@@ -213,7 +229,7 @@ def _local_bridge(server: MeshcatServer, port: int) -> Any:
     class PageHandler(LocalOnly):
         def get(self) -> None:
             self.set_header("Cache-Control", "no-store")
-            self.write(_page(server.page_title, server.legend_html))
+            self.write(page_html(server.page_title, server.legend_html, server.page_options))
 
     class QuietWebSocket(LocalOnly, zmqserver.WebSocketHandler):
         """meshcat's handler without its "opened:"/"closed:" lines, quiet when a client leaves early."""
@@ -222,8 +238,7 @@ def _local_bridge(server: MeshcatServer, port: int) -> Any:
             try:
                 future = super().write_message(message, binary=binary)
             except tornado.websocket.WebSocketClosedError:
-                self.bridge.websocket_pool.discard(self)
-                return None
+                return None  # on_close takes it out of the pool (not here: the pool may be being iterated)
             future.add_done_callback(_retrieve)  # a client gone meanwhile: no "never retrieved" log
             return future
 
@@ -241,6 +256,7 @@ def _local_bridge(server: MeshcatServer, port: int) -> Any:
                 [
                     (r"/static/(.*)", StaticFiles, static),
                     (r"/pincal/?", PageHandler),
+                    *(local(route) for route in view_routes(server)),
                     (r"/", QuietWebSocket, {"bridge": self}),
                 ],
                 log_function=lambda handler: None,  # no access log on stderr
@@ -257,6 +273,13 @@ def _local_bridge(server: MeshcatServer, port: int) -> Any:
 
             app.listen = listen  # type: ignore[method-assign,assignment]
             return app
+
+        def forward_to_websockets(self, frames: Any) -> None:
+            # meshcat iterates the pool itself, which a client closing meanwhile changes: iterate a copy,
+            # so that the ZeroMQ request always gets its reply (else the Visualizer waits forever).
+            _, _, data = frames
+            for websocket in list(self.websocket_pool):
+                websocket.write_message(data, binary=True)
 
         def setup_zmq(self, url: str) -> Any:
             socket, stream, _ = super().setup_zmq(url)
@@ -305,31 +328,3 @@ def _quiet_disconnects() -> None:
         logger = logging.getLogger(name)
         if not any(isinstance(f, _DisconnectFilter) for f in logger.filters):
             logger.addFilter(_DisconnectFilter())
-
-
-def _page(title: str, legend_html: str) -> str:
-    return f"""<!DOCTYPE html>
-<html>
-<head>
-<meta charset="utf-8">
-<title>{html.escape(title)}</title>
-<style>
-body {{ margin: 0; }}
-#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
-#pincal-legend {{ position: absolute; top: 8px; left: 8px; max-width: 30em; padding: 6px 10px;
-  background: rgba(255, 255, 255, 0.85); border-radius: 4px; font: 13px sans-serif; pointer-events: none; }}
-#pincal-legend .swatch {{ display: inline-block; width: 11px; height: 11px; margin-right: 5px; }}
-#pincal-legend .simulated {{ color: #b00; font-weight: bold; }}
-</style>
-</head>
-<body>
-<div id="meshcat-pane"></div>
-<div id="pincal-legend">{legend_html}</div>
-<script src="/static/main.min.js"></script>
-<script>
-var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
-viewer.connect();
-</script>
-</body>
-</html>
-"""

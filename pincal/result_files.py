@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from .compliance import GravityDeflection, with_compliance
 from .error_model import ERROR_MODELS, ErrorModel, make_error_model
 from .exceptions import InputError
 from .files import read_json_file, write_json_atomic, write_text_atomic
@@ -151,9 +152,13 @@ def load_calibration(path: str | Path) -> LoadedCalibration:
         raise InputError(f"{path}: {values.size} parameters, the {em_name} model of this robot has {em.n_params}")
     if robot.get("joint_names", list(nominal.joint_names)) != list(nominal.joint_names):
         raise InputError(f"{path}: the report's joints {robot.get('joint_names')} are not the robot's")
+    calibrated = em.poe(values)
+    if report.get("compliance"):
+        deflection = GravityDeflection.from_dict(report["compliance"], nominal, str(path))
+        calibrated = with_compliance(calibrated, deflection)
     return LoadedCalibration(
         nominal=nominal,
-        model=em.poe(values),
+        model=calibrated,
         error_model=em,
         parameters=values,
         report=report,

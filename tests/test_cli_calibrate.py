@@ -45,7 +45,8 @@ def test_demo_prints_the_table_and_says_simulated(tmp_path, capsys):
     captured = capsys.readouterr()
     assert captured.out.startswith("pincal demo: SIMULATED data, not real measurements")
     assert "110 identification / 50 validation rows (SIMULATED data)" in captured.out
-    assert "nominal model" in captured.out and "lm *" in captured.out and "valid ACPE [mm]" in captured.out
+    assert "nominal model" in captured.out and ("lm *" in captured.out or "lm-probe *" in captured.out)
+    assert "valid ACPE [mm]" in captured.out and "cross-validated RMS position error" in captured.out
     assert "igwo  [" in captured.err and "iterations, best fitness (eq. 13)" in captured.err
     assert f"wrote {tmp_path / 'd'}/" in captured.err
 
@@ -242,7 +243,8 @@ def test_view_command_serves_for_a_duration(demo_folder, capsys):
     """`pincal view DIR --duration` prints the localhost URL and exits 0."""
     assert main(["view", str(demo_folder), "--duration", "0.2", "--pose", "3"]) == 0
     out = capsys.readouterr().out
-    assert "errors magnified x200 (SIMULATED data)" in out and "open http://127.0.0.1:" in out
+    assert "errors magnified x200 (nominal) and x5000 (calibrated) (SIMULATED data)" in out
+    assert "open http://127.0.0.1:" in out
 
 
 def test_view_of_a_data_set_against_a_robot(campaign, capsys):

@@ -65,8 +65,11 @@ def test_loopback_host_headers_are_served(server, name):
 def test_clients_that_leave_early_are_quiet(server, capfd):
     """Clients that close right after the upgrade, while the scene streams, print nothing on stderr."""
     geometry = import_meshcat().geometry
+    import zmq
+
     visualizer = server.visualizer()
-    for k in range(5):
+    visualizer.window.zmq_socket.setsockopt(zmq.RCVTIMEO, 20000)  # a server that never replies fails, not hangs
+    for k in range(20):
         with socket.create_connection(("127.0.0.1", server.port), timeout=10) as s:
             s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, b"\x01\x00\x00\x00\x00\x00\x00\x00")  # reset
             s.sendall(UPGRADE.format(host=f"127.0.0.1:{server.port}").encode())

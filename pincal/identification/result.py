@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ..diagnostics import Diagnostic, format_warnings
 from ..error_model import ErrorModel
 from ..lie import Array
 from ..measurements import MeasurementSet
@@ -88,9 +89,11 @@ class IdentificationResult:
         weighting: residual weighting.
         stages: every stage run, in order.
         chosen: name of the stage whose estimate is the result.
-        identification_before: nominal model on the identification set.
+        identification_before: nominal model on the identification set, with the tracker frame
+            and reflector points fitted to it (kinematics held nominal).
         identification_after: calibrated model on the identification set.
-        validation_before: nominal model on the validation set (None without one).
+        validation_before: nominal model on the validation set, under that fitted frame and
+            those points (None without a validation set).
         validation_after: calibrated model on the validation set (None without one).
         observability: O1..O5 of the identification poses under the error model.
         identification: the identification measurements (without rejected outliers).
@@ -104,6 +107,12 @@ class IdentificationResult:
         tracker: the tracker-from-base transform (4x4), or None for base-frame data.
         rejected: rows rejected as outliers.
         uncertainty: parameter standard deviations and the predicted workspace accuracy.
+        target_labels: the reflectors' labels as in the data, one per row of ``tool_points``.
+        nominal_parameters: the whole parameter vector of the "before" model (kinematic errors
+            zero, tracker frame and points fitted).
+        warnings: what may be wrong with this result (:class:`~pincal.diagnostics.Diagnostic`).
+        selection: the cross-validated comparison of error models and priors, or None.
+        prior: the prior toward the nominal model of the fit, or None (plain least squares).
     """
 
     model: PoeModel
@@ -131,6 +140,11 @@ class IdentificationResult:
     tracker: Array | None = None
     rejected: tuple[Any, ...] = ()
     uncertainty: Any = None
+    target_labels: tuple[str, ...] = ()
+    nominal_parameters: Array | None = None
+    warnings: tuple[Diagnostic, ...] = ()
+    selection: Any = None
+    prior: Any = None
 
     # ------------------------------------------------------------------ layouts
     def paper_table(self) -> Array:
@@ -194,6 +208,7 @@ class IdentificationResult:
             "observability": self.observability.to_dict(),
             "frame": self.frame,
             "fixed_parameters": list(self.fixed_parameters),
+            "target_labels": list(self.target_labels),
             "target_points_m": None if self.tool_points is None else self.tool_points.tolist(),
             "tracker_from_base": None if self.tracker is None else np.asarray(self.tracker).tolist(),
             "outliers": {
@@ -216,6 +231,10 @@ class IdentificationResult:
                 },
             },
             "timing_s": self.timing_s,
+            "prior": None if self.prior is None else self.prior.to_dict(),
+            "cross_validation": None if self.selection is None else self.selection.to_dict(),
+            "warnings": [w.to_dict() for w in self.warnings],
+            "compliance": _compliance_report(self.model),
         }
 
     def table(self) -> str:
@@ -226,7 +245,9 @@ class IdentificationResult:
                 return ["-", "-"]
             return [f"{s.acpe_mm:.4f}", "-" if s.acae_deg is None else f"{s.acae_deg:.4f}"]
 
-        rows = [["nominal model", *cells(self.identification_before), *cells(self.validation_before), "", ""]]
+        registered = self.problem is not None and self.problem.n_params > self.problem.n_kinematic
+        nominal = "nominal (frame/points fitted)" if registered else "nominal model"
+        rows = [[nominal, *cells(self.identification_before), *cells(self.validation_before), "", ""]]
         for s in self.stages:
             mark = " *" if s.name == self.chosen else ""
             row = [s.name + mark, *cells(s.identification), *cells(s.validation), f"{s.wall_time_s:.3f}", s.note]
@@ -234,15 +255,39 @@ class IdentificationResult:
         n_id = len(self.identification)
         n_va = 0 if self.validation is None else len(self.validation)
         simulated = " (SIMULATED data)" if self.identification.is_simulated else ""
+        fit = "" if self.prior is None else f", {self.prior.describe()}"
+        if self.chosen == "nominal":
+            fit = ", kinematics kept nominal"
         title = (
-            f"pincal {self.method}, error model {self.error_model.name} ({self.error_model.n_params} parameters), "
-            f"{n_id} identification / {n_va} validation rows{simulated}"
+            f"pincal {self.method}, error model {self.error_model.name} ({self.error_model.n_params} parameters)"
+            f"{fit}, {n_id} identification / {n_va} validation rows{simulated}"
         )
         headers = ["stage", "ident ACPE [mm]", "ident ACAE [deg]", "valid ACPE [mm]", "valid ACAE [deg]"]
         headers += ["time [s]", ""]
         footer = f"* the result ({self.chosen}); total {self.total_time_s:.3f} s"
         footer += f"; weighting: {self.weighting.describe()}"
-        return format_table(headers, rows, title=title) + "\n" + footer
+        if self.model.compliance is not None:
+            footer += f"\njoint compliance of {', '.join(self.model.compliance.compliant_joints)} ({_URDF_NOTE})"
+        if self.selection is not None:
+            footer += "\n" + self.cross_validation_text()
+        text = format_table(headers, rows, title=title) + "\n" + footer
+        if self.warnings:
+            text += "\n" + format_warnings(self.warnings)
+        return text
+
+    def cross_validation_text(self) -> str:
+        """One line: the cross-validated error of the chosen fit beside the nominal model's."""
+        if self.selection is None:
+            return "no cross-validation (too few configurations)"
+        chosen = self.selection.chosen_score
+        text = (
+            f"cross-validated RMS position error ({self.selection.n_folds} folds by configuration): "
+            f"{chosen.rms_mm:.4g} mm ({chosen.candidate.name})"
+        )
+        nominal = [s for s in self.selection.scores if s.candidate.nominal]
+        if nominal and not chosen.candidate.nominal:
+            text += f", nominal model {nominal[0].rms_mm:.4g} mm"
+        return text
 
     def paper_table_text(self, truth: Array | None = None) -> str:
         """The identified errors in the paper's Table 2 layout, optionally beside a known truth."""
@@ -254,3 +299,13 @@ class IdentificationResult:
             if truth is not None:
                 rows.append(["  truth", *(f"{x:+.3e}" for x in np.asarray(truth)[r])])
         return format_table(["", *columns], rows, title="identified errors (paper Table 2 layout)")
+
+
+_URDF_NOTE = "the URDF cannot hold it: the sidecar keeps it and pincal.load_calibrated restores it"
+
+
+def _compliance_report(model: PoeModel) -> dict[str, Any] | None:
+    """The report's ``"compliance"`` entry (the sidecar's, and where it lives), or None for a rigid model."""
+    if model.compliance is None:
+        return None
+    return {**model.compliance.to_dict(), "urdf": _URDF_NOTE}
