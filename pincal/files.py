@@ -21,11 +21,22 @@ import json
 import os
 import stat
 import tempfile
+import threading
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 from .exceptions import InputError
+
+#: Set by the command line's SIGINT handler. Writers check it before their final rename, so that
+#: a Ctrl-C that a dependency caught and swallowed still leaves no replaced output.
+INTERRUPTED = threading.Event()
+
+
+def check_interrupt() -> None:
+    """Raise ``KeyboardInterrupt`` if Ctrl-C was pressed (:data:`INTERRUPTED`), even if someone swallowed it."""
+    if INTERRUPTED.is_set():
+        raise KeyboardInterrupt
 
 
 def current_umask() -> int:
@@ -66,6 +77,7 @@ def write_files_atomically(files: Mapping[Path, bytes], check: Callable[[dict[Pa
         for path, content in files.items():
             staged[path] = _stage(path, content)
         value = check(staged) if check is not None else None
+        check_interrupt()
         for path, tmp in staged.items():
             os.replace(tmp, path)
         return value
@@ -85,6 +97,7 @@ def write_bytes_atomic(data: bytes, path: Path) -> Path:
     """
     tmp = _stage(path, data)
     try:
+        check_interrupt()
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
@@ -140,6 +153,7 @@ def replaced_on_success(path: str | Path, *, prefix: str | None = None, suffix: 
     os.close(fd)
     try:
         yield Path(name)
+        check_interrupt()
         os.chmod(name, _final_mode(path))
         os.replace(name, path)
     finally:
@@ -155,3 +169,33 @@ def write_text_atomic(text: str, path: str | Path) -> Path:
 def write_json_atomic(data: Any, path: str | Path) -> Path:
     """Write JSON to ``path`` whole or not at all (as :func:`write_bytes_atomic`)."""
     return write_text_atomic(json.dumps(data, indent=1, allow_nan=False) + "\n", path)
+
+
+# ---------------------------------------------------------------------- reading JSON
+#: Reports and sidecars larger than this are refused before parsing [bytes].
+MAX_JSON_BYTES = 50_000_000
+
+
+def read_json_file(path: Path, what: str) -> Any:
+    """Parse a JSON file pincal wrote; any failure is one ``InputError`` naming the file.
+
+    Refuses what is not a regular file (a FIFO, a device), files over :data:`MAX_JSON_BYTES`,
+    invalid UTF-8 or JSON, ``NaN``/``Infinity`` literals and nesting deep enough to exhaust the stack.
+    """
+    try:
+        if not path.is_file():
+            raise InputError(f"{path}: no such {what} file")
+        if path.stat().st_size > MAX_JSON_BYTES:
+            raise InputError(f"{path}: {path.stat().st_size} bytes, larger than any {what} pincal writes")
+        text = path.read_text(encoding="utf-8")
+        return json.loads(text, parse_constant=_reject_constant)
+    except InputError:
+        raise
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise InputError(f"{path}: not a JSON {what} ({exc})") from exc
+    except RecursionError:
+        raise InputError(f"{path}: not a JSON {what} (nested too deeply)") from None
+
+
+def _reject_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a number pincal writes")

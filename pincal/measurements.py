@@ -25,6 +25,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
+from . import lie
 from .diagnostics import Diagnostic
 from .exceptions import InputError, ShapeError
 from .lie import Array
@@ -57,6 +58,11 @@ __all__ = [
     "read_measurements",
     "write_measurements",
 ]
+
+#: Row weights must lie in [1 / MAX_WEIGHT, MAX_WEIGHT] (beyond, the least-squares scaling breaks down).
+MAX_WEIGHT = 1e6
+#: Measured positions must be smaller than this [m] (no tracker measures 1000 km).
+MAX_POSITION_M = 1e6
 
 #: Default share of configurations that identify: the paper uses 110 of its 160 poses.
 IDENTIFICATION_SHARE = 110 / 160
@@ -146,7 +152,7 @@ class MeasurementSet:
         if positions.shape != (N, 3):
             raise ShapeError("positions", f"({N}, 3)", positions.shape)
         _require_finite("joints", joints)
-        _require_finite("positions", positions)
+        _require_finite(f"{self.source}: positions", positions, MAX_POSITION_M)
         object.__setattr__(self, "joints", joints)
         object.__setattr__(self, "positions", positions)
         if self.rotations is not None:
@@ -154,6 +160,7 @@ class MeasurementSet:
             if rotations.shape != (N, 3, 3):
                 raise ShapeError("rotations", f"({N}, 3, 3)", rotations.shape)
             _require_finite("rotations", rotations)
+            lie.check_rotations(rotations, f"{self.source}: rotations")
             object.__setattr__(self, "rotations", rotations)
         targets, labels = _target_indices(self.targets, self.target_labels, N)
         object.__setattr__(self, "targets", targets)
@@ -162,8 +169,8 @@ class MeasurementSet:
         weights = np.ones(N) if self.weights is None else np.asarray(self.weights, dtype=float)
         if weights.shape != (N,):
             raise ShapeError("weights", f"({N},)", weights.shape)
-        if np.any(~np.isfinite(weights)) or np.any(weights <= 0):
-            raise InputError("weights must be finite and positive")
+        if not np.all((weights >= 1 / MAX_WEIGHT) & (weights <= MAX_WEIGHT)):
+            raise InputError(f"{self.source}: weights must be finite, between {1 / MAX_WEIGHT:g} and {MAX_WEIGHT:g}")
         object.__setattr__(self, "weights", weights)
         rows = np.arange(1, N + 1) if self.rows is None else np.asarray(self.rows, dtype=int)
         if rows.shape != (N,):
@@ -396,8 +403,9 @@ def _target_indices(targets: object, labels: tuple[str, ...], N: int) -> tuple[n
     return np.array([position[t] for t in text], dtype=int), unique
 
 
-def _require_finite(what: str, values: Array) -> None:
-    bad = ~np.all(np.isfinite(values), axis=tuple(range(1, values.ndim)))
+def _require_finite(what: str, values: Array, bound: float = math.inf) -> None:
+    bad = ~np.all(np.abs(values) < bound, axis=tuple(range(1, values.ndim)))  # NaN fails too
     if np.any(bad):
         k = int(np.flatnonzero(bad)[0])
-        raise InputError(f"{what} must be finite; row {k} holds NaN or inf")
+        limit = "" if bound == math.inf else f" (and below {bound:g} in size)"
+        raise InputError(f"{what} must be finite; row {k} holds {values[k].tolist()}{limit}")

@@ -11,25 +11,29 @@ whole or not at all); they stay importable from here.
 
 from __future__ import annotations
 
-import json
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from .compliance import GravityDeflection, with_compliance
-from .error_model import ErrorModel, make_error_model
+from .error_model import ERROR_MODELS, ErrorModel, make_error_model
 from .exceptions import InputError
-from .files import write_json_atomic, write_text_atomic
+from .files import read_json_file, write_json_atomic, write_text_atomic
 from .identification.result import IdentificationResult
 from .lie import Array
 from .poe import PoeModel
 from .robots import load_robot, load_urdf
 
 __all__ = [
+    "NOMINAL_URDF",
     "REPORT_FILE",
     "LoadedCalibration",
     "load_calibration",
+    "copy_nominal_urdf",
+    "file_sha256",
     "report_with_source",
     "save_report",
     "write_json_atomic",
@@ -71,6 +75,9 @@ class LoadedCalibration:
         parameters: the identified parameters.
         report: the whole report dict.
         path: the report file.
+        nominal_urdf: the URDF the nominal model was built from: the result folder's copy
+            (:data:`NOMINAL_URDF`) when it has one, else the original; None for a robot name.
+        notes: what the user should know (e.g. the original URDF changed since the calibration).
     """
 
     nominal: PoeModel
@@ -79,14 +86,23 @@ class LoadedCalibration:
     parameters: Array
     report: dict
     path: Path
+    nominal_urdf: Path | None = None
+    notes: tuple[str, ...] = ()
 
     @property
     def urdf(self) -> Path:
-        """The nominal URDF the calibration started from (the packaged or example-robot-data file for a name)."""
+        """The nominal URDF to export from and draw meshes with.
+
+        The original file while it is unchanged (its relative mesh paths resolve there), else
+        the result folder's copy; the packaged or example-robot-data file for a robot name.
+        """
         from .robots import robot_urdf_path
 
         value = self.report["robot"].get("urdf")
-        return Path(value) if value is not None else robot_urdf_path(self.report["robot"]["name"])
+        if value is None:
+            return robot_urdf_path(self.report["robot"]["name"])
+        original = Path(value)
+        return self.nominal_urdf if self.nominal_urdf is not None and not _same_bytes(original, self) else original
 
 
 def load_calibration(path: str | Path) -> LoadedCalibration:
@@ -100,31 +116,121 @@ def load_calibration(path: str | Path) -> LoadedCalibration:
         path = path / REPORT_FILE
     if not path.is_file():
         raise InputError(f"{path}: no such report file (expected a result folder with {REPORT_FILE})")
-    try:
-        report = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: not a JSON report ({exc})") from exc
-    try:
-        robot = report["robot"]
-        name, urdf = robot.get("name"), robot.get("urdf")
-        tool, base = robot["tool_frame"], robot["base_frame"]
-        em_name = report["error_model"]
-        values = np.asarray(report["parameters"]["values"], dtype=float)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InputError(f"{path}: report lacks {exc} (written by an older or other program?)") from exc
+    report = read_json_file(path, "report")
+    robot = _field(report, "robot", dict, path)
+    name, urdf = (
+        _field(robot, "name", (str, type(None)), path, "robot."),
+        _field(robot, "urdf", (str, type(None)), path, "robot."),
+    )
+    tool = _field(robot, "tool_frame", str, path, "robot.")
+    base = _field(robot, "base_frame", (str, type(None)), path, "robot.")
+    em_name = _field(report, "error_model", str, path)
+    if em_name not in ERROR_MODELS:
+        raise InputError(f"{path}: error_model {em_name!r} is not one of {', '.join(sorted(ERROR_MODELS))}")
+    values = finite_array(
+        _field(_field(report, "parameters", dict, path), "values", list, path, "parameters."), path, "parameters.values"
+    )
+    if values.ndim != 1:
+        raise InputError(f"{path}: parameters.values must be a list of numbers, got shape {values.shape}")
+    for key, shape in (("target_points_m", (-1, 3)), ("tracker_from_base", (4, 4))):
+        if report.get(key) is not None:
+            array = finite_array(report[key], path, key)
+            if array.ndim != 2 or array.shape[1] != shape[1] or (shape[0] > 0 and array.shape[0] != shape[0]):
+                raise InputError(f"{path}: {key} must have shape {shape} (-1: any), got {array.shape}")
     if name is None and urdf is None:
         raise InputError(f"{path}: the report names neither a robot nor a URDF")
-    model = load_robot(name) if name is not None else load_urdf(urdf)
+    nominal_urdf: Path | None = None
+    notes: tuple[str, ...] = ()
+    if name is not None:
+        model = load_robot(name)
+    else:
+        nominal_urdf, notes = _nominal_urdf(path, robot, Path(str(urdf)))
+        model = load_urdf(nominal_urdf)
     nominal = PoeModel.from_pinocchio(model, tool, base)
     em = make_error_model(em_name, nominal)
     if values.shape != (em.n_params,):
         raise InputError(f"{path}: {values.size} parameters, the {em_name} model of this robot has {em.n_params}")
-    if list(robot.get("joint_names", nominal.joint_names)) != list(nominal.joint_names):
+    if robot.get("joint_names", list(nominal.joint_names)) != list(nominal.joint_names):
         raise InputError(f"{path}: the report's joints {robot.get('joint_names')} are not the robot's")
     calibrated = em.poe(values)
     if report.get("compliance"):
         deflection = GravityDeflection.from_dict(report["compliance"], nominal, str(path))
         calibrated = with_compliance(calibrated, deflection)
     return LoadedCalibration(
-        nominal=nominal, model=calibrated, error_model=em, parameters=values, report=report, path=path
+        nominal=nominal,
+        model=calibrated,
+        error_model=em,
+        parameters=values,
+        report=report,
+        path=path,
+        nominal_urdf=nominal_urdf,
+        notes=notes,
     )
+
+
+def _same_bytes(original: Path, loaded: LoadedCalibration) -> bool:
+    """Whether ``original`` still holds the bytes the calibration was made from."""
+    digest = loaded.report["robot"].get("urdf_sha256")
+    return digest is None or (original.is_file() and file_sha256(original) == digest)
+
+
+def _nominal_urdf(path: Path, robot: dict, original: Path) -> tuple[Path, tuple[str, ...]]:
+    """The URDF to rebuild the nominal model from: the folder's copy, checked by its hash; and notes."""
+    copy_name = robot.get("urdf_copy")
+    if copy_name is None:  # a folder written before copies were made
+        return original, ()
+    digest = _field(robot, "urdf_sha256", str, path, "robot.")
+    if not isinstance(copy_name, str) or Path(copy_name).name != copy_name:
+        raise InputError(f"{path}: robot.urdf_copy must be a file name in the result folder, got {copy_name!r}")
+    copy = path.parent / copy_name
+    if not copy.is_file():
+        raise InputError(f"{path}: the result folder lacks {copy_name}, its copy of the nominal URDF")
+    if file_sha256(copy) != digest:
+        raise InputError(f"{copy}: changed since the calibration (SHA-256 differs from report.json's); restore it")
+    if not original.is_file():
+        return copy, (f"note: {original} is gone; using the result folder's copy {copy}",)
+    if file_sha256(original) != digest:
+        return copy, (f"warning: {original} changed since the calibration; using the result folder's copy {copy}",)
+    return copy, ()
+
+
+#: The result folder's copy of the nominal URDF (written when the robot came from a URDF file).
+NOMINAL_URDF = "nominal.urdf"
+
+
+def file_sha256(path: Path) -> str:
+    """The SHA-256 of a file's bytes, in hex."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def copy_nominal_urdf(urdf: str | Path, folder: Path) -> dict[str, str]:
+    """Copy the nominal URDF into a result folder (bytes as given, mesh paths unchanged).
+
+    Returns:
+        The report's ``robot`` entries: ``urdf_copy`` (:data:`NOMINAL_URDF`) and ``urdf_sha256``.
+    """
+    data = Path(urdf).read_bytes()
+    (folder / NOMINAL_URDF).write_bytes(data)
+    return {"urdf_copy": NOMINAL_URDF, "urdf_sha256": hashlib.sha256(data).hexdigest()}
+
+
+def _field(data: Any, key: str, kind: type | tuple[type, ...], path: Path, prefix: str = "") -> Any:
+    """``data[key]``, checked to be of ``kind``; a missing key or another type is an ``InputError``."""
+    if not isinstance(data, dict) or key not in data:
+        raise InputError(f"{path}: the report lacks {prefix}{key} (written by an older or other program?)")
+    value = data[key]
+    if not isinstance(value, kind) or isinstance(value, bool):
+        names = " or ".join(k.__name__ for k in (kind if isinstance(kind, tuple) else (kind,)))
+        raise InputError(f"{path}: {prefix}{key} must be {names}, got {type(value).__name__}")
+    return value
+
+
+def finite_array(value: Any, path: Path | str, what: str) -> Array:
+    """``value`` as a float array of finite numbers; anything else is an ``InputError`` naming ``what``."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InputError(f"{path}: {what} must be numbers ({type(exc).__name__}: {exc})") from exc
+    if not np.all(np.isfinite(array)):
+        raise InputError(f"{path}: {what} holds a value that is not a finite number")
+    return array

@@ -24,6 +24,8 @@ from .common import (
     add_workspace_arguments,
     describe_workspace,
     poe_from_arguments,
+    port_value,
+    seed_value,
     workspace_from_arguments,
 )
 
@@ -174,7 +176,7 @@ def write_result_folder(
     from ..measurement_files import write_measurements
     from ..output import output_folder
     from ..plots import write_result_plots
-    from ..result_files import REPORT_FILE, report_with_source
+    from ..result_files import REPORT_FILE, copy_nominal_urdf, report_with_source
     from ..robots import robot_urdf_path
 
     urdf_in = Path(urdf) if urdf is not None else robot_urdf_path(str(robot_name))
@@ -182,6 +184,9 @@ def write_result_folder(
         report = report_with_source(result, robot_name, urdf)
         report["split"] = split
         files: dict[str, Any] = {}
+        if urdf is not None:  # self-contained: later commands use the copy, and warn if the original changed
+            report["robot"].update(copy_nominal_urdf(urdf, tmp))
+            files["nominal_urdf"] = report["robot"]["urdf_copy"]
         sets = {IDENTIFICATION_CSV: result.identification, VALIDATION_CSV: result.validation}
         for name, mset in sets.items():
             if mset is None:
@@ -288,6 +293,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     from ..configurations import read_configurations
     from ..measurement_files import write_measurements
+    from ..output import check_output_file
     from ..simulation import (
         TX60_CAMPAIGN_BOX,
         TX60_CAMPAIGN_JOINT_RANGE_DEG,
@@ -298,11 +304,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         tool_in_box,
     )
 
-    out = Path(args.out)
-    if out.exists() and not args.force:
-        raise InputError(f"{out}: exists; use --force to replace it")
-    if out.is_dir():
-        raise InputError(f"{out}: is a folder; give a CSV file name")
+    out = check_output_file(args.out, args.force)
     if args.poses is not None and args.poses < 2:
         raise InputError(f"--poses {args.poses}: need at least 2 configurations")
     for option in ("noise_mm", "noise_deg", "error_mm", "error_mrad", "outliers"):
@@ -390,7 +392,9 @@ def _add_method_arguments(parser: argparse.ArgumentParser) -> None:
         "none (plain least squares, the paper's), or standard deviations 'MM,MRAD' of every length and angle "
         "error (default: auto)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the global stage and of --split (default: 0)")
+    parser.add_argument(
+        "--seed", type=seed_value, default=0, help="seed of the global stage and of --split (default: 0)"
+    )
 
 
 def _prior_argument(text: str) -> Any:
@@ -416,7 +420,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_output_arguments(demo, DEFAULT_DEMO_FOLDER)
     demo.add_argument("--view", action="store_true", help="then open the Meshcat view (until Ctrl-C)")
-    demo.add_argument("--port", type=int, default=None, help="web port of the view (default: a free one)")
+    demo.add_argument("--port", type=port_value, default=None, help="web port of the view (default: a free one)")
     demo.set_defaults(func=cmd_demo, method="igwo+lm", error_model="auto", prior="auto", seed=0, split=110)
 
     cal = sub.add_parser("calibrate", help="calibrate a robot from a measurement CSV and write a result folder")
@@ -489,7 +493,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="measure at these configurations (a configurations file, e.g. from select-poses) instead",
     )
     add_workspace_arguments(sim)
-    sim.add_argument("--seed", type=int, default=0, help="seed of poses, noise and random errors (default: 0)")
+    sim.add_argument("--seed", type=seed_value, default=0, help="seed of poses, noise and random errors (default: 0)")
     sim.add_argument(
         "--truth",
         choices=("table2", "random"),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from ..exceptions import InputError
@@ -10,11 +11,17 @@ from ..exceptions import InputError
 
 def cmd_export(args: argparse.Namespace) -> int:
     """Write the calibrated URDF of a result folder (and its sidecar)."""
-    from ..export import export_urdf
+    from ..export import default_sidecar_path, export_urdf
+    from ..output import check_output_file
     from ..result_files import load_calibration
 
     loaded = load_calibration(args.result_dir)
+    print_notes(loaded)
     urdf_in = Path(args.urdf_in) if args.urdf_in else loaded.urdf
+    inputs = (loaded.path, urdf_in)
+    check_output_file(args.out, args.force, inputs)
+    sidecar = args.sidecar if args.sidecar else default_sidecar_path(args.out)
+    check_output_file(sidecar, args.force, (*inputs, args.out), option="--sidecar")
     report = export_urdf(loaded, urdf_in, args.out, sidecar=args.sidecar, overwrite=args.force)
     print(report.summary())
     return 0
@@ -26,16 +33,16 @@ def cmd_compensate(args: argparse.Namespace) -> int:
 
     from ..compensation import STATUSES, CompensationSettings, compensate
     from ..configurations import read_targets
+    from ..output import check_output_file
     from ..result_files import load_calibration
 
     out, targets_path = Path(args.out), Path(args.targets)
-    if out.exists() and out.resolve() == targets_path.resolve():
-        raise InputError(f"{out}: the output would replace the targets file; choose another file")
-    if out.exists() and not args.force:
-        raise InputError(f"{out} exists; remove it or give --force")
+    check_output_file(out, args.force, (targets_path,))
     if not args.max_joint_change > 0:
         raise InputError(f"--max-joint-change {args.max_joint_change}: expected a positive angle [deg]")
     loaded = load_calibration(args.result_dir)
+    print_notes(loaded)
+    check_output_file(out, args.force, (targets_path, loaded.path))
     targets = read_targets(targets_path, loaded.nominal)
     settings = CompensationSettings(max_joint_change_rad=float(np.radians(args.max_joint_change)))
     result = compensate(loaded, targets.values, settings=settings)
@@ -58,6 +65,12 @@ def cmd_compensate(args: argparse.Namespace) -> int:
             where = "line" if lines.size == 1 else "lines"
             print(f"{lines.size} {word} {reason} ({where} {shown} of {targets_path})")
     return 0 if result.ok.all() else 1
+
+
+def print_notes(loaded: object) -> None:
+    """Print a loaded calibration's notes (e.g. its original URDF changed) on stderr."""
+    for note in getattr(loaded, "notes", ()):
+        print(note, file=sys.stderr)
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import numpy as np
 
@@ -13,6 +12,7 @@ from .common import (
     add_workspace_arguments,
     describe_workspace,
     poe_from_arguments,
+    seed_value,
     workspace_from_arguments,
 )
 
@@ -20,16 +20,11 @@ from .common import (
 def cmd_select_poses(args: argparse.Namespace) -> int:
     """Select poses and write them as a configurations CSV (degrees, mm for prismatic joints)."""
     from ..configurations import read_configurations, write_configurations
+    from ..output import check_output_file
     from ..pose_selection import select_poses
     from ..simulation import configurations_in_box, tool_in_box
 
-    out = Path(args.out)
-    if out.exists() and not args.force:
-        raise InputError(f"{out} exists; remove it or pass --force")
-    if not out.parent.is_dir():
-        raise InputError(f"{out}: the folder {str(out.parent)!r} does not exist")
-    if args.candidates and Path(args.candidates).resolve() == out.resolve():
-        raise InputError(f"{out}: the output would replace the candidates file; choose another file")
+    out = check_output_file(args.out, args.force, (args.candidates,) if args.candidates else ())
     if args.k < 1:
         raise InputError(f"--k {args.k}: choose at least 1 pose")
     poe, label = poe_from_arguments(args)
@@ -88,7 +83,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     source.add_argument(
         "--n-candidates", type=int, default=2000, help="random candidates inside the limits (default: 2000)"
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the random candidates (default: 0)")
+    p.add_argument("--seed", type=seed_value, default=0, help="seed of the random candidates (default: 0)")
     p.add_argument("--k", type=int, required=True, help="number of poses to select")
     add_workspace_arguments(p)
     p.add_argument("--index", choices=["O1", "O4"], default="O1", help="index to maximise (default: O1)")

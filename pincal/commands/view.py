@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from ..exceptions import InputError
-from .common import poe_from_arguments
+from .common import poe_from_arguments, port_value, positive_value, seconds_value
 
 
 def _stop_on_sigterm() -> None:
@@ -44,6 +44,8 @@ def scene_of_folder(
     from .calibrate import IDENTIFICATION_CSV, VALIDATION_CSV
 
     loaded = load_calibration(folder)
+    for note in loaded.notes:
+        print(note, file=sys.stderr)
     root = loaded.path.parent
     if data is not None:
         identification, validation = read_measurements(data, loaded.nominal), None
@@ -193,12 +195,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     view.add_argument("--pose", type=int, help="measured configuration shown first, from 1 (default: 1)")
     view.add_argument(
         "--factor",
-        type=float,
+        type=positive_value,
         help="magnification of the nominal model's errors and of the ghost robot (default: automatic, e.g. 200)",
     )
     view.add_argument(
         "--calibrated-factor",
-        type=float,
+        type=positive_value,
         help="magnification of the calibrated model's errors (default: automatic, e.g. 5000)",
     )
     view.add_argument(
@@ -209,6 +211,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="folder holding the packages of package:// mesh paths (repeatable, like ROS's package path); "
         "meshes that still cannot be read are drawn as capsules (default: none, the URDF's own folders only)",
     )
-    view.add_argument("--port", type=int, help="web port (default: a free one); the server listens on 127.0.0.1")
-    view.add_argument("--duration", type=float, help="serve this many seconds, then exit (default: until Ctrl-C)")
+    view.add_argument("--port", type=port_value, help="web port (default: a free one); the server listens on 127.0.0.1")
+    view.add_argument(
+        "--duration", type=seconds_value, help="serve this many seconds, then exit (default: until Ctrl-C)"
+    )
     view.set_defaults(func=cmd_view, default_robot="tx60", robot=None)
