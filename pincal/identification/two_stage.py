@@ -43,6 +43,7 @@ from ..lie import Array
 from ..measurements import MeasurementSet
 from ..metrics import ErrorStats, error_stats
 from ..observability import observability_of_jacobian
+from ..plausibility import MINIMUM_RATIO, check_enough_configurations, plausibility_diagnostics
 from ..poe import PoeModel
 from ..residuals import CalibrationProblem, Weighting
 from ..threads import numeric_threads
@@ -331,6 +332,8 @@ def calibrate(
     # Which error model and prior predict new configurations best (k-fold cross-validation).
     warnings: list[Diagnostic] = list(_data_warnings(measurements, validation))
     priors: tuple[Prior | None, ...] = (None, *s.priors) if auto_prior else (prior,)  # type: ignore[assignment]
+    if auto_prior and s.priors and len(identification) * problem.residuals_per_row < MINIMUM_RATIO * problem.n_params:
+        priors = tuple(s.priors)  # too few residuals for plain least squares: only fits held by a prior
     flexible = (False, True) if auto_compliance and basis is not None else (basis is not None,)
     auto = auto_model or auto_prior or len(flexible) > 1
     model_candidates = default_candidates(names, priors, flexible)
@@ -392,6 +395,9 @@ def calibrate(
         free_mask[problem.kinematic_block] = False
         free_mask[problem.compliance_block] = False  # the nominal robot is rigid
     free = FreeParameters(problem, free_mask, p_start)
+    if chosen_candidate.prior is None and not chosen_candidate.nominal:
+        # Plain least squares needs more residuals than parameters (a prior or the nominal model does not).
+        check_enough_configurations(len(identification), free.n_params, problem.residuals_per_row, measurements.source)
     if chosen_candidate.prior is not None and not chosen_candidate.nominal:
         sigma = None if selection is None else selection.sigmas.get(chosen_candidate.key)
         if sigma is None:
@@ -476,7 +482,7 @@ def calibrate(
         checks.urdf_keeps_improvement(problem, p_final, p_start, _urdf_kinematics(problem, p_final)),
     ]
     warnings += [w for w in found_warnings if w is not None]
-    return IdentificationResult(
+    result = IdentificationResult(
         model=problem.poe(p_final),
         nominal=poe,
         error_model=em,
@@ -508,6 +514,9 @@ def calibrate(
         selection=selection,
         prior=chosen_candidate.prior,
     )
+    # Plausibility: units, frames, tails, data that cannot support the fit (pincal.plausibility).
+    extra = tuple(w for w in plausibility_diagnostics(result) if w not in result.warnings)
+    return dataclasses.replace(result, warnings=result.warnings + extra) if extra else result
 
 
 def _key(problem: CalibrationProblem) -> str:
