@@ -11,7 +11,7 @@ the temporary file's ``0o600``:
 - :func:`replaced_on_success` hands out a temporary path, for writers that want a file name
   (such as matplotlib's ``savefig``).
 
-Folders written whole or not at all: :mod:`pincal.output`.
+Folders written whole or not at all: :mod:`pincal.output.folders`.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-from .exceptions import InputError
+from pincal.exceptions import InputError
 
 #: Set by the command line's SIGINT handler. Writers check it before their final rename, so that
 #: a Ctrl-C that a dependency caught and swallowed still leaves no replaced output.

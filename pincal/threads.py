@@ -9,7 +9,7 @@ one busy process 0.28 s against 0.78 s (issue 13 saw 0.08 s against 0.76 s). One
 fast on a quiet machine and steady on a busy one.
 
 :func:`calibrate <pincal.calibrate>`, :func:`compensate <pincal.compensate>` and
-:func:`select_poses <pincal.pose_selection.select_poses>` run under :func:`numeric_threads`
+:func:`select_poses <pincal.identification.pose_selection.select_poses>` run under :func:`numeric_threads`
 (threadpoolctl limits the BLAS pools while they run, and restores them after).
 Wrap a call in ``with blas_threads(n):`` to give them ``n`` threads, or ``None`` to leave the
 libraries' own setting.

@@ -36,12 +36,17 @@ import numpy as np
 import scipy
 import scipy.optimize
 
-from pincal.datasets import load_default, tx60
-from pincal.error_model import Poe42
 from pincal.identification import calibrate, levenberg_marquardt
-from pincal.residuals import CalibrationProblem
-from pincal.simulation import TX60_CAMPAIGN_BOX, TX60_CAMPAIGN_JOINT_RANGE_DEG, simulate_campaign, table2_truth
-from pincal.tables import format_table
+from pincal.identification.residuals import CalibrationProblem
+from pincal.kinematics.error_model import Poe42
+from pincal.kinematics.tables import format_table
+from pincal.measurements.datasets import load_default, tx60
+from pincal.measurements.simulation import (
+    TX60_CAMPAIGN_BOX,
+    TX60_CAMPAIGN_JOINT_RANGE_DEG,
+    simulate_campaign,
+    table2_truth,
+)
 from pincal.threads import blas_threads
 
 SIZES = (55, 110, 440, 1760)

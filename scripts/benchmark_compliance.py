@@ -19,11 +19,11 @@ import time
 import numpy as np
 
 from pincal import PoeModel, load_robot
-from pincal.compliance import ComplianceSettings, torque_compliance, with_compliance
 from pincal.identification import CalibrationSettings, calibrate
-from pincal.robots import default_frames
-from pincal.simulation import random_truth, simulate_campaign, table2_truth
-from pincal.tables import format_table
+from pincal.kinematics.compliance import ComplianceSettings, torque_compliance, with_compliance
+from pincal.kinematics.robots import default_frames
+from pincal.kinematics.tables import format_table
+from pincal.measurements.simulation import random_truth, simulate_campaign, table2_truth
 
 
 def compliant(nominal: PoeModel, truth: PoeModel, tool_rms_m: float = 0.5e-3) -> tuple[PoeModel, np.ndarray]:

@@ -1,6 +1,6 @@
 """Does the global stage earn its place? Success rates on hard truths and GWO vs IGWO (SIMULATED data).
 
-Part 1. Hard truths (pincal.simulation.hard_truth: 10x the paper's Table 2 errors with random
+Part 1. Hard truths (pincal.measurements.simulation.hard_truth: 10x the paper's Table 2 errors with random
 signs, joint zero offsets up to +-2 deg, tool offset errors up to 20 mm), >= 20 seeds, 160 poses
 simulated like the embedded campaign, 110/50 split. Success: validation ACPE <= 2x the noise
 floor (the truth model's validation ACPE). Compared: LM alone, pincal's IGWO+LM (LM probe,
@@ -22,16 +22,21 @@ import time
 
 import numpy as np
 
-from pincal.datasets import load_default, tx60
-from pincal.error_model import Poe42
 from pincal.identification import CalibrationSettings, PackSettings, calibrate
 from pincal.identification.gwo import GreyWolfOptimizer
 from pincal.identification.igwo import ImprovedGreyWolfOptimizer
+from pincal.identification.metrics import evaluate
+from pincal.identification.residuals import CalibrationProblem
 from pincal.identification.two_stage import SearchBox
-from pincal.metrics import evaluate
-from pincal.residuals import CalibrationProblem
-from pincal.simulation import TX60_CAMPAIGN_BOX, TX60_CAMPAIGN_JOINT_RANGE_DEG, hard_truth, simulate_campaign
-from pincal.tables import format_table
+from pincal.kinematics.error_model import Poe42
+from pincal.kinematics.tables import format_table
+from pincal.measurements.datasets import load_default, tx60
+from pincal.measurements.simulation import (
+    TX60_CAMPAIGN_BOX,
+    TX60_CAMPAIGN_JOINT_RANGE_DEG,
+    hard_truth,
+    simulate_campaign,
+)
 
 LIMITS = np.radians(TX60_CAMPAIGN_JOINT_RANGE_DEG)
 

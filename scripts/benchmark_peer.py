@@ -32,10 +32,10 @@ import numpy as np
 
 from pincal import PoeModel, lie, load_robot
 from pincal.identification import CalibrationSettings, calibrate
+from pincal.identification.residuals import Weighting
+from pincal.kinematics.tables import format_table
 from pincal.measurements import MeasurementSet
-from pincal.residuals import Weighting
-from pincal.simulation import TrackerNoise, perturb_joint_placements, simulate_campaign
-from pincal.tables import format_table
+from pincal.measurements.simulation import TrackerNoise, perturb_joint_placements, simulate_campaign
 
 PEER = {"position": 0.054, "pose": 0.020, "time_s": 0.4}
 NOISE = TrackerNoise(sigma_position_m=5e-5, sigma_orientation_rad=float(np.radians(0.01)))

@@ -1,7 +1,7 @@
 """Validation error against the number of poses, for selected and for random poses (SIMULATED TX60).
 
 2000 candidate configurations drawn like the embedded campaign; k of them chosen by
-pincal.pose_selection (O1 and O4) or at random; each set measured on the Table 2 truth with
+pincal.identification.pose_selection (O1 and O4) or at random; each set measured on the Table 2 truth with
 0.010 mm / 0.003 deg noise (5 noise draws; 5 random sets per k), calibrated (LM, poe42) and
 validated on 200 other random poses. Reported: the mean validation ACPE [mm] and the model's
 error against the noise-free truth over the workspace [mm].
@@ -15,11 +15,12 @@ import argparse
 
 import numpy as np
 
-from pincal.datasets import tx60
 from pincal.identification import CalibrationSettings, calibrate
+from pincal.identification.pose_selection import select_poses
+from pincal.kinematics.tables import format_table
 from pincal.measurements import MeasurementSet
-from pincal.pose_selection import select_poses
-from pincal.simulation import (
+from pincal.measurements.datasets import tx60
+from pincal.measurements.simulation import (
     TX60_CAMPAIGN_BOX,
     TX60_CAMPAIGN_JOINT_RANGE_DEG,
     TrackerNoise,
@@ -27,7 +28,6 @@ from pincal.simulation import (
     simulate_campaign,
     table2_truth,
 )
-from pincal.tables import format_table
 
 NOISE = TrackerNoise(1e-5, float(np.radians(0.003)))
 SETTINGS = CalibrationSettings(uncertainty_samples=0)

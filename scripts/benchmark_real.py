@@ -44,11 +44,12 @@ import scipy.optimize
 
 import pincal
 from pincal import lie
-from pincal.compliance import ComplianceSettings
+from pincal.identification.tracker import point_estimates
+from pincal.kinematics.compliance import ComplianceSettings
+from pincal.kinematics.poe import PoeModel
+from pincal.kinematics.products import poe_forward
+from pincal.kinematics.tables import format_table
 from pincal.measurements import MeasurementSet
-from pincal.poe import PoeModel, poe_forward
-from pincal.tables import format_table
-from pincal.tracker import point_estimates
 
 HOME = re.compile(r"zero configuration, same frame:\s*([-\d.eE+]+)\s+([-\d.eE+]+)\s+([-\d.eE+]+)\s*mm")
 
@@ -137,7 +138,7 @@ def plain_lm(campaign: Campaign) -> tuple[PoeModel, np.ndarray | None, float, fl
     tracker = campaign.frame == "tracker"
     X0 = np.eye(4)
     if tracker:
-        X0, points0 = pincal.tracker.initial_registration(nominal, mset)  # Kabsch + LS points
+        X0, points0 = pincal.identification.tracker.initial_registration(nominal, mset)  # Kabsch + LS points
     else:
         points0 = point_estimates(nominal, mset)
     tool = nominal.tool_matrix

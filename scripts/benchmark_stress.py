@@ -1,4 +1,4 @@
-"""The default against every fixed choice on realistic SIMULATED campaigns (pincal.campaigns).
+"""The default against every fixed choice on realistic SIMULATED campaigns (pincal.identification.campaigns).
 
 For each stress case (few poses, one or three reflectors, mocap-level noise, unmodelled
 compliance, poses in part of the workspace, validation on another day) and seed, the RMS
@@ -21,10 +21,10 @@ import argparse
 import os
 import time
 
-from pincal.campaigns import STRESS_CASES, make_campaign, validation_rms_mm
 from pincal.identification import calibrate
+from pincal.identification.campaigns import STRESS_CASES, make_campaign, validation_rms_mm
 from pincal.identification.two_stage import DEFAULT_PRIORS
-from pincal.tables import format_table
+from pincal.kinematics.tables import format_table
 
 
 def main() -> None:

@@ -22,13 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
-from pincal.datasets import default_campaign, load_default
-from pincal.error_model import Poe42
 from pincal.identification import CalibrationSettings, calibrate
-from pincal.metrics import evaluate
-from pincal.plots import plot_convergence, plot_method_bars, plot_pose_errors
-from pincal.simulation import TABLE2
-from pincal.tables import format_table
+from pincal.identification.metrics import evaluate
+from pincal.kinematics.error_model import Poe42
+from pincal.kinematics.tables import format_table
+from pincal.measurements.datasets import default_campaign, load_default
+from pincal.measurements.simulation import TABLE2
+from pincal.view.plots import plot_convergence, plot_method_bars, plot_pose_errors
 
 # method.md section 11: (ACPE mm, ACAE deg) on the paper's real data.
 PAPER = {

@@ -9,7 +9,7 @@ import pinocchio as pin
 import pytest
 
 from pincal import PoeModel, load_robot
-from pincal.robots import default_frames
+from pincal.kinematics.robots import default_frames
 
 
 @functools.cache
@@ -63,7 +63,7 @@ def copied_panda(tmp_path_factory):
     import shutil
 
     from pincal.cli import main
-    from pincal.robots import robot_urdf_path
+    from pincal.kinematics.robots import robot_urdf_path
 
     source = robot_urdf_path("panda")
     root = tmp_path_factory.mktemp("panda")

@@ -11,7 +11,7 @@ import pinocchio as pin
 import pytest
 
 from pincal.cli import main
-from pincal.identifiability import observable_parameters
+from pincal.identification.identifiability import observable_parameters
 
 URDF = Path(__file__).parents[1] / "urdf" / "tx60.urdf"
 
@@ -106,12 +106,12 @@ def test_pipes_and_devices_are_refused_without_hanging(campaign, tmp_path, capfd
 
 def test_disk_full_while_writing_is_one_line_and_no_folder(campaign, tmp_path, capfd, monkeypatch):
     """ENOSPC while writing the plots: exit 2, one line, and no result folder."""
-    import pincal.plots
+    import pincal.view.plots
 
     def full(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(pincal.plots, "write_result_plots", full)
+    monkeypatch.setattr(pincal.view.plots, "write_result_plots", full)
     exits_2_in_one_line(capfd, calibrate(campaign, tmp_path), "No space left on device", "nothing was written")
     assert not (tmp_path / "out").exists()
 
@@ -162,7 +162,7 @@ def test_a_zero_axis_is_refused_not_made_prismatic(campaign, tmp_path, capfd):
 def test_a_mesh_failure_names_the_mesh_not_a_cpp_file(tmp_path):
     """A mesh file that cannot be parsed: the message names the file, not coal's C++ source."""
     from pincal.exceptions import InputError
-    from pincal.visualization import visual_geometry
+    from pincal.view.visualization import visual_geometry
 
     (tmp_path / "meshes").mkdir()
     (tmp_path / "meshes" / "bad.stl").write_text("garbage")
@@ -177,9 +177,9 @@ def test_a_mesh_failure_names_the_mesh_not_a_cpp_file(tmp_path):
 
 def test_fewer_residuals_than_parameters_do_not_crash_the_observability_check(tx60):
     """4 full poses (24 residuals) for 42 parameters: at most 24 free parameters, no shape error."""
-    from pincal.error_model import make_error_model
+    from pincal.identification.residuals import CalibrationProblem
+    from pincal.kinematics.error_model import make_error_model
     from pincal.measurements import MeasurementSet
-    from pincal.residuals import CalibrationProblem
 
     Q = tx60.random_configurations(4, np.random.default_rng(0))
     T = tx60.forward(Q)

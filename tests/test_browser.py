@@ -35,7 +35,7 @@ pytestmark = pytest.mark.skipif(
     bool(MISSING), reason=f"{', '.join(MISSING)} not installed (apt-get install -y chromium chromium-driver)"
 )
 
-#: Hue windows [deg] of the colour classes (see pincal.visualization's colours).
+#: Hue windows [deg] of the colour classes (see pincal.view.visualization's colours).
 CLASSES = {
     "nominal robot": (12.0, 48.0),  # orange 0xd95f02, the semi-transparent ghost
     "calibrated robot": (150.0, 180.0),  # teal 0x1b9e77, solid
@@ -142,8 +142,8 @@ def shots(tmp_path_factory):
 @pytest.fixture(scope="module")
 def view(demo_folder):
     """The view of the demo folder, served in this process, and the number of its meshes."""
-    from pincal.commands.view import scene_of_folder
-    from pincal.visualization import open_view
+    from pincal.cli.view import scene_of_folder
+    from pincal.view.visualization import open_view
 
     scene, urdf = scene_of_folder(demo_folder)
     server, view = open_view(scene, urdf)
@@ -199,8 +199,8 @@ def test_chromium_shows_both_robots_both_models_errors_and_the_caption(browser, 
 
 def test_copied_panda_renders_as_capsules(browser, copied_panda, shots):
     """A Panda whose package:// meshes cannot be resolved is drawn as capsules, the ghost beside the calibrated one."""
-    from pincal.commands.view import scene_of_folder
-    from pincal.visualization import open_view
+    from pincal.cli.view import scene_of_folder
+    from pincal.view.visualization import open_view
 
     urdf, folder, _ = copied_panda
     scene, _ = scene_of_folder(folder)

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from pincal.cli import main
-from pincal.commands.calibrate import ProgressBar
-from pincal.datasets import default_data_path, load_default
+from pincal.cli.calibrate import ProgressBar
 from pincal.measurements import read_measurements
+from pincal.measurements.datasets import default_data_path, load_default
 
 STATS_KEYS = {"acpe_mm", "acae_deg", "max_mm", "rms_mm", "n"}
 
@@ -107,12 +107,12 @@ def test_existing_folder_needs_force_and_force_replaces_it_whole(demo_folder, ca
 
 def test_failure_leaves_no_folder(tmp_path, monkeypatch, capsys):
     """An error while writing (exit 2, one line) leaves neither the output folder nor a temporary one."""
-    import pincal.plots
+    import pincal.view.plots
 
     def broken(*args, **kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr(pincal.plots, "write_result_plots", broken)
+    monkeypatch.setattr(pincal.view.plots, "write_result_plots", broken)
     assert main(["demo", "--out", str(tmp_path / "out"), "--quiet"]) == 2
     one_error_line(capsys, "disk full", "nothing was written")
     assert list(tmp_path.iterdir()) == []
@@ -139,7 +139,7 @@ def test_calibrate_with_split_and_validation_file(campaign, tmp_path, capsys):
 
 def test_calibrate_from_a_urdf_file(campaign, tmp_path):
     """--urdf with --tool-frame/--base-frame records the URDF path in the report."""
-    from pincal.robots import robot_urdf_path
+    from pincal.kinematics.robots import robot_urdf_path
 
     urdf = robot_urdf_path("tx60")
     out = tmp_path / "urdf"
@@ -257,7 +257,7 @@ def test_view_of_a_data_set_against_a_robot(campaign, capsys):
 
 def test_demo_view_serves_the_written_folder(tmp_path, monkeypatch, capsys):
     """`pincal demo --view` serves the view of the folder it has just written."""
-    import pincal.commands.view as view_command
+    import pincal.cli.view as view_command
 
     served = {}
 
@@ -294,7 +294,7 @@ def test_calibrate_tracker_frame_data_with_outliers(tmp_path):
     assert report["frame"] == "tracker" and report["outliers"]["n_rejected"] == 3
     np.testing.assert_allclose(report["tracker_from_base"], T_tb, atol=1e-3)
     assert report["identification"]["after"]["acpe_mm"] < 0.05
-    from pincal.commands.view import scene_of_folder
+    from pincal.cli.view import scene_of_folder
 
     scene, _ = scene_of_folder(out)  # the view re-expresses the tracker rows in the base frame
     errors = np.linalg.norm(scene.predicted_calibrated - scene.measured, axis=1)

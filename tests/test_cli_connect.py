@@ -11,11 +11,11 @@ import pytest
 
 import pincal
 from pincal.cli import main
-from pincal.configurations import read_configurations, read_targets, write_configurations
-from pincal.datasets import tx60
-from pincal.measurement_files import DataError, read_measurements
+from pincal.kinematics.robots import likely_tool_frames, load_robot, robot_urdf_path
 from pincal.measurements import MeasurementSet
-from pincal.robots import likely_tool_frames, load_robot, robot_urdf_path
+from pincal.measurements.configurations import read_configurations, read_targets, write_configurations
+from pincal.measurements.datasets import tx60
+from pincal.measurements.measurement_files import DataError, read_measurements
 
 
 # ---------------------------------------------------------------------- 1. frames
@@ -87,9 +87,6 @@ def test_configurations_file_round_trip_and_errors(tmp_path):
     assert read_targets(tmp_path / "poses.csv", poe).poses is not None
     with pytest.raises(DataError, match="unknown column"):
         read_configurations(tmp_path / "poses.csv", poe)  # configurations are joints, not poses
-    from pincal import measurement_files
-
-    assert measurement_files.read_targets is read_targets  # the old home still works
 
 
 # ---------------------------------------------------------------------- 7. workspace
@@ -145,7 +142,8 @@ def test_measurement_set_from_poses_and_a_clean_namespace():
     import types
 
     public = {n for n in dir(pincal) if not n.startswith("_") and not isinstance(getattr(pincal, n), types.ModuleType)}
-    assert public == set(pincal.__all__) - {"__version__"}
+    modules = {n for n in pincal.__all__ if isinstance(getattr(pincal, n), types.ModuleType)}  # pincal.lie
+    assert public == set(pincal.__all__) - {"__version__"} - modules
     assert not hasattr(pincal, "version") and not hasattr(pincal, "PackageNotFoundError")
 
 
@@ -189,7 +187,7 @@ def test_every_option_with_a_default_states_it_in_its_help():
 
 def test_view_pose_number_is_the_api_pose_number(demo_folder, monkeypatch):
     """`pincal view DIR --pose 3` hands pose number 3 to the view, as CalibrationView.show_pose(3) takes it."""
-    import pincal.commands.view as view_command
+    import pincal.cli.view as view_command
 
     served = {}
 

@@ -13,17 +13,18 @@ from conftest import cached_poe
 import pincal
 from pincal import lie
 from pincal.cli import main
-from pincal.compensation import (
-    CompensationSettings,
-    compensate,
-    read_targets,
-    tool_jacobian,
-)
-from pincal.datasets import default_campaign, load_default
 from pincal.exceptions import InputError
 from pincal.measurements import DataError, matrix_to_quaternion
-from pincal.result_files import save_report
-from pincal.simulation import TX60_CAMPAIGN_BOX, TX60_CAMPAIGN_JOINT_RANGE_DEG, configurations_in_box, random_truth
+from pincal.measurements.datasets import default_campaign, load_default
+from pincal.measurements.simulation import (
+    TX60_CAMPAIGN_BOX,
+    TX60_CAMPAIGN_JOINT_RANGE_DEG,
+    configurations_in_box,
+    random_truth,
+)
+from pincal.output.compensation import CompensationSettings, compensate, read_targets
+from pincal.output.inverse_kinematics import tool_jacobian
+from pincal.output.result_files import save_report
 
 MICRO = 1e-6
 

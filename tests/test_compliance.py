@@ -11,25 +11,26 @@ from conftest import cached_poe
 
 from pincal import calibrate, compensate, export_urdf, lie, load_calibrated
 from pincal.cli import main
-from pincal.compliance import (
+from pincal.exceptions import InputError
+from pincal.identification.identifiability import FreeParameters
+from pincal.identification.residuals import CalibrationProblem
+from pincal.identification.two_stage import CalibrationSettings
+from pincal.identification.uncertainty import parameter_uncertainty
+from pincal.kinematics.compliance import (
     ComplianceBasis,
     ComplianceSettings,
     gravity_torques,
     torque_compliance,
     with_compliance,
 )
-from pincal.error_model import Poe42, RevoluteErrors
-from pincal.exceptions import InputError
-from pincal.identifiability import FreeParameters
-from pincal.identification.two_stage import CalibrationSettings
-from pincal.measurement_files import write_measurements
+from pincal.kinematics.error_model import Poe42, RevoluteErrors
+from pincal.kinematics.robots import robot_urdf_path
 from pincal.measurements import MeasurementSet
-from pincal.residuals import CalibrationProblem
-from pincal.result_files import load_calibration
-from pincal.robots import robot_urdf_path
-from pincal.simulation import perturb_joint_placements, random_truth, simulate_campaign, table2_truth
-from pincal.uncertainty import parameter_uncertainty
-from pincal.visualization import build_scene, open_view
+from pincal.measurements.measurement_files import write_measurements
+from pincal.measurements.simulation import perturb_joint_placements, random_truth, simulate_campaign, table2_truth
+from pincal.output.result_files import load_calibration
+from pincal.view.scene import build_scene
+from pincal.view.visualization import open_view
 
 
 def _massless(poe):

@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from pincal.datasets import default_campaign, default_data_path, load_default, write_default_data
+from pincal.identification.metrics import evaluate
 from pincal.measurements import read_measurements
-from pincal.metrics import evaluate
+from pincal.measurements.datasets import default_campaign, default_data_path, load_default, write_default_data
 
 
 def test_embedded_csv_is_labelled_simulated():

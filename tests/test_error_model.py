@@ -5,11 +5,11 @@ import pytest
 from conftest import cached_model, cached_poe
 
 from pincal import PoeModel, lie
-from pincal.error_model import Poe42, RevoluteErrors, make_error_model, spatial_jacobian
 from pincal.exceptions import InputError, ShapeError
+from pincal.identification.observability import observability
+from pincal.identification.residuals import CalibrationProblem
+from pincal.kinematics.error_model import Poe42, RevoluteErrors, make_error_model, spatial_jacobian
 from pincal.measurements import MeasurementSet
-from pincal.observability import observability
-from pincal.residuals import CalibrationProblem
 
 ROBOTS = ["tx60", "panda"]  # a 6R arm and a 7-DoF arm
 MODELS = ["poe42", "revolute"]

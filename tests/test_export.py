@@ -17,9 +17,10 @@ from lxml import etree
 import pincal
 from pincal import lie
 from pincal.cli import main
-from pincal.datasets import load_default
 from pincal.exceptions import InputError
-from pincal.export import (
+from pincal.measurements.datasets import load_default
+from pincal.measurements.simulation import random_truth, simulate_campaign
+from pincal.output.export import (
     default_sidecar_path,
     export_urdf,
     load_calibrated,
@@ -28,8 +29,7 @@ from pincal.export import (
     nearest_urdf_model,
     rpy_from_matrix,
 )
-from pincal.result_files import save_report
-from pincal.simulation import random_truth, simulate_campaign
+from pincal.output.result_files import save_report
 
 N_CONFIGS = 1000
 
@@ -261,7 +261,7 @@ def test_bad_exports_are_refused_and_leave_no_file(tmp_path, monkeypatch):
     def broken(path):
         raise InputError(f"{path}: simulated failure")
 
-    monkeypatch.setattr("pincal.export._yourdfpy_load", broken)
+    monkeypatch.setattr("pincal.output.export._yourdfpy_load", broken)
     with pytest.raises(InputError, match="simulated failure"):
         export_urdf(result, source, tmp_path / "y.urdf")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.urdf"]

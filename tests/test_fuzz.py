@@ -149,9 +149,9 @@ def run_case(argv: list[str], inputs: list[Path], capfd) -> None:
 
 @pytest.fixture
 def no_plots(monkeypatch):
-    import pincal.plots
+    import pincal.view.plots
 
-    monkeypatch.setattr(pincal.plots, "write_result_plots", lambda result, folder: [])
+    monkeypatch.setattr(pincal.view.plots, "write_result_plots", lambda result, folder: [])
 
 
 def test_mutated_measurement_files(valid, tmp_path, capfd, no_plots):

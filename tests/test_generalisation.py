@@ -10,22 +10,23 @@ import scipy.optimize
 from conftest import cached_poe
 
 from pincal import lie
-from pincal.campaigns import STRESS_CASES, make_campaign, validation_rms_mm
 from pincal.cli import main
-from pincal.error_model import Poe42
-from pincal.identifiability import FreeParameters, observable_parameters
 from pincal.identification import calibrate
+from pincal.identification.campaigns import STRESS_CASES, make_campaign, validation_rms_mm
 from pincal.identification.checks import predicted_accuracy, tradeoff
+from pincal.identification.identifiability import FreeParameters, observable_parameters
 from pincal.identification.lm import LmSettings, levenberg_marquardt
+from pincal.identification.metrics import ErrorStats
 from pincal.identification.prior import Prior, PriorParameters
+from pincal.identification.residuals import CalibrationProblem
 from pincal.identification.selection import Candidate, folds_by_configuration, problems_for, select_model
-from pincal.identification.two_stage import DEFAULT_PRIORS, registered_nominal
-from pincal.measurement_files import write_measurements
+from pincal.identification.steps import registered_nominal
+from pincal.identification.tracker import initial_registration
+from pincal.identification.two_stage import DEFAULT_PRIORS
+from pincal.kinematics.error_model import Poe42
 from pincal.measurements import MeasurementSet
-from pincal.metrics import ErrorStats
-from pincal.residuals import CalibrationProblem
-from pincal.simulation import simulate_campaign, table2_truth
-from pincal.tracker import initial_registration
+from pincal.measurements.measurement_files import write_measurements
+from pincal.measurements.simulation import simulate_campaign, table2_truth
 
 REFLECTORS = np.array([[0.05, 0.0, 0.03], [-0.03, 0.04, 0.02], [0.0, -0.05, 0.06]])
 
@@ -87,8 +88,8 @@ def test_plain_poe42_on_sparse_data_warns_that_it_is_worse_than_nominal():
 
 def test_paper_experiment_keeps_its_figures(tx60):
     """The embedded SIMULATED campaign: the default stays at 1.02x the noise floor and picks poe42."""
-    from pincal.datasets import load_default
-    from pincal.metrics import evaluate
+    from pincal.identification.metrics import evaluate
+    from pincal.measurements.datasets import load_default
 
     nominal, data = load_default()
     ident, valid = data.split(110, seed=0)
@@ -224,7 +225,7 @@ def test_before_is_the_nominal_kinematics_with_frame_and_points_fitted(tmp_path)
     """Tracker frame, estimated points: "before" equals a scipy fit of frame + points with nominal kinematics."""
     tx60 = cached_poe("tx60")
     path, _ = _tracker_file(tmp_path, ["1", "2", "3"])
-    from pincal.measurement_files import read_measurements
+    from pincal.measurements.measurement_files import read_measurements
 
     mset = read_measurements(path, tx60)
     r = calibrate(tx60, mset, method="lm", frame="tracker")

@@ -5,7 +5,6 @@ import json
 import numpy as np
 import pytest
 
-from pincal.datasets import default_campaign, load_default
 from pincal.exceptions import InputError
 from pincal.identification import (
     METHODS,
@@ -18,9 +17,10 @@ from pincal.identification import (
     calibrate,
     levenberg_marquardt,
 )
-from pincal.metrics import evaluate
-from pincal.poe import PoeModel
-from pincal.simulation import hard_truth, simulate_campaign
+from pincal.identification.metrics import evaluate
+from pincal.kinematics.poe import PoeModel
+from pincal.measurements.datasets import default_campaign, load_default
+from pincal.measurements.simulation import hard_truth, simulate_campaign
 
 
 def sphere(X: np.ndarray) -> np.ndarray:

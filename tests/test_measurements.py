@@ -639,8 +639,8 @@ def test_rotations_within_the_tolerance_are_accepted():
 
 def test_rows_of_another_robot_are_refused(tx60):
     """Rows naming other joints than the chain's are refused by the calibration problem."""
-    from pincal.error_model import make_error_model
-    from pincal.residuals import CalibrationProblem
+    from pincal.identification.residuals import CalibrationProblem
+    from pincal.kinematics.error_model import make_error_model
 
     names = ("shoulder_pan_joint", "a", "b", "c", "d", "e")
     rows = MeasurementSet(np.zeros((20, 6)), np.zeros((20, 3)), joint_names=names, source="ur5.csv")

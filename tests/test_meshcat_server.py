@@ -9,7 +9,7 @@ import time
 import pytest
 
 from pincal.exceptions import InputError
-from pincal.meshcat_server import MeshcatServer, import_meshcat
+from pincal.view.server import MeshcatServer, import_meshcat
 
 UPGRADE = (
     "GET / HTTP/1.1\r\nHost: {host}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"

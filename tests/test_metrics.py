@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from pincal import lie
+from pincal.identification.metrics import error_stats, evaluate, per_pose_errors
 from pincal.measurements import MeasurementSet
-from pincal.metrics import error_stats, evaluate, per_pose_errors
 
 
 def test_error_stats_known_values():

@@ -4,16 +4,16 @@ import numpy as np
 import pytest
 
 from pincal import lie
-from pincal.error_model import Poe42, RevoluteErrors
 from pincal.exceptions import InputError
-from pincal.measurements import MeasurementSet
-from pincal.observability import (
+from pincal.identification.observability import (
     indices_from_singular_values,
     observability,
     observability_of_jacobian,
     scaled_jacobian,
 )
-from pincal.residuals import CalibrationProblem
+from pincal.identification.residuals import CalibrationProblem
+from pincal.kinematics.error_model import Poe42, RevoluteErrors
+from pincal.measurements import MeasurementSet
 
 
 def test_indices_from_known_singular_values():

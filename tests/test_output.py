@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from pincal import output
 from pincal.cli import main
 from pincal.exceptions import InputError
 from pincal.files import INTERRUPTED
+from pincal.output import folders as output
 
 
 def tree_digest(folder: Path) -> dict[str, str]:
@@ -81,7 +81,7 @@ def test_an_unchanged_result_folder_is_replaced_with_force(tmp_path):
 HOLDER = textwrap.dedent(
     """
     import sys, time
-    from pincal.output import check_output_folder
+    from pincal.output.folders import check_output_folder
     check_output_folder(sys.argv[1])
     print("held", flush=True)
     time.sleep(60)
@@ -184,15 +184,15 @@ def test_an_interrupt_swallowed_by_a_dependency_still_leaves_the_result(campaign
     out = tmp_path / "out"
     assert main(calibrate_argv(campaign, out)) == 0
     before = tree_digest(out)
-    import pincal.plots
+    import pincal.view.plots
 
-    original = pincal.plots.write_result_plots
+    original = pincal.view.plots.write_result_plots
 
     def swallowing(*args, **kwargs):
         INTERRUPTED.set()  # what the SIGINT handler does before a dependency swallows KeyboardInterrupt
         return original(*args, **kwargs)
 
-    monkeypatch.setattr(pincal.plots, "write_result_plots", swallowing)
+    monkeypatch.setattr(pincal.view.plots, "write_result_plots", swallowing)
     assert main(calibrate_argv(campaign, out, "--force")) == 130
     assert capsys.readouterr().err.strip().endswith("interrupted")
     assert tree_digest(out) == before and leftovers(tmp_path) == []

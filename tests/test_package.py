@@ -16,7 +16,7 @@ def test_all_is_sorted_and_importable():
 def test_modules_import():
     """Every module of the package (found by walking it) imports on its own."""
     names = [m.name for m in pkgutil.walk_packages(pincal.__path__, "pincal.") if not m.name.endswith("__main__")]
-    assert "pincal.commands.info" in names and "pincal.identification.igwo" in names
+    assert "pincal.cli.info" in names and "pincal.identification.igwo" in names
     for name in names:
         importlib.import_module(name)
 
@@ -31,24 +31,22 @@ def test_errors_share_one_root():
 def test_moved_names_stay_importable_from_their_old_modules():
     """Names moved to other modules (files, sidecar, robot_geometry, ...) are the same objects at their old paths."""
     moved = {
-        "pincal.export": {
+        "pincal.output.export": {
             "pincal.files": ["write_files_atomically"],
-            "pincal.urdf_text": ["matrix_from_rpy", "rpy_from_matrix"],
-            "pincal.sidecar": [
+            "pincal.output.urdf_text": ["matrix_from_rpy", "rpy_from_matrix"],
+            "pincal.output.sidecar": [
                 "ROUND_TRIP_TOL",
                 "SIDECAR_FORMAT",
                 "SIDECAR_SUFFIX",
                 "SIDECAR_VERSION",
-                "JointResidue",
-                "apply_residues",
                 "default_sidecar_path",
                 "load_calibrated",
-                "nearest_urdf_model",
             ],
+            "pincal.kinematics.nearest_urdf": ["JointResidue", "apply_residues", "nearest_urdf_model"],
         },
-        "pincal.result_files": {"pincal.files": ["write_json_atomic", "write_text_atomic"]},
+        "pincal.output.result_files": {"pincal.files": ["write_json_atomic", "write_text_atomic"]},
         "pincal.measurements": {
-            "pincal.measurement_files": [
+            "pincal.measurements.measurement_files": [
                 "ANGLE_UNITS",
                 "JOINT_LIMIT_TOL",
                 "LENGTH_UNITS",
@@ -62,8 +60,8 @@ def test_moved_names_stay_importable_from_their_old_modules():
                 "write_measurements",
             ]
         },
-        "pincal.compensation": {"pincal.configurations": ["Targets", "read_targets"]},
-        "pincal.visualization": {"pincal.robot_geometry": ["package_dirs_for", "visual_geometry"]},
+        "pincal.output.compensation": {"pincal.measurements.configurations": ["Targets", "read_targets"]},
+        "pincal.view.visualization": {"pincal.view.robot_geometry": ["package_dirs_for", "visual_geometry"]},
     }
     for old_name, homes in moved.items():
         old = importlib.import_module(old_name)

@@ -11,8 +11,13 @@ from conftest import cached_poe
 
 from pincal.exceptions import InputError
 from pincal.identification import calibrate
-from pincal.plausibility import check_enough_configurations, minimum_rows, plausibility_diagnostics
-from pincal.simulation import TX60_CAMPAIGN_BOX, TX60_CAMPAIGN_JOINT_RANGE_DEG, simulate_campaign, table2_truth
+from pincal.identification.plausibility import check_enough_configurations, minimum_rows, plausibility_diagnostics
+from pincal.measurements.simulation import (
+    TX60_CAMPAIGN_BOX,
+    TX60_CAMPAIGN_JOINT_RANGE_DEG,
+    simulate_campaign,
+    table2_truth,
+)
 
 LIMITS = np.radians(TX60_CAMPAIGN_JOINT_RANGE_DEG)
 

@@ -7,9 +7,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-import pincal.plots as plots
-from pincal.datasets import load_default
+import pincal.view.plots as plots
 from pincal.identification import calibrate
+from pincal.measurements.datasets import load_default
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

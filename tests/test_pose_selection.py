@@ -5,8 +5,8 @@ import pytest
 
 from pincal.cli import main
 from pincal.exceptions import InputError
-from pincal.pose_selection import select_poses
-from pincal.simulation import TX60_CAMPAIGN_BOX, TX60_CAMPAIGN_JOINT_RANGE_DEG, configurations_in_box
+from pincal.identification.pose_selection import select_poses
+from pincal.measurements.simulation import TX60_CAMPAIGN_BOX, TX60_CAMPAIGN_JOINT_RANGE_DEG, configurations_in_box
 
 
 @pytest.fixture(scope="module")

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from pincal import lie
-from pincal.error_model import Poe42
 from pincal.exceptions import InputError
+from pincal.identification.residuals import CalibrationProblem, Weighting
+from pincal.kinematics.error_model import Poe42
 from pincal.measurements import MeasurementSet
-from pincal.residuals import CalibrationProblem, Weighting
 
 
 def offset_measurements(tx60, rng, n=20):

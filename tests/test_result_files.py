@@ -6,10 +6,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pincal.datasets import load_default
 from pincal.exceptions import InputError
 from pincal.identification import calibrate
-from pincal.result_files import load_calibration, save_report
+from pincal.measurements.datasets import load_default
+from pincal.output.result_files import load_calibration, save_report
 
 
 def test_report_round_trip_rebuilds_the_calibrated_model(tmp_path):
@@ -100,7 +100,7 @@ def test_result_folders_keep_a_copy_of_the_nominal_urdf(tmp_path, capsys):
     import shutil
 
     from pincal.cli import main
-    from pincal.result_files import NOMINAL_URDF
+    from pincal.output.result_files import NOMINAL_URDF
 
     urdf = tmp_path / "robot.urdf"
     shutil.copyfile(Path(__file__).parents[1] / "urdf" / "tx60.urdf", urdf)

@@ -7,8 +7,14 @@ import pinocchio as pin
 import pytest
 
 from pincal.exceptions import InputError
-from pincal.robot_geometry import capsule_geometry, chain_segments, magnified_model, package_dirs_for, visual_geometry
-from pincal.simulation import random_truth
+from pincal.measurements.simulation import random_truth
+from pincal.view.robot_geometry import (
+    capsule_geometry,
+    chain_segments,
+    magnified_model,
+    package_dirs_for,
+    visual_geometry,
+)
 
 
 @pytest.fixture

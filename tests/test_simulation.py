@@ -5,10 +5,10 @@ import pytest
 from conftest import cached_poe
 
 from pincal import lie
-from pincal.error_model import Poe42
 from pincal.exceptions import InputError
-from pincal.metrics import evaluate
-from pincal.simulation import (
+from pincal.identification.metrics import evaluate
+from pincal.kinematics.error_model import Poe42
+from pincal.measurements.simulation import (
     TABLE2,
     TX60_CAMPAIGN_BOX,
     TrackerNoise,
@@ -121,7 +121,7 @@ def test_random_truth_bounds(name, tx60):
 
 def test_joint_offsets_fold_into_twists(tx60):
     """apply_joint_offsets(poe, d).forward(theta) equals poe.forward(theta + d) to 1e-14."""
-    from pincal.simulation import apply_joint_offsets
+    from pincal.measurements.simulation import apply_joint_offsets
 
     rng = np.random.default_rng(10)
     d = rng.uniform(-0.05, 0.05, 6)
@@ -131,7 +131,7 @@ def test_joint_offsets_fold_into_twists(tx60):
 
 def test_hard_truth_is_far_from_nominal(tx60):
     """Hard truths move the TX60 by millimetres to centimetres and differ per seed."""
-    from pincal.simulation import hard_truth
+    from pincal.measurements.simulation import hard_truth
 
     Q = tx60.random_configurations(200, 11)
     errors = []

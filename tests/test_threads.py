@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_info
 
-from pincal.datasets import load_default
-from pincal.error_model import Poe42
-from pincal.identifiability import FreeParameters
 from pincal.identification import CalibrationSettings, calibrate
 from pincal.identification.global_sample import global_stage_fitness, sample_configurations
-from pincal.residuals import CalibrationProblem
+from pincal.identification.identifiability import FreeParameters
+from pincal.identification.residuals import CalibrationProblem
+from pincal.kinematics.error_model import Poe42
+from pincal.measurements.datasets import load_default
 from pincal.threads import blas_threads
 
 

@@ -8,9 +8,9 @@ from conftest import cached_model, cached_poe
 
 from pincal import PoeModel, lie
 from pincal.identification import CalibrationSettings, calibrate
+from pincal.identification.residuals import Weighting
 from pincal.measurements import MeasurementSet
-from pincal.residuals import Weighting
-from pincal.simulation import (
+from pincal.measurements.simulation import (
     TX60_CAMPAIGN_BOX,
     TX60_CAMPAIGN_JOINT_RANGE_DEG,
     perturb_joint_placements,
@@ -135,7 +135,7 @@ def test_tracker_solution_stays_in_the_nominal_base(tx60):
 
 def test_three_outliers_of_5_mm(tx60):
     """Three gross 5 mm errors among 110 rows: rejected, validation ACPE within 10 % of the clean fit."""
-    from pincal.datasets import load_default
+    from pincal.measurements.datasets import load_default
 
     nominal, mset = load_default()
     ident, valid = mset.split(110, seed=0)

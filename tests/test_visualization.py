@@ -13,23 +13,21 @@ import pytest
 import umsgpack
 
 from pincal import lie
-from pincal.datasets import load_default
 from pincal.identification import calibrate
-from pincal.meshcat_server import MeshcatServer
-from pincal.robots import load_robot, robot_urdf_path
-from pincal.simulation import hard_truth
-from pincal.visualization import (
+from pincal.kinematics.robots import load_robot, robot_urdf_path
+from pincal.measurements.datasets import load_default
+from pincal.measurements.simulation import hard_truth
+from pincal.view.scene import build_scene, nice_factor, world_from_base
+from pincal.view.server import MeshcatServer
+from pincal.view.visualization import (
     CALIBRATED_COLOUR,
     CALIBRATED_ERROR_COLOUR,
     CAMERA_FOV_DEG,
     NOMINAL_COLOUR,
     NOMINAL_ERROR_COLOUR,
     PARTS,
-    build_scene,
-    nice_factor,
     open_view,
     visual_geometry,
-    world_from_base,
 )
 
 
@@ -280,8 +278,8 @@ def test_example_robot_data_meshes_resolve():
 
 def test_mesh_robots_take_the_view_colours():
     """A UR5's Collada meshes are sent as triangle meshes in the nominal/calibrated colours."""
-    from pincal.poe import PoeModel
-    from pincal.simulation import random_truth, simulate_campaign
+    from pincal.kinematics.poe import PoeModel
+    from pincal.measurements.simulation import random_truth, simulate_campaign
 
     nominal = PoeModel.from_pinocchio(load_robot("ur5"), "tool0")
     truth, _ = random_truth(nominal, 0)
@@ -301,7 +299,7 @@ def test_mesh_robots_take_the_view_colours():
 
 def test_unresolvable_meshes_fall_back_to_capsules(copied_panda):
     """A copied Panda URDF is drawn as capsules with a one-line notice; the camera frames the small robot."""
-    from pincal.commands.view import scene_of_folder
+    from pincal.cli.view import scene_of_folder
 
     urdf, folder, _ = copied_panda
     scene, found = scene_of_folder(folder)
@@ -336,7 +334,7 @@ def test_view_command_prints_the_notice_and_takes_package_dirs(copied_panda, cap
 
 def test_terminal_steps_through_the_poses(demo_view, monkeypatch, capsys):
     """Enter steps on, p back, a number jumps, q quits; each step prints the pose's caption."""
-    from pincal.commands.view import _step
+    from pincal.cli.view import _step
 
     server, view = demo_view
     view.show_pose(1)

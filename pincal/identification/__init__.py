@@ -1,10 +1,10 @@
 """Identification of the kinematic errors: GWO, IGWO, Levenberg-Marquardt and the two-stage method."""
 
-from .gwo import GreyWolfOptimizer, OptimizerResult, PackSettings
-from .igwo import ImprovedGreyWolfOptimizer
-from .lm import LmResult, LmSettings, levenberg_marquardt
-from .result import IdentificationResult, StageResult
-from .two_stage import METHODS, CalibrationSettings, SearchBox, calibrate
+from pincal.identification.gwo import GreyWolfOptimizer, OptimizerResult, PackSettings
+from pincal.identification.igwo import ImprovedGreyWolfOptimizer
+from pincal.identification.lm import LmResult, LmSettings, levenberg_marquardt
+from pincal.identification.result import IdentificationResult, StageResult
+from pincal.identification.two_stage import METHODS, CalibrationSettings, SearchBox, calibrate
 
 __all__ = [
     "METHODS",

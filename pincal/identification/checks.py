@@ -21,11 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from ..diagnostics import Diagnostic
-from ..lie import Array
-from ..metrics import ErrorStats, error_stats
-from ..residuals import CalibrationProblem
-from .selection import Selection
+from pincal.diagnostics import Diagnostic
+from pincal.identification.metrics import ErrorStats, error_stats
+from pincal.identification.residuals import CalibrationProblem
+from pincal.identification.selection import Selection
+from pincal.kinematics.lie import Array
 
 
 def _fmt(stats: ErrorStats) -> str:

@@ -23,8 +23,8 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..identifiability import FreeParameters
-from ..lie import Array
+from pincal.identification.identifiability import FreeParameters
+from pincal.kinematics.lie import Array
 
 #: Configurations the global stage's fitness uses at most (``None`` in the settings: all).
 DEFAULT_GLOBAL_CONFIGURATIONS = 440

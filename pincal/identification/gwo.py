@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..exceptions import InputError
-from ..lie import Array
+from pincal.exceptions import InputError
+from pincal.kinematics.lie import Array
 
 #: ``fitness(X)`` of ``(P, B)`` positions -> ``(P,)`` values to minimise.
 Fitness = Callable[[Array], Array]

@@ -28,8 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..lie import Array
-from .gwo import GreyWolfOptimizer, PackSettings
+from pincal.identification.gwo import GreyWolfOptimizer, PackSettings
+from pincal.kinematics.lie import Array
 
 
 class ImprovedGreyWolfOptimizer(GreyWolfOptimizer):

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..exceptions import InputError
-from ..lie import Array
+from pincal.exceptions import InputError
+from pincal.kinematics.lie import Array
 
 #: ``jacobian(p) -> (r, J)`` and ``residuals(p) -> r``.
 JacobianFunction = Callable[[Array], tuple[Array, Array]]

@@ -22,10 +22,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..exceptions import InputError
-from ..identifiability import FreeParameters
-from ..lie import Array
-from ..residuals import CalibrationProblem
+from pincal.exceptions import InputError
+from pincal.identification.identifiability import FreeParameters
+from pincal.identification.residuals import CalibrationProblem
+from pincal.kinematics.lie import Array
 
 
 @dataclass(frozen=True)

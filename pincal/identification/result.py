@@ -8,15 +8,15 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ..diagnostics import Diagnostic, format_warnings
-from ..error_model import ErrorModel
-from ..lie import Array
-from ..measurements import MeasurementSet
-from ..metrics import ErrorStats
-from ..observability import ObservabilityIndices
-from ..poe import PoeModel
-from ..residuals import Weighting
-from ..tables import format_table
+from pincal.diagnostics import Diagnostic, format_warnings
+from pincal.identification.metrics import ErrorStats
+from pincal.identification.observability import ObservabilityIndices
+from pincal.identification.residuals import Weighting
+from pincal.kinematics.error_model import ErrorModel
+from pincal.kinematics.lie import Array
+from pincal.kinematics.poe import PoeModel
+from pincal.kinematics.tables import format_table
+from pincal.measurements.sets import MeasurementSet
 
 PAPER_ROWS = ("dw_x [rad]", "dw_y [rad]", "dw_z [rad]", "dv_x [mm]", "dv_y [mm]", "dv_z [mm]")
 
@@ -80,7 +80,7 @@ class IdentificationResult:
     """The outcome of :func:`pincal.calibrate`.
 
     Attributes:
-        model: the calibrated :class:`~pincal.poe.PoeModel` (``model.to_pinocchio()`` for Pinocchio).
+        model: the calibrated :class:`~pincal.kinematics.poe.PoeModel` (``model.to_pinocchio()`` for Pinocchio).
         nominal: the model the calibration started from.
         error_model: the parameterisation used (``error_model.name``: ``"poe42"`` or ``"revolute"``).
         parameters: the identified parameter vector (SI; names in ``error_model.param_names``).
@@ -175,7 +175,7 @@ class IdentificationResult:
     # ------------------------------------------------------------------ reports
     def report(self) -> dict[str, Any]:
         """A JSON-ready dict of everything the calibration found (schema in the README)."""
-        from .. import __version__
+        from pincal._version import __version__
 
         def stats(s: ErrorStats | None) -> dict[str, Any] | None:
             return None if s is None else s.to_dict()

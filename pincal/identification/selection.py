@@ -20,14 +20,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..error_model import make_error_model
-from ..identifiability import FreeParameters, observable_parameters
-from ..lie import Array
-from ..measurements import MeasurementSet
-from ..metrics import per_pose_errors
-from ..residuals import CalibrationProblem
-from .lm import LmSettings, levenberg_marquardt
-from .prior import Prior, PriorParameters, residual_sigma
+from pincal.identification.identifiability import FreeParameters, observable_parameters
+from pincal.identification.lm import LmSettings, levenberg_marquardt
+from pincal.identification.metrics import per_pose_errors
+from pincal.identification.prior import Prior, PriorParameters, residual_sigma
+from pincal.identification.residuals import CalibrationProblem
+from pincal.kinematics.error_model import make_error_model
+from pincal.kinematics.lie import Array
+from pincal.measurements.sets import MeasurementSet
 
 #: Fewer configurations than this and no cross-validation is run (the folds would be too small).
 MIN_CONFIGURATIONS_FOR_CV = 8
@@ -60,7 +60,7 @@ class Candidate:
         error_model: ``"poe42"`` or ``"revolute"`` (ignored when ``nominal``).
         prior: the prior toward the nominal model, or None for plain least squares.
         nominal: no kinematic fit at all (the nominal model, frame and points fitted).
-        compliance: with the joint-compliance block (:mod:`pincal.compliance`).
+        compliance: with the joint-compliance block (:mod:`pincal.kinematics.compliance`).
     """
 
     error_model: str

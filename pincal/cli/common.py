@@ -1,0 +1,145 @@
+"""Arguments and helpers shared by the subcommands."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import pinocchio as pin
+
+from pincal.exceptions import InputError
+from pincal.kinematics.poe import PoeModel
+from pincal.kinematics.robots import RobotFrames, default_frames, likely_tool_frames, load_robot, load_urdf
+
+
+def add_robot_arguments(parser: argparse.ArgumentParser, default_robot: str | None = "tx60") -> None:
+    """``ROBOT | --urdf U``, ``--tool-frame``, ``--base-frame``: how every command names a chain."""
+    parser.add_argument(
+        "robot",
+        nargs="?",
+        default=None,
+        help=f"robot name: 'tx60' (packaged) or an example-robot-data name (default: {default_robot})",
+    )
+    parser.add_argument("--urdf", help="URDF file of the robot (instead of a robot name)")
+    parser.add_argument("--tool-frame", help="tool frame {H} (default: the robot's usual tool frame)")
+    parser.add_argument("--base-frame", help="base frame {S} (default: the robot's usual base, else the root)")
+    parser.set_defaults(default_robot=default_robot)
+
+
+def model_from_arguments(args: argparse.Namespace) -> tuple[pin.Model, str, RobotFrames | None]:
+    """The Pinocchio model the robot arguments name, a label for reports and its default frames (or None)."""
+    robot = getattr(args, "robot", None)
+    if args.urdf and robot:
+        raise InputError("give a robot name or --urdf, not both")
+    if args.urdf:
+        return load_urdf(args.urdf), str(args.urdf), None
+    name = robot or args.default_robot
+    if name is None:
+        raise InputError("name a robot or give --urdf")
+    return load_robot(name), name, default_frames(name)
+
+
+def poe_from_arguments(args: argparse.Namespace) -> tuple[PoeModel, str]:
+    """Build the POE model the robot arguments name; returns it and a label for reports."""
+    model, label, frames = model_from_arguments(args)
+    tool = args.tool_frame or (frames.tool if frames else None)
+    if tool is None:
+        likely = likely_tool_frames(model)
+        listing = f"pincal info {'--urdf ' if args.urdf else ''}{label} --frames"
+        raise InputError(
+            f"{label}: give --tool-frame (no default tool frame is known for it); likely tool frames: "
+            f"{', '.join(likely) if likely else 'none found'} (every frame: {listing})"
+        )
+    base = args.base_frame or (frames.base if frames and not args.tool_frame else None)
+    return PoeModel.from_pinocchio(model, tool, base), label
+
+
+def add_workspace_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--z-min`` and ``--box``: where the tool origin may go, in the base frame [mm]."""
+    parser.add_argument(
+        "--z-min",
+        type=float,
+        metavar="MM",
+        help="lowest tool-origin height in the base frame [mm], e.g. the floor or table (default: no limit)",
+    )
+    parser.add_argument(
+        "--box",
+        type=float,
+        nargs=6,
+        metavar=("X0", "Y0", "Z0", "X1", "Y1", "Z1"),
+        help="box the tool origin must stay in, lower then upper corner in the base frame [mm] (default: none)",
+    )
+
+
+def workspace_from_arguments(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray] | None:
+    """The ``(lower, upper)`` box [m] that ``--box`` and ``--z-min`` give, or None when neither is."""
+    if args.box is None and args.z_min is None:
+        return None
+    lower, upper = np.full(3, -np.inf), np.full(3, np.inf)
+    if args.box is not None:
+        corners = np.asarray(args.box, dtype=float) * 1e-3
+        lower, upper = corners[:3], corners[3:]
+        if not np.all(np.isfinite(corners)) or np.any(lower >= upper):
+            raise InputError(f"--box {' '.join(f'{v:g}' for v in args.box)}: expected X0 Y0 Z0 below X1 Y1 Z1 [mm]")
+    if args.z_min is not None:
+        if not np.isfinite(args.z_min):
+            raise InputError(f"--z-min {args.z_min}: expected a finite height [mm]")
+        lower[2] = max(lower[2], args.z_min * 1e-3)
+        if lower[2] >= upper[2]:
+            raise InputError(f"--z-min {args.z_min:g} mm: at or above the top of --box ({upper[2] * 1e3:g} mm)")
+    return lower, upper
+
+
+def describe_workspace(box: tuple[np.ndarray, np.ndarray]) -> str:
+    """``tool origin z >= -300 mm`` or the box's corners, in mm (base frame)."""
+    lower, upper = box
+    if np.all(np.isinf(lower[:2])) and np.all(np.isinf(upper)):
+        return f"tool origin z >= {lower[2] * 1e3:g} mm (base frame)"
+    lo = ", ".join(f"{v * 1e3:g}" for v in lower)
+    hi = ", ".join(f"{v * 1e3:g}" for v in upper)
+    return f"tool origin in the box ({lo})..({hi}) mm (base frame)"
+
+
+# ---------------------------------------------------------------------- argument types
+def seed_value(text: str) -> int:
+    """A ``--seed``: an integer from 0 to 2**63 - 1 (numpy's generators take no negative seed)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if not 0 <= value < 2**63:
+        raise argparse.ArgumentTypeError(f"{text}: a seed is an integer from 0 to 2**63 - 1")
+    return value
+
+
+def port_value(text: str) -> int:
+    """A ``--port``: a TCP port from 1 to 65535."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if not 1 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"{text}: a port is an integer from 1 to 65535")
+    return value
+
+
+def seconds_value(text: str) -> float:
+    """A ``--duration``: a finite number of seconds, zero or more."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0 <= value < 1e9:
+        raise argparse.ArgumentTypeError(f"{text}: a duration is a finite number of seconds, zero or more")
+    return value
+
+
+def positive_value(text: str) -> float:
+    """A finite positive number (``--factor``)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0 < value < 1e12:
+        raise argparse.ArgumentTypeError(f"{text}: expected a finite positive number")
+    return value

@@ -1,0 +1,96 @@
+"""``pincal select-poses``: choose k configurations to measure that maximise an observability index."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from pincal.cli.common import (
+    add_robot_arguments,
+    add_workspace_arguments,
+    describe_workspace,
+    poe_from_arguments,
+    seed_value,
+    workspace_from_arguments,
+)
+from pincal.exceptions import InputError
+
+
+def cmd_select_poses(args: argparse.Namespace) -> int:
+    """Select poses and write them as a configurations CSV (degrees, mm for prismatic joints)."""
+    from pincal.identification.pose_selection import select_poses
+    from pincal.measurements.configurations import read_configurations, write_configurations
+    from pincal.measurements.simulation import configurations_in_box, tool_in_box
+    from pincal.output.folders import check_output_file
+
+    out = check_output_file(args.out, args.force, (args.candidates,) if args.candidates else ())
+    if args.k < 1:
+        raise InputError(f"--k {args.k}: choose at least 1 pose")
+    poe, label = poe_from_arguments(args)
+    box = workspace_from_arguments(args)
+    where = "" if box is None else f", {describe_workspace(box)}"
+    if args.candidates:
+        given = read_configurations(args.candidates, poe)
+        assert given.joints is not None
+        numbers = np.arange(len(given.joints)) if given.candidates is None else given.candidates
+        keep = np.ones(len(given.joints), dtype=bool) if box is None else tool_in_box(poe, given.joints, box)
+        if not keep.any():
+            raise InputError(f"{args.candidates}: none of the {len(keep)} candidates puts the tool{where}")
+        candidates, numbers = given.joints[keep], numbers[keep]
+        source = f"{args.candidates} ({int(keep.sum())} of {len(keep)} candidates{where})"
+    else:
+        if args.n_candidates < 1:
+            raise InputError(f"--n-candidates {args.n_candidates}: need at least 1")
+        rng = np.random.default_rng(args.seed)
+        candidates = configurations_in_box(poe, args.n_candidates, rng, box)
+        numbers = np.arange(len(candidates))
+        source = f"{args.n_candidates} random configurations inside the joint limits{where} (seed {args.seed})"
+    if args.k > len(candidates):
+        raise InputError(f"--k {args.k}: more than the {len(candidates)} candidates")
+    selection = select_poses(
+        poe, candidates, args.k, index=args.index, error_model=args.error_model, orientation=not args.position_only
+    )
+    o, r = selection.observability, selection.random_observability
+    comment = "\n".join(
+        [
+            f"{args.k} poses selected by pincal select-poses from {source}",
+            f"robot {label}, chain {poe.base_frame} -> {poe.tool_frame}, error model {args.error_model}, "
+            f"{'position-only' if args.position_only else 'full-pose'} measurements, maximising {args.index}",
+            f"observability (unit column scaling): selected O1 {o.O1:.6g} O4 {o.O4:.6g}; "
+            f"a random set of the same size: O1 {r.O1:.6g} O4 {r.O4:.6g}",
+            "candidate: the row's index among the candidates (0-based)",
+        ]
+    )
+    write_configurations(out, poe, selection.configurations, candidates=numbers[selection.indices], comment=comment)
+    print(
+        f"selected {args.k} of {len(candidates)} candidates in {selection.wall_time_s:.2f} s: "
+        f"O1 {o.O1:.4g} (random set: {r.O1:.4g}), O4 {o.O4:.3g} (random set: {r.O4:.3g}); wrote {out}"
+    )
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``select-poses``."""
+    p = sub.add_parser("select-poses", help="choose k configurations that maximise an observability index")
+    add_robot_arguments(p)
+    source = p.add_mutually_exclusive_group()
+    source.add_argument(
+        "--candidates",
+        metavar="C.csv",
+        help="configurations file of candidates (joint columns q1..qn, units in brackets; README)",
+    )
+    source.add_argument(
+        "--n-candidates", type=int, default=2000, help="random candidates inside the limits (default: 2000)"
+    )
+    p.add_argument("--seed", type=seed_value, default=0, help="seed of the random candidates (default: 0)")
+    p.add_argument("--k", type=int, required=True, help="number of poses to select")
+    add_workspace_arguments(p)
+    p.add_argument("--index", choices=["O1", "O4"], default="O1", help="index to maximise (default: O1)")
+    p.add_argument(
+        "--error-model", choices=["poe42", "revolute"], default="poe42", help="error model to identify (default: poe42)"
+    )
+    p.add_argument("--position-only", action="store_true", help="the tracker will measure points, not poses")
+    p.add_argument("--out", required=True, metavar="OUT.csv", help="configurations file to write (README)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    p.set_defaults(func=cmd_select_poses)

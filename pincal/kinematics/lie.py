@@ -1,0 +1,361 @@
+r"""Batched Lie-group helpers for SO(3) and SE(3).
+
+Every function works on stacks: a twist array has shape ``(..., 6)``, a rotation
+``(..., 3, 3)``, a homogeneous transform ``(..., 4, 4)``. Twists follow
+Pinocchio's order, linear part first:
+
+.. math:: \xi = (v, \omega), \qquad
+          \hat\xi = \begin{pmatrix} [\omega]_\times & v \\ 0 & 0 \end{pmatrix}.
+
+The results agree with ``pin.exp3``, ``pin.log3``, ``pin.exp6``, ``pin.log6``,
+``pin.SE3.action`` and ``pin.Jexp6`` (tests/test_lie.py), including rotation
+angles within 1e-9 of 0 and of pi. Coefficients that are 0/0 at angle 0 switch
+to their Taylor series below :data:`SERIES_THRESHOLD`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+
+#: Below this rotation angle [rad] the 0/0 coefficients use Taylor series
+#: (truncated after t**6: the first omitted term is below 1e-17).
+SERIES_THRESHOLD = 1e-2
+
+#: Above this angle [rad] ``log3`` reads the axis from the symmetric part of R,
+#: where the skew part (of size sin t) has lost its relative precision.
+_NEAR_PI_COS = -0.5
+
+_JL_SERIES_THRESHOLD = 0.1
+
+
+def _series_or(t: Array, series: Array, closed: Callable[[Array], Array], threshold: float = SERIES_THRESHOLD) -> Array:
+    """Return ``series`` where ``t < threshold`` and ``closed(t)`` elsewhere."""
+    small = t < threshold
+    t_safe = np.where(small, 1.0, t)
+    return np.where(small, series, closed(t_safe))
+
+
+def _coeff_sin(t: Array) -> Array:
+    """sin(t)/t."""
+    t2 = t * t
+    return _series_or(t, 1 - t2 / 6 * (1 - t2 / 20 * (1 - t2 / 42)), lambda s: np.sin(s) / s)
+
+
+def _coeff_cos(t: Array) -> Array:
+    """(1 - cos t)/t^2, written 0.5 (sin(t/2)/(t/2))^2 so that nothing cancels."""
+    return 0.5 * _coeff_sin(0.5 * t) ** 2
+
+
+def _coeff_sin3(t: Array) -> Array:
+    """(t - sin t)/t^3."""
+    t2 = t * t
+    return _series_or(t, 1 / 6 - t2 / 120 * (1 - t2 / 42 * (1 - t2 / 72)), lambda s: (s - np.sin(s)) / s**3)
+
+
+def _coeff_log(t: Array) -> Array:
+    """(1 - t sin t / (2 (1 - cos t))) / t^2, the V^{-1} coefficient of log6.
+
+    With 1 - cos t = 2 sin^2(t/2) the only cancellation left is ``1 - x``, x = 1 - O(t^2).
+    """
+    t2 = t * t
+    return _series_or(
+        t,
+        1 / 12 + t2 / 720 + t2 * t2 / 30240 + t2**3 / 1209600,
+        lambda s: (1 - s * np.sin(s) / (4 * np.sin(0.5 * s) ** 2)) / s**2,
+    )
+
+
+def cross(a: ArrayLike, b: ArrayLike) -> Array:
+    """Cross product of ``(..., 3)`` vectors (``np.cross`` without its overhead on small arrays)."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    return np.stack(
+        [
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ],
+        axis=-1,
+    )
+
+
+def hat3(w: ArrayLike) -> Array:
+    """Skew matrix ``[w]x`` of ``(..., 3)`` vectors, shape ``(..., 3, 3)``."""
+    w = np.asarray(w, dtype=float)
+    W = np.zeros(w.shape[:-1] + (3, 3))
+    W[..., 0, 1], W[..., 0, 2] = -w[..., 2], w[..., 1]
+    W[..., 1, 0], W[..., 1, 2] = w[..., 2], -w[..., 0]
+    W[..., 2, 0], W[..., 2, 1] = -w[..., 1], w[..., 0]
+    return W
+
+
+def vee3(W: ArrayLike) -> Array:
+    """Inverse of :func:`hat3` (reads the skew part of ``W``)."""
+    W = np.asarray(W, dtype=float)
+    return 0.5 * np.stack(
+        [W[..., 2, 1] - W[..., 1, 2], W[..., 0, 2] - W[..., 2, 0], W[..., 1, 0] - W[..., 0, 1]], axis=-1
+    )
+
+
+def hat6(xi: ArrayLike) -> Array:
+    """4x4 matrix of ``(..., 6)`` twists ``(v, w)``, shape ``(..., 4, 4)``."""
+    xi = np.asarray(xi, dtype=float)
+    X = np.zeros(xi.shape[:-1] + (4, 4))
+    X[..., :3, :3] = hat3(xi[..., 3:])
+    X[..., :3, 3] = xi[..., :3]
+    return X
+
+
+def vee6(X: ArrayLike) -> Array:
+    """Inverse of :func:`hat6`: ``(..., 4, 4)`` -> ``(..., 6)`` as ``(v, w)``."""
+    X = np.asarray(X, dtype=float)
+    return np.concatenate([X[..., :3, 3], vee3(X[..., :3, :3])], axis=-1)
+
+
+def exp3(w: ArrayLike) -> Array:
+    r"""Rodrigues' formula :math:`R = I + \frac{\sin t}{t} W + \frac{1 - \cos t}{t^2} W^2`."""
+    w = np.asarray(w, dtype=float)
+    t = np.linalg.norm(w, axis=-1)[..., None, None]
+    W = hat3(w)
+    return np.eye(3) + _coeff_sin(t) * W + _coeff_cos(t) * (W @ W)
+
+
+def log3(R: ArrayLike) -> Array:
+    """Rotation vector of ``(..., 3, 3)`` rotations, angle in [0, pi].
+
+    The angle comes from ``atan2(|skew|, (tr R - 1)/2)``; near pi the axis is
+    read from the symmetric part ``(R + R^T)/2 - cos(t) I = (1 - cos t) a a^T``
+    and its sign from the skew part, so that the result keeps full precision
+    within 1e-9 of pi.
+    """
+    R = np.asarray(R, dtype=float)
+    s = vee3(R)  # sin(t) * axis
+    sin_t = np.linalg.norm(s, axis=-1)
+    cos_t = np.clip(0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0)
+    t = np.arctan2(sin_t, cos_t)
+
+    # Generic branch: w = t / sin(t) * s, with the series t/sin t near 0.
+    t2 = t * t
+    small = t < SERIES_THRESHOLD
+    sin_safe = np.where(small | (sin_t == 0), 1.0, sin_t)
+    factor = np.where(small, 1 + t2 / 6 + 7 * t2 * t2 / 360 + 31 * t2**3 / 15120, t / sin_safe)
+    w = factor[..., None] * s
+
+    near_pi = cos_t < _NEAR_PI_COS
+    if np.any(near_pi):
+        Rp, cp, sp, tp = R[near_pi], cos_t[near_pi], s[near_pi], t[near_pi]
+        B = 0.5 * (Rp + np.swapaxes(Rp, -1, -2)) - cp[:, None, None] * np.eye(3)
+        diag = np.diagonal(B, axis1=-2, axis2=-1)
+        k = np.argmax(diag, axis=-1)
+        rows = np.arange(len(k))
+        axis = B[rows, :, k] / np.sqrt(diag[rows, k] * (1.0 - cp))[:, None]
+        axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
+        sign = np.where(np.einsum("ij,ij->i", axis, sp) < 0, -1.0, 1.0)
+        w[near_pi] = (sign * tp)[:, None] * axis
+    return w
+
+
+def left_jacobian3(w: ArrayLike) -> Array:
+    """Left Jacobian of SO(3): ``exp3(w + d) = exp3(J_l d) exp3(w)`` to first order."""
+    w = np.asarray(w, dtype=float)
+    t = np.linalg.norm(w, axis=-1)[..., None, None]
+    W = hat3(w)
+    return np.eye(3) + _coeff_cos(t) * W + _coeff_sin3(t) * (W @ W)
+
+
+def right_jacobian3(w: ArrayLike) -> Array:
+    """Right Jacobian of SO(3) (``pin.Jexp3``): ``exp3(w + d) = exp3(w) exp3(J_r d)``."""
+    return left_jacobian3(-np.asarray(w, dtype=float))
+
+
+def right_jacobian3_inv(w: ArrayLike) -> Array:
+    """Inverse right Jacobian of SO(3), ``pin.Jlog3(exp3(w))``: ``log3(exp3(w) exp3(d)) = w + J d``."""
+    w = np.asarray(w, dtype=float)
+    t = np.linalg.norm(w, axis=-1)[..., None, None]
+    W = hat3(w)
+    return np.eye(3) + 0.5 * W + _coeff_log(t) * (W @ W)
+
+
+def exp6(xi: ArrayLike) -> Array:
+    r"""Exponential of ``(..., 6)`` twists, ``(..., 4, 4)`` transforms.
+
+    .. math:: \exp\hat\xi = \begin{pmatrix} \exp[\omega]_\times & V v \\ 0 & 1\end{pmatrix},
+              \quad V = I + \frac{1-\cos t}{t^2} W + \frac{t - \sin t}{t^3} W^2.
+    """
+    xi = np.asarray(xi, dtype=float)
+    w, v = xi[..., 3:], xi[..., :3]
+    t = np.linalg.norm(w, axis=-1)[..., None, None]
+    W = hat3(w)
+    W2 = W @ W
+    b, c = _coeff_cos(t), _coeff_sin3(t)
+    T = np.zeros(xi.shape[:-1] + (4, 4))
+    T[..., :3, :3] = np.eye(3) + _coeff_sin(t) * W + b * W2
+    T[..., :3, 3] = np.einsum("...ij,...j->...i", np.eye(3) + b * W + c * W2, v)
+    T[..., 3, 3] = 1.0
+    return T
+
+
+def log6(T: ArrayLike) -> Array:
+    """Logarithm of ``(..., 4, 4)`` transforms, ``(..., 6)`` twists ``(v, w)``, angle in [0, pi]."""
+    T = np.asarray(T, dtype=float)
+    w = log3(T[..., :3, :3])
+    t = np.linalg.norm(w, axis=-1)[..., None, None]
+    W = hat3(w)
+    V_inv = np.eye(3) - 0.5 * W + _coeff_log(t) * (W @ W)
+    v = np.einsum("...ij,...j->...i", V_inv, T[..., :3, 3])
+    return np.concatenate([v, w], axis=-1)
+
+
+def inverse(T: ArrayLike) -> Array:
+    """Inverse of ``(..., 4, 4)`` rigid transforms."""
+    T = np.asarray(T, dtype=float)
+    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
+    out = np.zeros_like(T)
+    out[..., :3, :3] = Rt
+    out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3])
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def act(T: ArrayLike, points: ArrayLike) -> Array:
+    """Apply ``(..., 4, 4)`` transforms to ``(..., 3)`` points (``pin.SE3.act`` on a point)."""
+    T = np.asarray(T, dtype=float)
+    points = np.asarray(points, dtype=float)
+    return np.einsum("...ij,...j->...i", T[..., :3, :3], points) + T[..., :3, 3]
+
+
+def adjoint(T: ArrayLike) -> Array:
+    r"""Adjoint of ``(..., 4, 4)`` transforms in Pinocchio order (``pin.SE3.action``).
+
+    .. math:: \mathrm{Ad}_T = \begin{pmatrix} R & [p]_\times R \\ 0 & R \end{pmatrix}.
+    """
+    T = np.asarray(T, dtype=float)
+    R, p = T[..., :3, :3], T[..., :3, 3]
+    Ad = np.zeros(T.shape[:-2] + (6, 6))
+    Ad[..., :3, :3] = R
+    Ad[..., 3:, 3:] = R
+    Ad[..., :3, 3:] = hat3(p) @ R
+    return Ad
+
+
+def ad(xi: ArrayLike) -> Array:
+    r"""Small adjoint (Lie bracket matrix) of ``(..., 6)`` twists, Pinocchio order.
+
+    .. math:: \mathrm{ad}_\xi = \begin{pmatrix} [\omega]_\times & [v]_\times \\ 0 & [\omega]_\times \end{pmatrix}.
+    """
+    xi = np.asarray(xi, dtype=float)
+    W = hat3(xi[..., 3:])
+    out = np.zeros(xi.shape[:-1] + (6, 6))
+    out[..., :3, :3] = W
+    out[..., 3:, 3:] = W
+    out[..., :3, 3:] = hat3(xi[..., :3])
+    return out
+
+
+def left_jacobian6(xi: ArrayLike) -> Array:
+    r"""Left Jacobian of SE(3), ``pin.Jexp6(-xi)``: ``exp(xi + d) = exp(J_l d) exp(xi)``.
+
+    Closed form as a polynomial in :math:`\Omega = \mathrm{ad}_\xi` (Okamura and
+    Park; method.md section 5, with :math:`\theta = 1`), :math:`t = |\omega|`:
+
+    .. math:: J_l = I + \frac{4 - t\sin t - 4\cos t}{2t^2}\Omega
+                  + \frac{4t - 5\sin t + t\cos t}{2t^3}\Omega^2
+                  + \frac{2 - t\sin t - 2\cos t}{2t^4}\Omega^3
+                  + \frac{2t - 3\sin t + t\cos t}{2t^5}\Omega^4.
+
+    The paper's twist coefficient matrix (eq. 6) is ``A_i = theta_i * left_jacobian6(theta_i * xi_i)``.
+    """
+    xi = np.asarray(xi, dtype=float)
+    a1, a2, a3, a4 = _left_jacobian6_coefficients(np.linalg.norm(xi[..., 3:], axis=-1)[..., None, None])
+    O1 = ad(xi)
+    O2 = O1 @ O1
+    O3 = O2 @ O1
+    O4 = O2 @ O2
+    # In place: the identification Jacobian calls this on (N, n) twists, where temporaries cost
+    # a third of the time.
+    O1 *= a1
+    O2 *= a2
+    O3 *= a3
+    O4 *= a4
+    O1 += O2
+    O1 += O3
+    O1 += O4
+    diagonal = np.arange(6)
+    O1[..., diagonal, diagonal] += 1.0
+    return O1
+
+
+def _left_jacobian6_coefficients(t: Array) -> tuple[Array, Array, Array, Array]:
+    """The four coefficients of :func:`left_jacobian6` at angles ``t``."""
+    t2 = t * t
+    t4 = t2 * t2
+    # The closed forms cancel like t**k/t**k; their series (to t**8) take over
+    # below 0.1 rad, where the first omitted term is below 1e-18.
+    t8 = t4 * t4
+    a1 = _series_or(
+        t,
+        0.5 - t4 / 720 + t4 * t2 / 20160 - t8 / 1209600,
+        lambda s: (4 - s * np.sin(s) - 4 * np.cos(s)) / (2 * s**2),
+        _JL_SERIES_THRESHOLD,
+    )
+    a2 = _series_or(
+        t,
+        1 / 6 - t4 / 5040 + t4 * t2 / 181440 - t8 / 13305600,
+        lambda s: (4 * s - 5 * np.sin(s) + s * np.cos(s)) / (2 * s**3),
+        _JL_SERIES_THRESHOLD,
+    )
+    a3 = _series_or(
+        t,
+        1 / 24 - t2 / 360 + t4 / 13440 - t4 * t2 / 907200 + t8 / 95800320,
+        lambda s: (2 - s * np.sin(s) - 2 * np.cos(s)) / (2 * s**4),
+        _JL_SERIES_THRESHOLD,
+    )
+    a4 = _series_or(
+        t,
+        1 / 120 - t2 / 2520 + t4 / 120960 - t4 * t2 / 9979200 + t8 / 1245404160,
+        lambda s: (2 * s - 3 * np.sin(s) + s * np.cos(s)) / (2 * s**5),
+        _JL_SERIES_THRESHOLD,
+    )
+    return a1, a2, a3, a4
+
+
+def right_jacobian6(xi: ArrayLike) -> Array:
+    """Right Jacobian of SE(3), ``pin.Jexp6(xi)``: ``exp(xi + d) = exp(xi) exp(J_r d)``."""
+    return left_jacobian6(-np.asarray(xi, dtype=float))
+
+
+#: A matrix is accepted as a rotation when :math:`|R^T R - I|_{max}` and :math:`|\det R - 1|` are below this.
+ROTATION_TOL = 1e-6
+
+
+def rotation_defect(R: ArrayLike) -> Array:
+    r"""How far each ``(..., 3, 3)`` matrix is from a rotation: :math:`\max(|R^T R - I|_{max}, |\det R - 1|)`.
+
+    0 for a rotation; about 1 for a reflection (det -1), a zero or a scaled matrix; NaN stays NaN.
+    """
+    R = np.asarray(R, dtype=float)
+    gram = np.swapaxes(R, -1, -2) @ R - np.eye(3)
+    return np.maximum(np.abs(gram).max(axis=(-2, -1)), np.abs(np.linalg.det(R) - 1.0))
+
+
+def check_rotations(R: ArrayLike, what: str = "rotations") -> None:
+    """Raise ``InputError`` naming the first of the ``(N, 3, 3)`` matrices that is not a rotation.
+
+    Raises:
+        InputError: a matrix is not orthonormal with determinant +1 within :data:`ROTATION_TOL`.
+    """
+    from pincal.exceptions import InputError
+
+    defect = rotation_defect(R)
+    bad = np.flatnonzero(~(defect.reshape(-1) <= ROTATION_TOL))
+    if bad.size:
+        k = int(bad[0])
+        raise InputError(
+            f"{what}: matrix {k} is not a rotation (orthonormal with det +1 within {ROTATION_TOL:g}; "
+            f"its defect is {float(defect.reshape(-1)[k]):.3g}); {bad.size} of {defect.size} matrices fail"
+        )

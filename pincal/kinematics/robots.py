@@ -1,0 +1,204 @@
+"""Robot descriptions: the packaged TX60 and the robots of example-robot-data."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import sys
+import tempfile
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import pinocchio as pin
+
+from pincal.exceptions import InputError, RobotNotFound
+
+
+@dataclass(frozen=True)
+class RobotFrames:
+    """Default calibration frames of a known robot (``base=None``: the model's root frame)."""
+
+    tool: str
+    base: str | None = None
+
+
+#: Robots whose URDF ships inside pincal (``urdf/`` in the source tree).
+PACKAGED_URDFS = {"tx60": "tx60.urdf"}
+
+#: Default base and tool frames per robot name, used by :func:`default_frames`.
+DEFAULT_FRAMES = {
+    "tx60": RobotFrames(tool="flange", base="shoulder"),
+    "ur3": RobotFrames(tool="tool0"),
+    "ur5": RobotFrames(tool="tool0"),
+    "ur10": RobotFrames(tool="tool0"),
+    "panda": RobotFrames(tool="panda_hand_tcp"),
+    "kinova": RobotFrames(tool="j2s6s200_end_effector"),
+    "xarm7": RobotFrames(tool="link_eef"),
+    "z1": RobotFrames(tool="gripperStator"),
+}
+
+
+def urdf_dir() -> Path:
+    """Folder holding the packaged robot descriptions.
+
+    Installed, they live in ``pincal/urdf`` (the wheel maps the source tree's
+    top-level ``urdf/`` there); from a source checkout they are read in place.
+    """
+    installed = Path(str(resources.files("pincal"))) / "urdf"
+    if installed.is_dir():
+        return installed
+    return Path(__file__).resolve().parents[2] / "urdf"
+
+
+def _erd_names() -> list[str]:
+    import example_robot_data as erd
+
+    return sorted(erd.robots_loader.ROBOTS)
+
+
+def known_robots() -> list[str]:
+    """Names :func:`load_robot` accepts: pincal's own, then example-robot-data's."""
+    return sorted(PACKAGED_URDFS) + [n for n in _erd_names() if n not in PACKAGED_URDFS]
+
+
+def robot_urdf_path(name: str) -> Path:
+    """Path of the URDF behind a robot name (packaged or from example-robot-data)."""
+    if name in PACKAGED_URDFS:
+        return urdf_dir() / PACKAGED_URDFS[name]
+    import example_robot_data as erd
+
+    if name not in erd.robots_loader.ROBOTS:
+        raise RobotNotFound(name, known_robots())
+    loader = erd.robots_loader.ROBOTS[name]()
+    return Path(loader.df_path)
+
+
+def load_robot(name: str) -> pin.Model:
+    """Load a robot's kinematic model by name.
+
+    Args:
+        name: ``"tx60"`` (pincal's packaged Staubli TX60) or any robot of
+            example-robot-data (``"ur5"``, ``"ur10"``, ``"panda"``, ...).
+
+    Returns:
+        The ``pin.Model`` (fixed base).
+
+    Raises:
+        RobotNotFound: the name is unknown; the message lists the valid names.
+    """
+    if name in PACKAGED_URDFS:
+        return pin.buildModelFromUrdf(str(urdf_dir() / PACKAGED_URDFS[name]))
+    import example_robot_data as erd
+
+    if name not in erd.robots_loader.ROBOTS:
+        raise RobotNotFound(name, known_robots())
+    return erd.load(name).model
+
+
+def default_frames(name: str) -> RobotFrames | None:
+    """Default ``(tool, base)`` frames for a known robot name, or ``None``."""
+    return DEFAULT_FRAMES.get(name)
+
+
+def load_urdf(path: str | Path) -> pin.Model:
+    """Build a fixed-base ``pin.Model`` from a URDF file.
+
+    Raises:
+        InputError: the file is missing or Pinocchio cannot parse it (the message names the file).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such URDF file")
+    with _captured_stderr() as said:
+        try:
+            return pin.buildModelFromUrdf(str(path))
+        except (RuntimeError, ValueError) as exc:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            reason = "; ".join(said())
+            raise InputError(
+                f"{path}: not a URDF Pinocchio can read ({first}{': ' if reason else ''}{reason})"
+            ) from exc
+
+
+def error_reason(exc: BaseException) -> str:
+    """The message of a C++ exception without its source locations (file, function, line), in one line.
+
+    coal's mesh loader raises ``From file: .../assimp.cpp / in function: ... / at line: 91 /
+    message: Could not load resource ...``: only what follows ``message:`` tells the user anything.
+    """
+    kept = []
+    for line in str(exc).strip().splitlines():
+        line = line.strip()
+        if not line or re.match(r"(From file:|in function:|at line:?\s*\d+)", line):
+            continue
+        kept.append(line.removeprefix("message:").strip())
+    return "; ".join(kept) if kept else type(exc).__name__
+
+
+@contextlib.contextmanager
+def _captured_stderr() -> Iterator[Callable[[], list[str]]]:
+    """Capture what C++ code (urdfdom) prints on file descriptor 2; yields a function returning its lines.
+
+    urdfdom prints ``Error: ...`` and ``at line N in .../model.cpp`` before raising; pincal puts
+    the reason into its own one-line error instead and drops the C++ source locations. What was
+    printed by a parse that succeeds is passed on to stderr (without the source locations).
+    """
+    sys.stderr.flush()
+    try:
+        saved = os.dup(2)
+    except OSError:  # no file descriptor 2: nothing to capture
+        yield lambda: []
+        return
+    lines: list[str] = []
+    with tempfile.TemporaryFile() as capture:
+        os.dup2(capture.fileno(), 2)
+
+        def read() -> list[str]:
+            capture.seek(0)
+            text = capture.read().decode("utf-8", "replace")
+            lines[:] = [
+                line.strip().removeprefix("Error:").strip()
+                for line in text.splitlines()
+                if line.strip() and not re.match(r"\s*at line \d+ in \S+\.(cpp|hpp|h|hxx)\s*$", line)
+            ]
+            return lines
+
+        failed = True
+        try:
+            yield read
+            failed = False
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            if not failed and read():
+                print("\n".join(lines), file=sys.stderr)
+
+
+#: Words in a frame name that suggest a tool frame (matched case-insensitively).
+TOOL_FRAME_WORDS = ("tcp", "tool", "flange", "eef", "ee_", "end_effector", "effector", "hand", "gripper")
+
+
+def likely_tool_frames(model: pin.Model) -> list[str]:
+    """Frames a tool frame is likely to be, most likely first.
+
+    The candidates are the ends of the kinematic tree: frames no other frame hangs from and
+    that move with at least one joint. Those whose name holds a word of
+    :data:`TOOL_FRAME_WORDS` come first; the rest keep the model's order.
+    """
+    parents = {f.parentFrame for f in model.frames}
+    ends = [k for k, f in enumerate(model.frames) if k not in parents and f.parentJoint != 0]
+    return [model.frames[k].name for k in sorted(ends, key=lambda k: not _tool_like(model.frames[k].name))]
+
+
+def frames_tool_first(model: pin.Model) -> list[str]:
+    """Every frame name of the model, :func:`likely_tool_frames` first, then the others in order."""
+    likely = likely_tool_frames(model)
+    return likely + [f.name for f in model.frames if f.name not in likely]
+
+
+def _tool_like(name: str) -> bool:
+    lowered = name.lower() + "_"
+    return any(word in lowered for word in TOOL_FRAME_WORDS)

@@ -1,0 +1,173 @@
+"""The header of a measurement file: which column holds what, in which unit.
+
+:func:`_parse_header` checks the header cells against the chain (joint names or ``q1..qn``,
+required and optional groups, units that fit what a column holds) and returns one
+:class:`_Column` per cell; any problem is a :class:`~pincal.measurements.csv_format.DataError`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from pincal.kinematics.poe import REVOLUTE, PoeModel
+from pincal.measurements.csv_format import (
+    _COLUMN,
+    _POSITION,
+    _QUATERNION,
+    _ROTVEC,
+    ANGLE_UNITS,
+    LENGTH_UNITS,
+    DataError,
+    _index_names,
+)
+
+if TYPE_CHECKING:
+    pass
+
+
+_JOINT_INDEX = re.compile(r"q([1-9][0-9]*)")
+
+
+# ---------------------------------------------------------------------- reading
+@dataclass(frozen=True)
+class _Column:
+    """One header cell: what it holds and the factor from its unit to SI."""
+
+    header: str  # the header cell as written (stripped)
+    name: str  # without the unit suffix
+    unit: str | None
+    role: str  # "joint", "position", "quaternion", "rotvec", "target" or "weight"
+    slot: int  # chain index (joint), axis (position, rotvec) or component (quaternion)
+    scale: float = 1.0
+
+
+def _joint_styles(poe: PoeModel) -> str:
+    """``q1..q6 or joint_1, ..., joint_6``: the two ways to name the joint columns."""
+    names = poe.joint_names
+    shown = ", ".join(names) if len(names) <= 3 else f"{names[0]}, ..., {names[-1]}"
+    return f"q1..q{poe.n_joints} or {shown}"
+
+
+def _of_role(columns: Sequence[_Column], role: str) -> list[_Column]:
+    return [c for c in columns if c.role == role]
+
+
+def _parse_header(cells: list[str], poe: PoeModel, where: str, line: int) -> list[_Column]:
+    n = poe.n_joints
+    fixed = {name: ("position", k) for k, name in enumerate(_POSITION)}
+    fixed |= {name: ("quaternion", k) for k, name in enumerate(_QUATERNION)}
+    fixed |= {name: ("rotvec", k) for k, name in enumerate(_ROTVEC)}
+    fixed |= {"target": ("target", 0), "weight": ("weight", 0)}
+    accepted = (
+        f"accepted columns: q1..q{n} or {', '.join(poe.joint_names)}; x, y, z; qx, qy, qz, qw or rx, ry, rz; "
+        "target; weight; with an optional unit in brackets such as 'x[mm]'"
+    )
+
+    columns: list[_Column] = []
+    styles: dict[str, str] = {}  # joint-column style -> first header of that style
+    by_name: dict[str, str] = {}
+    for k, cell in enumerate(cells, start=1):
+        header = cell.strip()
+        match = _COLUMN.fullmatch(header)
+        if not header:
+            raise DataError(where, f"header cell {k} is empty; every column needs a name", line=line)
+        name, unit = (match["name"], match["unit"]) if match else (header, None)
+        index = _JOINT_INDEX.fullmatch(name)
+        if match and name in fixed:
+            role, slot = fixed[name]
+        elif match and index:
+            role, slot = "joint", int(index[1]) - 1
+            styles.setdefault("q1..qn", header)
+        elif match and name in poe.joint_names:
+            role, slot = "joint", poe.joint_names.index(name)
+            styles.setdefault("joint-name", header)
+        else:
+            hint = " (columns must be separated by commas)" if (";" in header or "\t" in header) else ""
+            raise DataError(where, f"unknown column{hint}; {accepted}", line=line, columns=header)
+        if name in by_name:
+            raise DataError(where, f"duplicate column, also given as {by_name[name]!r}", line=line, columns=header)
+        by_name[name] = header
+        columns.append(_Column(header, name, unit, role, slot))
+
+    if len(styles) == 2:
+        raise DataError(
+            where,
+            f"joint columns mix the q1..qn style ({styles['q1..qn']!r}) with joint names "
+            f"({styles['joint-name']!r}); use one style",
+            line=line,
+            columns=styles["joint-name"],
+        )
+    joint_cols = _of_role(columns, "joint")
+    slots = {c.slot for c in joint_cols}
+    if len(joint_cols) != n or slots != set(range(n)):
+        names = poe.joint_names if "joint-name" in styles else _index_names(n)
+        missing = [names[i] for i in range(n) if i not in slots]
+        extra = [c.header for c in joint_cols if c.slot >= n]
+        detail = "; ".join(
+            ([f"missing: {', '.join(missing)}"] if missing else [])
+            + ([f"not joints of the {n}-joint chain: {', '.join(extra)}"] if extra else [])
+        )
+        raise DataError(
+            where,
+            f"expected {n} joint columns {_joint_styles(poe)}, found {len(joint_cols)}"
+            + (f" ({detail})" if detail else ""),
+            line=line,
+        )
+    for name in _POSITION:
+        if name not in by_name:
+            raise DataError(
+                where,
+                f"required column missing; a file needs x, y, z and the joint columns {_joint_styles(poe)}",
+                line=line,
+                columns=name,
+            )
+    groups = {"quaternion": _QUATERNION, "rotvec": _ROTVEC}
+    for role, names in groups.items():
+        present = [c.header for c in _of_role(columns, role)]
+        for name in names:
+            if present and name not in by_name:
+                raise DataError(
+                    where,
+                    f"column missing: give all of {', '.join(names)} or none of them (found {', '.join(present)})",
+                    line=line,
+                    columns=name,
+                )
+    if _of_role(columns, "quaternion") and _of_role(columns, "rotvec"):
+        raise DataError(
+            where,
+            "both a quaternion (qx, qy, qz, qw) and a rotation vector (rx, ry, rz); give one orientation",
+            line=line,
+            columns=(by_name["qx"], by_name["rx"]),
+        )
+    return [dataclasses.replace(c, scale=_unit_scale(c, poe, where, line)) for c in columns]
+
+
+def _unit_scale(col: _Column, poe: PoeModel, where: str, line: int) -> float:
+    """SI size of one unit of the column's declared unit (checked against what the column holds)."""
+    if col.role == "joint":
+        kind = poe.joint_kinds[col.slot]
+        what = f"{kind} joint {poe.joint_names[col.slot]!r}"
+        accepted, other = (ANGLE_UNITS, LENGTH_UNITS) if kind == REVOLUTE else (LENGTH_UNITS, ANGLE_UNITS)
+    elif col.role == "position":
+        what, accepted, other = "a position", LENGTH_UNITS, ANGLE_UNITS
+    elif col.role == "rotvec":
+        what, accepted, other = "a rotation vector", ANGLE_UNITS, LENGTH_UNITS
+    else:
+        if col.unit is not None:
+            raise DataError(
+                where, f"a {col.role} column takes no unit; write {col.name!r}", line=line, columns=col.header
+            )
+        return 1.0
+    if col.unit is None:
+        return 1.0
+    if col.unit in accepted:
+        return accepted[col.unit]
+    if col.unit in other:
+        problem = f"{'length' if other is LENGTH_UNITS else 'angle'} unit {col.unit!r} on {what}"
+    else:
+        problem = f"unknown unit {col.unit!r}"
+    raise DataError(where, f"{problem}; expected one of {', '.join(accepted)}", line=line, columns=col.header)

@@ -1,0 +1,239 @@
+"""Calibration results on disk: ``report.json`` written whole, and read back into models.
+
+A result folder (written by ``pincal calibrate`` / ``pincal demo``) holds ``report.json`` (the
+dict of :meth:`IdentificationResult.report` plus where the robot came from), the calibrated
+URDF and plots. :func:`load_calibration` rebuilds the nominal and calibrated models from the
+report alone, so that later commands (export, compensate, view) work from the folder.
+
+``write_text_atomic`` and ``write_json_atomic`` moved to :mod:`pincal.files` (writing files
+whole or not at all); they stay importable from here.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pincal.exceptions import InputError
+from pincal.files import read_json_file, write_json_atomic, write_text_atomic
+from pincal.identification.result import IdentificationResult
+from pincal.kinematics.compliance import GravityDeflection, with_compliance
+from pincal.kinematics.error_model import ERROR_MODELS, ErrorModel, make_error_model
+from pincal.kinematics.lie import Array
+from pincal.kinematics.poe import PoeModel
+from pincal.kinematics.robots import load_robot, load_urdf
+
+__all__ = [
+    "NOMINAL_URDF",
+    "REPORT_FILE",
+    "LoadedCalibration",
+    "load_calibration",
+    "copy_nominal_urdf",
+    "file_sha256",
+    "report_with_source",
+    "save_report",
+    "write_json_atomic",
+    "write_text_atomic",
+]
+
+REPORT_FILE = "report.json"
+CALIBRATED_URDF = "calibrated.urdf"
+IDENTIFICATION_CSV = "identification.csv"
+VALIDATION_CSV = "validation.csv"
+
+
+def report_with_source(
+    result: IdentificationResult, robot_name: str | None = None, urdf: str | Path | None = None
+) -> dict:
+    """``result.report()`` plus the robot's source (a robot name or a URDF path) for :func:`load_calibration`."""
+    if (robot_name is None) == (urdf is None):
+        raise InputError("give the robot's name or its URDF path (exactly one)")
+    report = result.report()
+    report["robot"]["name"] = robot_name
+    report["robot"]["urdf"] = None if urdf is None else str(Path(urdf).resolve())
+    return report
+
+
+def save_report(
+    result: IdentificationResult, path: str | Path, robot_name: str | None = None, urdf: str | Path | None = None
+) -> dict:
+    """Write ``report.json`` (atomically) and return the dict written."""
+    report = report_with_source(result, robot_name, urdf)
+    write_json_atomic(report, path)
+    return report
+
+
+@dataclass(frozen=True, eq=False)
+class LoadedCalibration:
+    """A calibration read back from its report.
+
+    Attributes:
+        nominal: the nominal model, rebuilt from the robot source and frames.
+        model: the calibrated model (``error_model.poe(parameters)``).
+        error_model: the parameterisation named in the report.
+        parameters: the identified parameters.
+        report: the whole report dict.
+        path: the report file.
+        nominal_urdf: the URDF the nominal model was built from: the result folder's copy
+            (:data:`NOMINAL_URDF`) when it has one, else the original; None for a robot name.
+        notes: what the user should know (e.g. the original URDF changed since the calibration).
+    """
+
+    nominal: PoeModel
+    model: PoeModel
+    error_model: ErrorModel
+    parameters: Array
+    report: dict
+    path: Path
+    nominal_urdf: Path | None = None
+    notes: tuple[str, ...] = ()
+
+    @property
+    def urdf(self) -> Path:
+        """The nominal URDF to export from and draw meshes with.
+
+        The original file while it is unchanged (its relative mesh paths resolve there), else
+        the result folder's copy; the packaged or example-robot-data file for a robot name.
+        """
+        from pincal.kinematics.robots import robot_urdf_path
+
+        value = self.report["robot"].get("urdf")
+        if value is None:
+            return robot_urdf_path(self.report["robot"]["name"])
+        original = Path(value)
+        return self.nominal_urdf if self.nominal_urdf is not None and not _same_bytes(original, self) else original
+
+
+def load_calibration(path: str | Path) -> LoadedCalibration:
+    """Rebuild the nominal and calibrated models from a ``report.json`` (or the folder holding it).
+
+    Raises:
+        InputError: the file is missing, not JSON, or lacks what the rebuild needs (named).
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = path / REPORT_FILE
+    if not path.is_file():
+        raise InputError(f"{path}: no such report file (expected a result folder with {REPORT_FILE})")
+    report = read_json_file(path, "report")
+    robot = _field(report, "robot", dict, path)
+    name, urdf = (
+        _field(robot, "name", (str, type(None)), path, "robot."),
+        _field(robot, "urdf", (str, type(None)), path, "robot."),
+    )
+    tool = _field(robot, "tool_frame", str, path, "robot.")
+    base = _field(robot, "base_frame", (str, type(None)), path, "robot.")
+    em_name = _field(report, "error_model", str, path)
+    if em_name not in ERROR_MODELS:
+        raise InputError(f"{path}: error_model {em_name!r} is not one of {', '.join(sorted(ERROR_MODELS))}")
+    values = finite_array(
+        _field(_field(report, "parameters", dict, path), "values", list, path, "parameters."), path, "parameters.values"
+    )
+    if values.ndim != 1:
+        raise InputError(f"{path}: parameters.values must be a list of numbers, got shape {values.shape}")
+    for key, shape in (("target_points_m", (-1, 3)), ("tracker_from_base", (4, 4))):
+        if report.get(key) is not None:
+            array = finite_array(report[key], path, key)
+            if array.ndim != 2 or array.shape[1] != shape[1] or (shape[0] > 0 and array.shape[0] != shape[0]):
+                raise InputError(f"{path}: {key} must have shape {shape} (-1: any), got {array.shape}")
+    if name is None and urdf is None:
+        raise InputError(f"{path}: the report names neither a robot nor a URDF")
+    nominal_urdf: Path | None = None
+    notes: tuple[str, ...] = ()
+    if name is not None:
+        model = load_robot(name)
+    else:
+        nominal_urdf, notes = _nominal_urdf(path, robot, Path(str(urdf)))
+        model = load_urdf(nominal_urdf)
+    nominal = PoeModel.from_pinocchio(model, tool, base)
+    em = make_error_model(em_name, nominal)
+    if values.shape != (em.n_params,):
+        raise InputError(f"{path}: {values.size} parameters, the {em_name} model of this robot has {em.n_params}")
+    if robot.get("joint_names", list(nominal.joint_names)) != list(nominal.joint_names):
+        raise InputError(f"{path}: the report's joints {robot.get('joint_names')} are not the robot's")
+    calibrated = em.poe(values)
+    if report.get("compliance"):
+        deflection = GravityDeflection.from_dict(report["compliance"], nominal, str(path))
+        calibrated = with_compliance(calibrated, deflection)
+    return LoadedCalibration(
+        nominal=nominal,
+        model=calibrated,
+        error_model=em,
+        parameters=values,
+        report=report,
+        path=path,
+        nominal_urdf=nominal_urdf,
+        notes=notes,
+    )
+
+
+def _same_bytes(original: Path, loaded: LoadedCalibration) -> bool:
+    """Whether ``original`` still holds the bytes the calibration was made from."""
+    digest = loaded.report["robot"].get("urdf_sha256")
+    return digest is None or (original.is_file() and file_sha256(original) == digest)
+
+
+def _nominal_urdf(path: Path, robot: dict, original: Path) -> tuple[Path, tuple[str, ...]]:
+    """The URDF to rebuild the nominal model from: the folder's copy, checked by its hash; and notes."""
+    copy_name = robot.get("urdf_copy")
+    if copy_name is None:  # a folder written before copies were made
+        return original, ()
+    digest = _field(robot, "urdf_sha256", str, path, "robot.")
+    if not isinstance(copy_name, str) or Path(copy_name).name != copy_name:
+        raise InputError(f"{path}: robot.urdf_copy must be a file name in the result folder, got {copy_name!r}")
+    copy = path.parent / copy_name
+    if not copy.is_file():
+        raise InputError(f"{path}: the result folder lacks {copy_name}, its copy of the nominal URDF")
+    if file_sha256(copy) != digest:
+        raise InputError(f"{copy}: changed since the calibration (SHA-256 differs from report.json's); restore it")
+    if not original.is_file():
+        return copy, (f"note: {original} is gone; using the result folder's copy {copy}",)
+    if file_sha256(original) != digest:
+        return copy, (f"warning: {original} changed since the calibration; using the result folder's copy {copy}",)
+    return copy, ()
+
+
+#: The result folder's copy of the nominal URDF (written when the robot came from a URDF file).
+NOMINAL_URDF = "nominal.urdf"
+
+
+def file_sha256(path: Path) -> str:
+    """The SHA-256 of a file's bytes, in hex."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def copy_nominal_urdf(urdf: str | Path, folder: Path) -> dict[str, str]:
+    """Copy the nominal URDF into a result folder (bytes as given, mesh paths unchanged).
+
+    Returns:
+        The report's ``robot`` entries: ``urdf_copy`` (:data:`NOMINAL_URDF`) and ``urdf_sha256``.
+    """
+    data = Path(urdf).read_bytes()
+    (folder / NOMINAL_URDF).write_bytes(data)
+    return {"urdf_copy": NOMINAL_URDF, "urdf_sha256": hashlib.sha256(data).hexdigest()}
+
+
+def _field(data: Any, key: str, kind: type | tuple[type, ...], path: Path, prefix: str = "") -> Any:
+    """``data[key]``, checked to be of ``kind``; a missing key or another type is an ``InputError``."""
+    if not isinstance(data, dict) or key not in data:
+        raise InputError(f"{path}: the report lacks {prefix}{key} (written by an older or other program?)")
+    value = data[key]
+    if not isinstance(value, kind) or isinstance(value, bool):
+        names = " or ".join(k.__name__ for k in (kind if isinstance(kind, tuple) else (kind,)))
+        raise InputError(f"{path}: {prefix}{key} must be {names}, got {type(value).__name__}")
+    return value
+
+
+def finite_array(value: Any, path: Path | str, what: str) -> Array:
+    """``value`` as a float array of finite numbers; anything else is an ``InputError`` naming ``what``."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InputError(f"{path}: {what} must be numbers ({type(exc).__name__}: {exc})") from exc
+    if not np.all(np.isfinite(array)):
+        raise InputError(f"{path}: {what} holds a value that is not a finite number")
+    return array

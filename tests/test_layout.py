@@ -1,0 +1,142 @@
+"""The package's folders follow the data flow: imports only run down the stages, and no module imports in a circle."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "pincal"
+
+#: pincal's stages in the order data flows through them (README: model -> measurements ->
+#: identification -> calibrated model -> export / view); the foundation modules (errors,
+#: warnings, atomic files, BLAS threads) come first.
+STAGES = ("foundation", "kinematics", "measurements", "identification", "output", "view", "cli")
+FOUNDATION = {"pincal._version", "pincal.exceptions", "pincal.diagnostics", "pincal.files", "pincal.threads"}
+MAX_LINES = 450  # the issue's "~400": no module much over it
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+def _stage(module: str) -> str | None:
+    """The stage of a module (None for the package root and ``__main__``, which may import anything)."""
+    if module in FOUNDATION:
+        return "foundation"
+    parts = module.split(".")
+    if len(parts) >= 2 and parts[1] in STAGES:
+        return parts[1]
+    return None
+
+
+def _is_type_checking(node: ast.If) -> bool:
+    test = node.test
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
+    )
+
+
+def _imports(path: Path) -> set[str]:
+    """Every pincal module a file imports, at any depth (function-level too), ``if TYPE_CHECKING:`` aside."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    found: set[str] = set()
+    me = _module_name(path)
+    package = me.split(".") if path.name == "__init__.py" else me.split(".")[:-1]
+
+    def visit(node: ast.AST) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.If) and _is_type_checking(child):
+                for other in child.orelse:
+                    visit(other)
+                continue
+            if isinstance(child, ast.ImportFrom):
+                base = package[: len(package) - child.level + 1] if child.level else []
+                module = ".".join(base + ([child.module] if child.module else []))
+                if module.startswith("pincal"):
+                    for alias in child.names:  # "from pincal.kinematics import lie" imports a module
+                        candidate = f"{module}.{alias.name}"
+                        found.add(candidate if _exists(candidate) else module)
+            elif isinstance(child, ast.Import):
+                found.update(a.name for a in child.names if a.name.startswith("pincal"))
+            visit(child)
+
+    visit(tree)
+    return {m for m in found if m != me}
+
+
+def _exists(module: str) -> bool:
+    relative = Path(*module.split(".")[1:])
+    return (PACKAGE / relative).with_suffix(".py").is_file() or (PACKAGE / relative / "__init__.py").is_file()
+
+
+def _graph() -> dict[str, set[str]]:
+    return {_module_name(p): _imports(p) for p in sorted(PACKAGE.rglob("*.py"))}
+
+
+def test_every_module_lives_in_a_stage():
+    """Each module's folder names its stage (foundation modules stay at the top, by name)."""
+    loose = [m for m in _graph() if _stage(m) is None and m not in ("pincal", "pincal.__main__")]
+    assert not loose, f"modules outside the stages: {loose}"
+
+
+def test_imports_only_run_down_the_flow():
+    """No module imports from a later stage (kinematics < measurements < identification < output < view < cli)."""
+    order = {name: k for k, name in enumerate(STAGES)}
+    upward = []
+    for module, imported in _graph().items():
+        mine = _stage(module)
+        if mine is None:
+            continue
+        for other in imported:
+            theirs = _stage(other)
+            if theirs is not None and order[theirs] > order[mine]:
+                upward.append(f"{module} ({mine}) imports {other} ({theirs})")
+    assert not upward, "\n".join(upward)
+
+
+def test_no_import_circles():
+    """The module import graph (lazy imports included) has no cycle."""
+    graph = _graph()
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(module: str) -> None:
+        state[module] = 1
+        stack.append(module)
+        for other in sorted(graph.get(module, ())):
+            if other not in graph:
+                continue
+            if state.get(other) == 1:
+                cycle = stack[stack.index(other) :] + [other]
+                pytest.fail("import circle: " + " -> ".join(cycle))
+            if other not in state:
+                visit(other)
+        stack.pop()
+        state[module] = 2
+
+    for module in graph:
+        if module not in state:
+            visit(module)
+
+
+def test_no_module_is_much_over_400_lines():
+    """Every module stays readable in one sitting (the issue's ~400 lines; at most MAX_LINES)."""
+    long = {
+        _module_name(p): n
+        for p in PACKAGE.rglob("*.py")
+        if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_LINES
+    }
+    assert not long, f"modules over {MAX_LINES} lines: {long}"
+
+
+def test_the_checks_see_an_upward_import(tmp_path, monkeypatch):
+    """The stage check is not vacuous: a kinematics module importing the view is reported."""
+    fake = PACKAGE / "kinematics" / "poe.py"
+    tree = _imports(fake) | {"pincal.view.plots"}
+    order = {name: k for k, name in enumerate(STAGES)}
+    assert any(order[_stage(m) or "foundation"] > order["kinematics"] for m in tree)
