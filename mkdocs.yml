@@ -3,7 +3,6 @@
 # anchors, and mkdocstrings-python reads pincal's Google-style docstrings as they are.
 site_name: pincal
 site_description: Kinematic calibration of serial robots for Pinocchio
-repo_url: https://github.com/pincal/pincal
 docs_dir: docs
 theme:
   name: readthedocs
