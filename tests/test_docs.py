@@ -102,6 +102,20 @@ def test_hook_reads_the_api_pages():
         assert any(m == f"pincal.{stage}" or m.startswith(f"pincal.{stage}.") for m in modules), stage
 
 
+def test_every_module_has_an_api_page():
+    """Every public module and package of pincal is named by a '::: module' line of an API page."""
+    hooks = _load_hooks()
+    documented = set(hooks.documented_modules(DOCS))
+    modules = set()
+    for path in (ROOT / "pincal").rglob("*.py"):
+        parts = path.relative_to(ROOT).with_suffix("").parts
+        parts = parts[:-1] if parts[-1] == "__init__" else parts
+        if not any(part.startswith("_") for part in parts):
+            modules.add(".".join(parts))
+    assert sorted(modules - documented) == []
+    assert sorted(documented - modules) == []
+
+
 def test_every_documented_public_object_has_a_docstring():
     """No public function, class, method or property of a documented module lacks a docstring."""
     pytest.importorskip("griffe")
