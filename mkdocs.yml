@@ -50,6 +50,7 @@ nav:
       - Compensation: guide/compensation.md
       - The view: guide/view.md
       - Joint compliance: guide/compliance.md
+      - What pincal promises: guide/promises.md
   - The method: method.md
   - Benchmarks: benchmarks.md
   - Reference:
