@@ -39,6 +39,15 @@ def test_readme_keeps_the_ci_blocks():
         assert marker in text, f"README.md lost {marker.splitlines()[0]}"
 
 
+def test_readme_links_resolve():
+    """Every relative link and image of the README names a file of the repository."""
+    targets = re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", README.read_text())
+    relative = [target for target in targets if "://" not in target]
+    assert relative, "the README links into no page"
+    missing = [target for target in relative if not (ROOT / target).is_file()]
+    assert missing == [], f"README.md links to missing files: {missing}"
+
+
 def test_docs_pages_have_python_examples():
     """The docs hold Python examples (so the next test cannot pass on an empty list)."""
     blocks = [page for page in _doc_pages() for _ in PYTHON_BLOCK.findall(page.read_text())]
