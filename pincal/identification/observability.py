@@ -35,11 +35,17 @@ class JacobianSource(Protocol):
     """What the indices need: a start, a Jacobian and the rows (a CalibrationProblem or a FreeParameters view)."""
 
     @property
-    def measurements(self) -> MeasurementSet: ...  # noqa: D102
+    def measurements(self) -> MeasurementSet:
+        """The identification rows."""
+        ...
 
-    def zero(self) -> Array: ...  # noqa: D102
+    def zero(self) -> Array:
+        """The parameter vector to linearise at (the start)."""
+        ...
 
-    def jacobian(self, p: ArrayLike) -> tuple[Array, Array]: ...  # noqa: D102
+    def jacobian(self, p: ArrayLike) -> tuple[Array, Array]:
+        """Weighted residuals and their Jacobian at ``p``."""
+        ...
 
 
 SCALINGS = ("unit", "none")
