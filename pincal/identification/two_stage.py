@@ -307,7 +307,12 @@ def calibrate(
     problem, p_start = problems[chosen_candidate.key], starts[chosen_candidate.key]
     em = problem.error_model
     validation_problem = None if validation is None else problem.with_measurements(validation)
-    if chosen_candidate.key != base_key or outliers == "reject":  # else J0 and the scan are this problem's
+    rigid_of_base = base_key == f"{chosen_candidate.key}+compliance"
+    if rigid_of_base and outliers != "reject":
+        # The same problem without its compliance block: the start's Jacobian loses those (last)
+        # columns, and the scan, which offers them a place last, decides the others alike.
+        J0, free_mask = J0[:, : problem.n_params], free_mask[: problem.n_params]
+    elif chosen_candidate.key != base_key or outliers == "reject":  # else J0 and the scan are this problem's
         _, J0 = problem.jacobian(p_start)
         free_mask = _free_mask(problem, s, J0)
     observable = free_mask
