@@ -3,7 +3,7 @@
 pincal's linear algebra is small: :math:`J^T J` of a few thousand residuals by 42 columns, 6 x 6
 solves per pose. A multi-threaded BLAS splits even these across cores and waits for all of
 them; on a machine whose other cores are busy, every call then waits for a time slice. On this
-project's 2-core machine (``scripts/benchmark.py --busy``, README "Measured") the default
+project's 2-core machine (``scripts/benchmark.py --busy``, docs/benchmarks.md) the default
 calibration of 110 poses took 0.24 s on one thread and 0.42 s on the BLAS's own two, and with
 one busy process 0.28 s against 0.78 s (issue 13 saw 0.08 s against 0.76 s). One thread is as
 fast on a quiet machine and steady on a busy one.

@@ -3,7 +3,7 @@
 A result folder (``--out DIR``) is written whole or not at all (:mod:`pincal.output.folders`) and holds:
 
 - ``report.json``: :meth:`IdentificationResult.report` plus the robot's source and the files
-  (schema in the README, "report.json");
+  (schema: docs/reference/report-json.md);
 - ``calibrated.urdf`` (and, for the ``poe42`` error model, the sidecar of joint gains and
   pitches a URDF cannot hold), from :func:`pincal.output.export.export_urdf`;
 - ``identification.csv`` and ``validation.csv``: the rows used (``pincal view DIR`` reads them);

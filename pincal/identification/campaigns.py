@@ -68,7 +68,7 @@ class StressCase:
     frame: str = "tracker"
 
 
-#: The stress cases of the default's design (README, "A default that generalises").
+#: The stress cases of the default's design (docs/method.md, "Stress cases").
 STRESS_CASES = (
     StressCase("sparse, 1 reflector, 0.3 mm", "tx60", 35, 1, 0.3),
     StressCase("sparse, 3 reflectors, 0.3 mm", "tx60", 35, 3, 0.3),

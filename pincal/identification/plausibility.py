@@ -20,7 +20,7 @@ reads an :class:`~pincal.identification.IdentificationResult` (nothing else) and
 - ``prediction-unsupported``: a predicted accuracy the data cannot support (no degrees of
   freedom, or a validation error far above what identification and prediction give).
 
-Thresholds are module constants, stated in the README ("What pincal promises").
+Thresholds are module constants, stated in docs/guide/promises.md ("Warned").
 """
 
 from __future__ import annotations

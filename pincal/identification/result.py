@@ -174,7 +174,7 @@ class IdentificationResult:
 
     # ------------------------------------------------------------------ reports
     def report(self) -> dict[str, Any]:
-        """A JSON-ready dict of everything the calibration found (schema in the README)."""
+        """A JSON-ready dict of everything the calibration found (schema: docs/reference/report-json.md)."""
         from pincal._version import __version__
 
         def stats(s: ErrorStats | None) -> dict[str, Any] | None:

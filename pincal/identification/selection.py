@@ -356,7 +356,7 @@ def choose(scores: Sequence[CandidateScore], allow_nominal: bool = True) -> Cand
     the compliance block is added only when its pick beats that by more than
     :data:`COMPLIANCE_STANDARD_ERRORS` standard errors (a non-geometric effect must show itself
     clearly in held-out poses: on the simulated stress cases a real compliance showed 3.3-5.4
-    standard errors, a spurious one up to 1.4; on the IRB 120, 3.0 and 3.2). Chosen from measurement (README,
+    standard errors, a spurious one up to 1.4; on the IRB 120, 3.0 and 3.2). Chosen from measurement (docs/method.md,
     "A default that generalises"): on 14 simulated sparse, noisy, compliant, other-region and
     other-day campaigns, never worse than the registered nominal model on validation; plain
     minimum-CV choices were up to 13 % worse. With ``allow_nominal=False`` (the user fixed the

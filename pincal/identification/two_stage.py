@@ -113,7 +113,7 @@ def _default_pack() -> PackSettings:
 
 @dataclass(frozen=True)
 class CalibrationSettings:
-    """Every knob of :func:`calibrate`, with the defaults chosen by measurement (README).
+    """Every knob of :func:`calibrate`, with the defaults chosen by measurement (docs/method.md).
 
     Attributes:
         pack: grey-wolf pack size, budget, C variant and early stop.

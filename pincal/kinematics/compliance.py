@@ -189,7 +189,7 @@ class GravityDeflection:
         return Q + self.deflection(Q)
 
     def to_dict(self) -> dict[str, Any]:
-        """The sidecar's ``"compliance"`` entry (README, "Joint compliance")."""
+        """The sidecar's ``"compliance"`` entry (docs/reference/sidecar.md)."""
         model = self.gravity_model.model
         return {
             "about": (

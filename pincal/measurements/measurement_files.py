@@ -1,8 +1,8 @@
 """pincal's CSV files: measurements (read and written) and the targets of a compensation (read).
 
-The measurement format is documented in the README ("Measurement files"):
+The measurement format is documented in docs/reference/csv-formats.md:
 :func:`read_measurements` reads one into a :class:`~pincal.measurements.MeasurementSet`,
-:func:`write_measurements` writes one. A targets file (README, "The calibrated robot out"),
+:func:`write_measurements` writes one. A targets file (docs/reference/csv-formats.md),
 read by :func:`read_targets`, follows the same rules: ``#`` comments, the header first, units in
 brackets (:data:`ANGLE_UNITS`, :data:`LENGTH_UNITS`; none means SI), columns in any order,
 joint values inside the limits (within :data:`JOINT_LIMIT_TOL`), unit quaternions (within
@@ -66,7 +66,7 @@ _LABEL = re.compile(r"[A-Za-z0-9_.\-]{1,64}")
 
 
 def read_measurements(path: str | os.PathLike[str], poe: PoeModel, *, check_limits: bool = True) -> MeasurementSet:
-    """Read a measurement CSV file (format in the README, "Measurement files").
+    """Read a measurement CSV file (format: docs/reference/csv-formats.md).
 
     Lines starting with ``#`` are comments, blank lines are skipped, the first other line is
     the header. Joint columns are ``q1..qn`` or the model's joint names, in any order; then

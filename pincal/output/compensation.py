@@ -28,8 +28,8 @@ found include the deflection at their targets; :math:`J` leaves out the deflecti
 derivative (about 1e-3 of :math:`J` for a 0.5 mm sag), which slows the convergence a little
 but does not move the solution.
 
-The CSV written by :meth:`Compensation.write_csv` is described in the README ("The calibrated
-robot out"). The targets CSV and its reader ``read_targets`` (with ``Targets``) moved to
+The CSV written by :meth:`Compensation.write_csv` is described in docs/reference/csv-formats.md
+("Compensation output"). The targets CSV and its reader ``read_targets`` (with ``Targets``) moved to
 :mod:`pincal.measurements.configurations` (one configurations format for every command); they stay
 importable from here.
 """

@@ -13,7 +13,7 @@ and the sidecar JSON keeps :math:`g_i` and :math:`h_i` (:class:`JointResidue`), 
 :math:`\xi_i = g_i(v_i' + h_i\hat\omega_i', \hat\omega_i')` exactly (:func:`apply_residues`,
 :func:`load_calibrated`). For a prismatic joint, :math:`g_i = |v_i|` and the sidecar keeps the
 rotation per unit travel :math:`\omega_i / g_i` in the joint frame. The sidecar format is
-described in the README ("The calibrated robot out"); :func:`pincal.output.export.export_urdf` writes
+described in docs/reference/sidecar.md; :func:`pincal.output.export.export_urdf` writes
 it beside the URDF.
 
 A URDF cannot hold a joint compliance either (:mod:`pincal.kinematics.compliance`): a calibrated model with
