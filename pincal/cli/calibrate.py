@@ -337,7 +337,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     cal = sub.add_parser("calibrate", help="calibrate a robot from a measurement CSV and write a result folder")
     add_robot_arguments(cal)
-    cal.add_argument("--data", required=True, metavar="D.csv", help="measurements (format: README, Measurement files)")
+    cal.add_argument(
+        "--data", required=True, metavar="D.csv", help="measurements (format: docs/reference/csv-formats.md)"
+    )
     cal.add_argument("--validation", metavar="V.csv", help="validation measurements (not used for fitting)")
     cal.add_argument(
         "--split",
@@ -381,7 +383,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="auto|none|J2,J3",
         help="joint compliance under gravity: auto (added only where cross-validation shows it predicts held-out "
         "poses better), none (a rigid robot), the listed joints, or (no value) every joint whose torque varies "
-        "(README, Joint compliance; default: auto)",
+        "(docs/guide/compliance.md; default: auto)",
     )
     cal.add_argument("--payload-kg", type=float, help="payload mass [kg] for --compliance (default: none)")
     cal.add_argument(

@@ -78,7 +78,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     source.add_argument(
         "--candidates",
         metavar="C.csv",
-        help="configurations file of candidates (joint columns q1..qn, units in brackets; README)",
+        help="configurations file of candidates (joint columns q1..qn, units in brackets; "
+        "docs/reference/csv-formats.md)",
     )
     source.add_argument(
         "--n-candidates", type=int, default=2000, help="random candidates inside the limits (default: 2000)"
@@ -91,6 +92,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--error-model", choices=["poe42", "revolute"], default="poe42", help="error model to identify (default: poe42)"
     )
     p.add_argument("--position-only", action="store_true", help="the tracker will measure points, not poses")
-    p.add_argument("--out", required=True, metavar="OUT.csv", help="configurations file to write (README)")
+    p.add_argument(
+        "--out", required=True, metavar="OUT.csv", help="configurations file to write (docs/reference/csv-formats.md)"
+    )
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.set_defaults(func=cmd_select_poses)
