@@ -22,8 +22,7 @@ import os
 import time
 
 from pincal.identification import calibrate
-from pincal.identification.campaigns import STRESS_CASES, make_campaign, validation_rms_mm
-from pincal.identification.two_stage import DEFAULT_PRIORS
+from pincal.identification.campaigns import STRESS_CASES, fixed_choice_errors, make_campaign, validation_rms_mm
 from pincal.kinematics.tables import format_table
 
 
@@ -45,20 +44,7 @@ def main() -> None:
             other_day = case.other_day
             nominal = validation_rms_mm(default, c.validation, other_day, nominal=True)
             auto = validation_rms_mm(default, c.validation, other_day)
-            fixed = {}
-            for em in ("poe42", "revolute"):
-                for prior in (None, *DEFAULT_PRIORS):
-                    r = calibrate(
-                        c.nominal,
-                        c.identification,
-                        method="lm",
-                        frame=case.frame,
-                        error_model=em,
-                        prior=prior,
-                        compliance=None,
-                    )
-                    name = em if prior is None else f"{em} {prior.length_m * 1e3:g} mm"
-                    fixed[name] = validation_rms_mm(r, c.validation, other_day)
+            fixed = fixed_choice_errors(c)
             best_name = min(fixed, key=fixed.get)
             worst_nominal = max(worst_nominal, auto / nominal)
             worst_best = max(worst_best, auto / fixed[best_name])

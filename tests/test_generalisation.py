@@ -12,7 +12,7 @@ from conftest import cached_poe
 from pincal import lie
 from pincal.cli import main
 from pincal.identification import calibrate
-from pincal.identification.campaigns import STRESS_CASES, make_campaign, validation_rms_mm
+from pincal.identification.campaigns import STRESS_CASES, fixed_choice_errors, make_campaign, validation_rms_mm
 from pincal.identification.checks import predicted_accuracy, tradeoff
 from pincal.identification.identifiability import FreeParameters, observable_parameters
 from pincal.identification.lm import LmSettings, levenberg_marquardt
@@ -22,31 +22,12 @@ from pincal.identification.residuals import CalibrationProblem
 from pincal.identification.selection import Candidate, folds_by_configuration, problems_for, select_model
 from pincal.identification.steps import registered_nominal
 from pincal.identification.tracker import initial_registration
-from pincal.identification.two_stage import DEFAULT_PRIORS
 from pincal.kinematics.error_model import Poe42
 from pincal.measurements import MeasurementSet
 from pincal.measurements.measurement_files import write_measurements
 from pincal.measurements.simulation import simulate_campaign, table2_truth
 
 REFLECTORS = np.array([[0.05, 0.0, 0.03], [-0.03, 0.04, 0.02], [0.0, -0.05, 0.06]])
-
-
-def _fixed_choices(c):
-    """Validation RMS [mm] of every fixed {poe42, revolute} x {plain, prior} choice (best in hindsight)."""
-    out = {}
-    for em in ("poe42", "revolute"):
-        for prior in (None, *DEFAULT_PRIORS):
-            r = calibrate(
-                c.nominal,
-                c.identification,
-                method="lm",
-                frame=c.case.frame,
-                error_model=em,
-                prior=prior,
-                compliance=None,
-            )
-            out[(em, prior)] = validation_rms_mm(r, c.validation, c.case.other_day)
-    return out
 
 
 # Sparse 1-reflector TX60, a sparse Panda, another day, 1 mm noise over small errors in part of
@@ -58,11 +39,11 @@ def test_default_is_never_worse_than_the_registered_nominal_and_near_the_best_ch
     default = calibrate(c.nominal, c.identification, method="lm", frame=c.case.frame)
     nominal = validation_rms_mm(default, c.validation, c.case.other_day, nominal=True)
     auto = validation_rms_mm(default, c.validation, c.case.other_day)
-    fixed = _fixed_choices(c)
+    fixed = fixed_choice_errors(c)
     assert auto <= nominal * (1 + 1e-9)
     assert auto <= 1.10 * min(fixed.values())
     if index == 9:  # the overfitting case: the paper's plain poe42 is far worse than the nominal model
-        assert fixed[("poe42", None)] > 2 * nominal
+        assert fixed["poe42"] > 2 * nominal
         assert default.selection.chosen.nominal and any(w.code == "kept-nominal" for w in default.warnings)
 
 

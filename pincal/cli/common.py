@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -101,45 +103,32 @@ def describe_workspace(box: tuple[np.ndarray, np.ndarray]) -> str:
 
 
 # ---------------------------------------------------------------------- argument types
+def _number(text: str, kind: type, ok: Callable[[float], bool], expected: str) -> Any:
+    """``text`` as an ``int`` or ``float`` for which ``ok`` holds, else an argparse error saying what was expected."""
+    try:
+        value = kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+    if not ok(value):
+        raise argparse.ArgumentTypeError(f"{text}: {expected}")
+    return value
+
+
 def seed_value(text: str) -> int:
     """A ``--seed``: an integer from 0 to 2**63 - 1 (numpy's generators take no negative seed)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if not 0 <= value < 2**63:
-        raise argparse.ArgumentTypeError(f"{text}: a seed is an integer from 0 to 2**63 - 1")
-    return value
+    return _number(text, int, lambda v: 0 <= v < 2**63, "a seed is an integer from 0 to 2**63 - 1")
 
 
 def port_value(text: str) -> int:
     """A ``--port``: a TCP port from 1 to 65535."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if not 1 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f"{text}: a port is an integer from 1 to 65535")
-    return value
+    return _number(text, int, lambda v: 1 <= v <= 65535, "a port is an integer from 1 to 65535")
 
 
 def seconds_value(text: str) -> float:
     """A ``--duration``: a finite number of seconds, zero or more."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not 0 <= value < 1e9:
-        raise argparse.ArgumentTypeError(f"{text}: a duration is a finite number of seconds, zero or more")
-    return value
+    return _number(text, float, lambda v: 0 <= v < 1e9, "a duration is a finite number of seconds, zero or more")
 
 
 def positive_value(text: str) -> float:
     """A finite positive number (``--factor``)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not 0 < value < 1e12:
-        raise argparse.ArgumentTypeError(f"{text}: expected a finite positive number")
-    return value
+    return _number(text, float, lambda v: 0 < v < 1e12, "expected a finite positive number")

@@ -228,3 +228,29 @@ def validation_rms_mm(
         fit = levenberg_marquardt(free.jacobian, free.residuals, free.zero(), LmSettings())
         dp, _ = again.errors(free.expand(fit.x))
     return float(np.sqrt(np.mean(np.sum(dp**2, axis=1)))) * 1e3
+
+
+def fixed_choice_errors(campaign: StressCampaign) -> dict[str, float]:
+    """Validation RMS [mm] of every fixed rigid choice {poe42, revolute} x {plain, each default prior}.
+
+    The best of them is the "best in hindsight" the default is judged against: no user could
+    pick it without the validation data. Keys: ``"poe42"``, ``"poe42 1 mm"``, ``"revolute 0.3 mm"``, ...
+    """
+    from pincal.identification.two_stage import DEFAULT_PRIORS, calibrate
+
+    case = campaign.case
+    out = {}
+    for em in ("poe42", "revolute"):
+        for prior in (None, *DEFAULT_PRIORS):
+            r = calibrate(
+                campaign.nominal,
+                campaign.identification,
+                method="lm",
+                frame=case.frame,
+                error_model=em,
+                prior=prior,
+                compliance=None,
+            )
+            name = em if prior is None else f"{em} {prior.length_m * 1e3:g} mm"
+            out[name] = validation_rms_mm(r, campaign.validation, case.other_day)
+    return out
