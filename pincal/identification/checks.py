@@ -133,14 +133,19 @@ def predicted_accuracy(uncertainty: Any, residual: ErrorStats, nominal: ErrorSta
 
 
 def urdf_keeps_improvement(
-    problem: CalibrationProblem, p_final: Array, p_nominal: Array, urdf_kinematics: Array | None
+    problem: CalibrationProblem,
+    p_final: Array,
+    before: ErrorStats,
+    after: ErrorStats,
+    urdf_kinematics: Array | None,
 ) -> Diagnostic | None:
     """The URDF alone (nearest URDF kinematics, no compliance) keeps less than half of the improvement.
 
     Args:
-        problem: the calibration problem.
+        problem: the calibration problem (identification rows).
         p_final: the result's parameters.
-        p_nominal: the registered nominal model's.
+        before: the registered nominal model's errors on those rows.
+        after: the result's errors on those rows.
         urdf_kinematics: the kinematic parameters of the nearest URDF model (poe42), or None
             when the kinematics are a URDF already (revolute).
     """
@@ -151,7 +156,7 @@ def urdf_keeps_improvement(
     if urdf_kinematics is not None:
         p_urdf[problem.kinematic_block] = urdf_kinematics
     p_urdf[problem.compliance_block] = 0.0  # a URDF holds no compliance
-    before, after, urdf = (error_stats(*problem.errors(p)) for p in (p_nominal, p_final, p_urdf))
+    urdf = error_stats(*problem.errors(p_urdf))
     gained = before.acpe_mm - after.acpe_mm
     if gained <= 0:
         return None

@@ -405,7 +405,7 @@ def calibrate(
         checks.tradeoff(ident_before, ident_after, "identification rows"),
         checks.tradeoff(valid_before, valid_after, "validation rows"),
         checks.predicted_accuracy(uncertainty, ident_after, ident_before),
-        checks.urdf_keeps_improvement(problem, p_final, p_start, _urdf_kinematics(problem, p_final)),
+        checks.urdf_keeps_improvement(problem, p_final, ident_before, ident_after, _urdf_kinematics(problem, p_final)),
     ]
     warnings += [w for w in found_warnings if w is not None]
     result = IdentificationResult(

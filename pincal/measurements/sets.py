@@ -14,6 +14,7 @@ The CSV format (docs, "Measurement files") lives in
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import re
 from collections.abc import Sequence
@@ -192,19 +193,23 @@ class MeasurementSet:
         """True for sets produced by pincal's simulator (their ``source`` says so)."""
         return self.source.lower().startswith("simulated")
 
-    @property
+    @functools.cached_property
     def configuration_ids(self) -> Array:
-        """``(N,)`` configuration number of each row, 0, 1, ... in order of first appearance.
+        """``(N,)`` configuration number of each row, 0, 1, ... in order of first appearance (read-only).
 
         Rows with identical joint values (several reflectors measured at one pose) share a number.
+        Computed once per set: the model choice, its folds and the checks all ask for it.
         """
         first: dict[tuple[float, ...], int] = {}
-        return np.array([first.setdefault(tuple(q), len(first)) for q in self.joints.tolist()], dtype=int)
+        ids = np.array([first.setdefault(tuple(q), len(first)) for q in self.joints.tolist()], dtype=int)
+        ids.setflags(write=False)
+        return ids
 
     @property
     def n_configurations(self) -> int:
         """Number of distinct joint-value rows (robot poses) in the set."""
-        return len({tuple(q) for q in self.joints.tolist()})
+        ids = self.configuration_ids
+        return int(ids.max()) + 1 if len(ids) else 0
 
     # ------------------------------------------------------------------ selection
     def subset(self, indices: ArrayLike) -> MeasurementSet:
