@@ -35,7 +35,7 @@ pytestmark = pytest.mark.skipif(
     bool(MISSING), reason=f"{', '.join(MISSING)} not installed (apt-get install -y chromium chromium-driver)"
 )
 
-#: Hue windows [deg] of the colour classes (see pincal.view.visualization's colours).
+#: Hue windows [deg] of the colour classes (see pincal.view.style's colours).
 CLASSES = {
     "nominal robot": (12.0, 48.0),  # orange 0xd95f02, the semi-transparent ghost
     "calibrated robot": (150.0, 180.0),  # teal 0x1b9e77, solid

@@ -88,10 +88,13 @@ def test_outliers(tx60):
 
 
 def test_gravity_compliance_deflects_joints(tx60):
-    """Compliance deflects each joint by c * gravity torque; joint 1 (vertical axis) carries none."""
+    """Compliance deflects each joint by c * gravity torque, the compliance block's sign; joint 1 carries none."""
+    from pincal.kinematics.compliance import torque_compliance
+
     Q = np.array([[0.0, 0.5, 0.5, 0.0, 0.3, 0.0]])
     d = gravity_deflection(tx60, Q, 1e-5)
     assert abs(d[0, 0]) < 1e-15 and abs(d[0, 1]) > 1e-5
+    np.testing.assert_allclose(Q + d, torque_compliance(tx60, 1e-5).effective_joints(Q), atol=1e-15)
     truth = table2_truth(tx60)
     stiff = simulate_campaign(tx60, truth, 30, seed=7, noise=TrackerNoise(0.0, 0.0))
     soft = simulate_campaign(tx60, truth, 30, seed=7, noise=TrackerNoise(0.0, 0.0), compliance_rad_per_nm=1e-5)

@@ -90,7 +90,3 @@ def _install_interrupt_handler(flag: threading.Event) -> Any:
     if threading.current_thread() is not threading.main_thread():
         return None
     return signal.signal(signal.SIGINT, handler)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,11 +1,11 @@
-"""``pincal demo``, ``pincal calibrate`` and ``pincal simulate``: calibrate, write a result folder.
+"""``pincal demo`` and ``pincal calibrate``: calibrate, write a result folder (``pincal simulate``: :mod:`.simulate`).
 
 A result folder (``--out DIR``) is written whole or not at all (:mod:`pincal.output.folders`) and holds:
 
 - ``report.json``: :meth:`IdentificationResult.report` plus the robot's source and the files
   (schema: docs/reference/report-json.md);
-- ``calibrated.urdf`` (and, for the ``poe42`` error model, the sidecar of joint gains and
-  pitches a URDF cannot hold), from :func:`pincal.output.export.export_urdf`;
+- ``calibrated.urdf`` and its sidecar (the joint gains, pitches and compliance a URDF cannot
+  hold), from :func:`pincal.output.export.export_urdf`;
 - ``identification.csv`` and ``validation.csv``: the rows used (``pincal view DIR`` reads them);
 - plots (:func:`pincal.view.plots.write_result_plots`).
 """
@@ -210,11 +210,7 @@ def _export(result: Any, urdf_in: Path, folder: Path) -> dict[str, Any]:
     from pincal.output.export import export_urdf
 
     exported = export_urdf(result, urdf_in, folder / CALIBRATED_URDF)
-    entries: dict[str, Any] = {"calibrated_urdf": CALIBRATED_URDF, "sidecar": None}
-    sidecar = getattr(exported, "sidecar", None)
-    if sidecar is not None and Path(sidecar).exists():
-        entries["sidecar"] = Path(sidecar).name
-    return entries
+    return {"calibrated_urdf": CALIBRATED_URDF, "sidecar": exported.sidecar.name}
 
 
 # ---------------------------------------------------------------------- demo
@@ -281,7 +277,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
-# ---------------------------------------------------------------------- simulate
+# ---------------------------------------------------------------------- method arguments
 def _add_method_arguments(parser: argparse.ArgumentParser) -> None:
     from pincal.identification import METHODS
     from pincal.kinematics.error_model import ERROR_MODELS

@@ -22,7 +22,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     check_output_file(args.out, args.force, inputs)
     sidecar = args.sidecar if args.sidecar else default_sidecar_path(args.out)
     check_output_file(sidecar, args.force, (*inputs, args.out), option="--sidecar")
-    report = export_urdf(loaded, urdf_in, args.out, sidecar=args.sidecar, overwrite=args.force)
+    report = export_urdf(loaded, urdf_in, args.out, sidecar=sidecar, overwrite=args.force)
     print(report.summary())
     return 0
 

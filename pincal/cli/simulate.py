@@ -98,9 +98,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-# ---------------------------------------------------------------------- parsers
-
-
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``simulate``."""
     sim = sub.add_parser("simulate", help="write a SIMULATED measurement campaign as CSV")

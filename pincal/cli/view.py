@@ -110,8 +110,8 @@ def serve(
 def _step(view: Any) -> None:
     """Step through the measured configurations from the terminal."""
     n = view.scene.n_configurations
-    k = (view.pose_index or 0) + 1  # pose numbers from 1, as printed
     while True:
+        k = (view.pose_index or 0) + 1  # pose numbers from 1, as printed; the page may have stepped
         print(view.pose_label(k))
         try:
             answer = input(f"[Enter] next, p previous, 1..{n} go to, q quit: ").strip().lower()
@@ -147,9 +147,6 @@ def cmd_view(args: argparse.Namespace) -> int:
     is_result = target is not None and (Path(target).is_dir() or target.endswith(".json"))
     if args.pose is not None and args.pose < 1:
         raise InputError(f"--pose {args.pose}: poses are numbered from 1")
-    for option, value in (("--factor", args.factor), ("--calibrated-factor", args.calibrated_factor)):
-        if value is not None and not value > 0:
-            raise InputError(f"{option} {value}: must be positive")
     for folder in args.package_dir:
         if not Path(folder).is_dir():
             raise InputError(f"--package-dir {folder}: not a folder")

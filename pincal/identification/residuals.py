@@ -17,7 +17,6 @@ weight :math:`w_j` and the scales of :class:`Weighting`. The paper's fitness (eq
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,7 +25,7 @@ from numpy.typing import ArrayLike
 
 from pincal.exceptions import InputError, ShapeError
 from pincal.kinematics import lie
-from pincal.kinematics.compliance import ComplianceBasis, GravityDeflection, joint_columns
+from pincal.kinematics.compliance import ComplianceBasis, GravityDeflection, joint_columns, with_compliance
 from pincal.kinematics.error_model import ErrorModel, spatial_jacobian
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
@@ -246,7 +245,7 @@ class CalibrationProblem:
     def poe(self, p: ArrayLike) -> PoeModel:
         """The calibrated POE model of one parameter vector (with its deflection under gravity, if any)."""
         poe = self.error_model.poe(self.kinematic(p))
-        return poe if self.compliance is None else dataclasses.replace(poe, compliance=self.deflection(p))
+        return poe if self.compliance is None else with_compliance(poe, self.deflection(p))
 
     def deflection(self, p: ArrayLike) -> GravityDeflection | None:
         """The deflection model of one parameter vector, or None without a compliance block."""

@@ -7,16 +7,11 @@ structure-of-arrays poses for the optimisers' hot loop; :func:`screw_of` reads a
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 from numpy.typing import ArrayLike
 
 from pincal.exceptions import ChainError, ShapeError
 from pincal.kinematics.lie import Array
-
-if TYPE_CHECKING:
-    pass
 
 
 def poe_forward(twists: ArrayLike, tool: ArrayLike, Q: ArrayLike) -> Array:

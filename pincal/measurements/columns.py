@@ -11,7 +11,6 @@ import dataclasses
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 from pincal.kinematics.poe import REVOLUTE, PoeModel
 from pincal.measurements.csv_format import (
@@ -24,10 +23,6 @@ from pincal.measurements.csv_format import (
     DataError,
     _index_names,
 )
-
-if TYPE_CHECKING:
-    pass
-
 
 _JOINT_INDEX = re.compile(r"q([1-9][0-9]*)")
 

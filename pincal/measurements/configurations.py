@@ -2,7 +2,7 @@
 
 The same CSV connects the commands: ``pincal select-poses`` writes it; ``select-poses
 --candidates``, ``simulate --configurations`` and ``compensate --targets`` read it. It follows
-the measurement files' rules (:mod:`pincal.measurements.measurement_files`): ``#`` lines are comments,
+the rules of every pincal CSV file (:mod:`pincal.measurements.csv_format`): ``#`` lines are comments,
 blank lines are skipped, the first other line is the header, a bracket suffix gives the unit
 (``q1[deg]``, ``q3[mm]`` for a prismatic joint; none means SI), columns come in any order,
 joint values lie inside the limits (within 1e-9). Columns:
@@ -13,8 +13,8 @@ joint values lie inside the limits (within 1e-9). Columns:
 
 A targets file (:func:`read_targets`, for ``compensate``) is a configurations file, or holds
 tool poses instead of joints: ``x, y, z`` (a length unit) and the unit quaternion ``qx, qy,
-qz, qw``. Any problem is a :class:`~pincal.measurements.measurement_files.DataError` naming the file, line
-and column.
+qz, qw``. Any problem is a :class:`~pincal.measurements.csv_format.DataError` naming the file, line and
+column.
 """
 
 from __future__ import annotations

@@ -13,7 +13,6 @@ import math
 import re
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -22,14 +21,10 @@ from pincal.exceptions import InputError
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
 
-if TYPE_CHECKING:
-    pass
-
-
-#: Size of one unit of each accepted column unit, in SI (rad, m).
 #: CSV files larger than this are refused before reading [bytes] (a campaign is a few MB).
 MAX_CSV_BYTES = 500_000_000
 
+#: Size of one unit of each accepted column unit, in SI (rad, m).
 ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180.0}
 
 

@@ -1,13 +1,11 @@
-"""pincal's CSV files: measurements (read and written) and the targets of a compensation (read).
+"""pincal's measurement files: :func:`read_measurements` and :func:`write_measurements`.
 
-The measurement format is documented in docs/reference/csv-formats.md:
-:func:`read_measurements` reads one into a :class:`~pincal.measurements.MeasurementSet`,
-:func:`write_measurements` writes one. A targets file (docs/reference/csv-formats.md),
-read by :func:`read_targets`, follows the same rules: ``#`` comments, the header first, units in
-brackets (:data:`ANGLE_UNITS`, :data:`LENGTH_UNITS`; none means SI), columns in any order,
-joint values inside the limits (within :data:`JOINT_LIMIT_TOL`), unit quaternions (within
-:data:`QUATERNION_NORM_TOL`). Both readers share the line, cell, number and limit parsing; any
-problem is a :class:`DataError` naming the file, the line and the column.
+The format is documented in docs/reference/csv-formats.md: :func:`read_measurements` reads one
+into a :class:`~pincal.measurements.MeasurementSet`, :func:`write_measurements` writes one.
+The rules every pincal CSV file follows (``#`` comments, the header first, units in brackets,
+numbers, limits, quaternions, :class:`~pincal.measurements.csv_format.DataError` naming the
+file, the line and the column) live in :mod:`pincal.measurements.csv_format`, the header's
+columns in :mod:`pincal.measurements.columns`.
 """
 
 from __future__ import annotations

@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike
 
 from pincal.exceptions import InputError
 from pincal.kinematics import lie
+from pincal.kinematics.compliance import gravity_torques
 from pincal.kinematics.error_model import Poe42, make_error_model
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
@@ -175,16 +176,12 @@ def tool_in_box(poe: PoeModel, Q: ArrayLike, box: tuple[ArrayLike, ArrayLike]) -
 def gravity_deflection(poe: PoeModel, Q: ArrayLike, compliance_rad_per_nm: ArrayLike) -> Array:
     r"""Joint deflections [rad] proportional to the gravity torque of the source model.
 
-    :math:`\Delta\theta = c \odot \tau_g(\theta)` with Pinocchio's generalised gravity
-    (the model's inertias: approximate for the packaged TX60).
+    :math:`\Delta\theta = c \odot \tau(\theta)`, :math:`\tau = -g(\theta)` the torque gravity
+    applies (:func:`pincal.kinematics.compliance.gravity_torques`, eq. C1: a positive compliance
+    sags), from the model's inertias (approximate for the packaged TX60).
     """
-    Q = np.asarray(Q, dtype=float)
     c = np.broadcast_to(np.asarray(compliance_rad_per_nm, dtype=float), (poe.n_joints,))
-    model = poe.model
-    data = model.createData()
-    iv = [model.idx_vs[j] for j in poe.joint_ids]
-    tau = np.array([pin.computeGeneralizedGravity(model, data, q)[iv] for q in poe.to_q(Q)])
-    return c * tau
+    return c * gravity_torques(poe, np.asarray(Q, dtype=float))
 
 
 def simulate_campaign(

@@ -13,11 +13,11 @@ parses. Its writer is not used: it re-serialises every origin through Euler angl
 comments and rewrites ``package://`` mesh paths to absolute ones.
 
 The parts of the export live in their own modules: :mod:`pincal.output.urdf_text` edits the URDF's
-text and formats its numbers (``rpy_from_matrix``, ``matrix_from_rpy``); :mod:`pincal.output.sidecar`
-holds what a URDF cannot hold (joint gains and pitches: ``JointResidue``,
-``nearest_urdf_model``, ``apply_residues`` of :mod:`pincal.kinematics.nearest_urdf`), the
-sidecar JSON, ``load_calibrated`` and ``default_sidecar_path``; :mod:`pincal.files` writes the files whole or not at all
-(``write_files_atomically``). Their public names stay importable from here.
+text and formats its numbers (``rpy_from_matrix``, ``matrix_from_rpy``);
+:mod:`pincal.kinematics.nearest_urdf` computes what a URDF cannot hold (joint gains and pitches:
+``JointResidue``, ``nearest_urdf_model``, ``apply_residues``) and :mod:`pincal.output.sidecar`
+writes and reads it (the sidecar JSON, ``load_calibrated``, ``default_sidecar_path``);
+:mod:`pincal.files` writes the files whole or not at all (``write_files_atomically``).
 """
 
 from __future__ import annotations

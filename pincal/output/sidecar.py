@@ -3,8 +3,8 @@ r"""What a URDF cannot hold of a calibrated model, kept in a sidecar JSON beside
 A URDF joint is a pure revolute (unit axis, zero pitch) or prismatic joint; the paper's
 42-parameter model has per-joint gains :math:`|\omega_i| \ne 1` and pitches
 :math:`h_i = \hat\omega_i\cdot v_i / |\omega_i| \ne 0` that it cannot hold. The URDF then gets
-the nearest joint (:func:`nearest_urdf_model`), the same screw-axis line with unit speed and no
-pitch,
+the nearest joint (:func:`~pincal.kinematics.nearest_urdf.nearest_urdf_model`), the same
+screw-axis line with unit speed and no pitch,
 
 .. math:: \xi_i = (v_i, \omega_i) \;\mapsto\; \xi_i' = \big(v_i/g_i - h_i\hat\omega_i,\ \hat\omega_i\big),
           \qquad g_i = |\omega_i|,\ \hat\omega_i = \omega_i / g_i,

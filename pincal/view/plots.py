@@ -141,10 +141,11 @@ def plot_error_histograms(result: IdentificationResult, path: str | Path, which:
             (before[k], NOMINAL_COLOUR, "nominal model"),
             (after[k], CALIBRATED_COLOUR, f"calibrated model ({result.method})"),
         ):
-            values = _positive(np.asarray(errors, dtype=float))
+            raw = np.asarray(errors, dtype=float)
+            values = _positive(raw)  # a log axis cannot show an exact zero
             bins = np.geomspace(values.min() / 1.05, values.max() * 1.05, 16)
             ax.hist(values, bins=bins, color=colour, alpha=0.65, label=label)
-            mean = float(values.mean())
+            mean = float(raw.mean())  # the data's mean, as the per-pose figure prints it
             ax.axvline(mean, color=colour, ls="--", lw=1.0)
             ax.annotate(
                 f"mean\n{mean:.3g} {unit}",

@@ -1,12 +1,13 @@
-"""A meshcat server bound to 127.0.0.1 only, with a page that carries a title and a legend.
+"""A meshcat server bound to 127.0.0.1 only, with pincal's page around meshcat's viewer.
 
 meshcat's own bridge (``meshcat.servers.zmqserver.ZMQWebSocketBridge``) binds its ZeroMQ
 socket to the host it is given but opens its web port with ``app.listen(port)``, which listens
 on every interface. :class:`MeshcatServer` runs the same bridge in a background thread with both
 sockets on the loopback address and free ports, serves only requests whose ``Host`` header is
 ``127.0.0.1``, ``localhost`` or ``[::1]`` with its port (a web page elsewhere cannot reach it by
-DNS rebinding), stays quiet when a client leaves early, and adds the page ``/pincal/``: meshcat's viewer
-under a title and a legend (:mod:`pincal.view.visualization` fills them). The page loads three.js from
+DNS rebinding), stays quiet when a client leaves early, and adds the page ``/pincal/``:
+meshcat's viewer with a title, a legend, a caption and stepping controls (:mod:`pincal.view.page`
+builds it). The page loads three.js from
 meshcat's bundled ``main.min.js``, so it works without internet.
 """
 

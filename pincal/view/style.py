@@ -1,7 +1,8 @@
 """The view's look: colours, sizes, the camera, the names of its layers, and small Meshcat helpers.
 
-Every colour is shared with the plots (:mod:`pincal.view.plots`: orange nominal, teal
-calibrated); :data:`PARTS` names the layers of Meshcat's scene tree that the page toggles.
+The two robot colours are those of the plots (:mod:`pincal.view.plots`: orange nominal, teal
+calibrated); :data:`PARTS` names the layers of Meshcat's scene tree (toggled in Meshcat's
+controls panel, or by :meth:`~pincal.view.visualization.CalibrationView.set_visible`).
 """
 
 from __future__ import annotations

@@ -128,6 +128,9 @@ class CalibrationView:
         self.pose_index: int | None = None
         self.notice: str | None = None
         self._lock = threading.Lock()
+        # Per-model arrays the page asks for on every step and every poll: computed once.
+        self._errors_m = {name: scene.errors_m(name) for name in scene.models}
+        self._tips = {name: scene.magnified(name) for name in scene.models}
         if scene.calibrated is not None:
             models = {"calibrated": scene.calibrated, "nominal": scene.ghost()}
         else:
@@ -234,7 +237,7 @@ class CalibrationView:
                 pose["measured"][str(k)].set_transform(_translation(m))
                 for name in s.models:
                     colour = NOMINAL_ERROR_COLOUR if name == "nominal" else CALIBRATED_ERROR_COLOUR
-                    tip = s.magnified(name)[row]
+                    tip = self._tips[name][row]
                     material = mg.MeshLambertMaterial(color=colour)
                     pose[name][f"point_{k}"].set_object(mg.Sphere(0.85 * r), material)
                     pose[name][f"point_{k}"].set_transform(_translation(tip))
@@ -248,7 +251,7 @@ class CalibrationView:
     def pose_errors_m(self, number: int) -> dict[str, float]:
         """Largest position error [m] of each model over the rows of configuration ``number`` (from 1)."""
         rows = self.scene.rows_of(number - 1)
-        return {name: float(self.scene.errors_m(name)[rows].max()) for name in self.scene.models}
+        return {name: float(self._errors_m[name][rows].max()) for name in self.scene.models}
 
     def pose_label(self, number: int) -> str:
         """``"pose 3 of 160 (identification): position error nominal 0.612 mm, calibrated 0.011 mm"`` (from 1)."""
@@ -259,7 +262,7 @@ class CalibrationView:
     def summary_label(self) -> str:
         """``"all 160 poses: mean position error nominal 0.612 mm, calibrated 0.015 mm"``."""
         s = self.scene
-        means = ", ".join(f"{name} {s.errors_m(name).mean() * 1e3:.3f} mm" for name in s.models)
+        means = ", ".join(f"{name} {self._errors_m[name].mean() * 1e3:.3f} mm" for name in s.models)
         return f"all {s.n_configurations} poses: mean position error {means}"
 
     def state(self) -> dict[str, Any]:
@@ -273,7 +276,7 @@ class CalibrationView:
             for name in s.models:
                 colour = NOMINAL_ERROR_COLOUR if name == "nominal" else CALIBRATED_ERROR_COLOUR
                 text = f"{name} x{s.factor_of(name):g}"
-                labels.append({"text": text, "colour": f"#{colour:06x}", "at": _three(s.magnified(name)[row])})
+                labels.append({"text": text, "colour": f"#{colour:06x}", "at": _three(self._tips[name][row])})
         return {
             "pose": index,
             "n_poses": s.n_configurations,
@@ -290,7 +293,7 @@ class CalibrationView:
 
     def error_range_m(self) -> tuple[float, float]:
         """Ends [m] of the shared logarithmic colour scale of the error tips (both models)."""
-        errors = np.concatenate([self.scene.errors_m(name) for name in self.scene.models])
+        errors = np.concatenate([self._errors_m[name] for name in self.scene.models])
         errors = errors[errors > 0]
         if not len(errors):
             return 1e-6, 1e-3
