@@ -27,7 +27,7 @@ from pincal.identification.gwo import GreyWolfOptimizer
 from pincal.identification.igwo import ImprovedGreyWolfOptimizer
 from pincal.identification.metrics import evaluate
 from pincal.identification.residuals import CalibrationProblem
-from pincal.identification.two_stage import SearchBox
+from pincal.identification.settings import SearchBox
 from pincal.kinematics.error_model import Poe42
 from pincal.kinematics.tables import format_table
 from pincal.measurements.datasets import load_default, tx60

@@ -6,7 +6,7 @@ pincal.identification.pose_selection (O1 and O4) or at random; each set measured
 validated on 200 other random poses. Reported: the mean validation ACPE [mm] and the model's
 error against the noise-free truth over the workspace [mm].
 
-Usage: python scripts/benchmark_pose_selection.py [--ks 8,10,15,20,30,50]
+Usage: python scripts/benchmark_pose_selection.py [--ks 10,15,20,30,50]
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ def run(nominal, truth, Q, valid, workspace, rng):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--ks", default="8,10,15,20,30,50")
+    parser.add_argument("--ks", default="10,15,20,30,50")
     parser.add_argument("--draws", type=int, default=5)
     args = parser.parse_args()
     nominal = tx60()

@@ -13,8 +13,9 @@ from pincal import calibrate, compensate, export_urdf, lie, load_calibrated
 from pincal.cli import main
 from pincal.exceptions import InputError
 from pincal.identification.identifiability import FreeParameters
+from pincal.identification.kinds import TrackerFrame
 from pincal.identification.residuals import CalibrationProblem
-from pincal.identification.two_stage import CalibrationSettings
+from pincal.identification.settings import CalibrationSettings
 from pincal.identification.uncertainty import parameter_uncertainty
 from pincal.kinematics.compliance import (
     ComplianceBasis,
@@ -75,9 +76,8 @@ def test_jacobian_of_the_compliance_block_matches_central_differences(tx60, basi
     rotations = T[:, :3, :3] if orientation else None
     mset = MeasurementSet(Q, T[:, :3, 3] + rng.normal(scale=1e-3, size=(20, 3)), rotations)
     comp = ComplianceBasis(tx60, ComplianceSettings(basis=basis, payload_kg=1.0), Q)
-    problem = CalibrationProblem(
-        RevoluteErrors(tx60), mset, estimate_points=not orientation, tracker=np.eye(4), compliance=comp
-    )
+    kind = TrackerFrame(mset, estimate_points=not orientation, tracker=np.eye(4))
+    problem = CalibrationProblem(RevoluteErrors(tx60), kind, compliance=comp)
     assert problem.compliance_block.stop == problem.n_params and problem.compliance_block.start > 0
     p = rng.normal(scale=2e-3, size=problem.n_params)
     r, J = problem.jacobian(p)
@@ -90,7 +90,7 @@ def test_jacobian_of_the_compliance_block_matches_central_differences(tx60, basi
         err = np.linalg.norm(J[:, k] - fd) / max(np.linalg.norm(fd), 1e-300)
         assert err <= 1e-6 or np.linalg.norm(fd) < 1e-9, (problem.param_names[k], err)
     np.testing.assert_allclose(problem.fitness(np.stack([p, 2 * p]))[1], problem.fitness(2 * p), rtol=1e-12)
-    expected = np.linalg.norm(problem.weighted_errors(p), axis=1).sum()
+    expected = problem.item_norms(p).sum()
     assert problem.fitness(p) == pytest.approx(expected, rel=1e-12)
 
 

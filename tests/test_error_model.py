@@ -6,6 +6,7 @@ from conftest import cached_model, cached_poe
 
 from pincal import PoeModel, lie
 from pincal.exceptions import InputError, ShapeError
+from pincal.identification.kinds import BaseFrame
 from pincal.identification.observability import observability
 from pincal.identification.residuals import CalibrationProblem
 from pincal.kinematics.error_model import Poe42, RevoluteErrors, make_error_model, spatial_jacobian
@@ -51,9 +52,8 @@ def test_jacobian_matches_central_differences(robot, name, orientation):
     poe = cached_poe(robot)
     em = make_error_model(name, poe)
     Q = configurations(poe, rng)
-    problem = CalibrationProblem(
-        em, measurement_set(poe, Q, rng, orientation), tool_points=None if orientation else [[0.01, -0.02, 0.05]]
-    )
+    mset = measurement_set(poe, Q, rng, orientation)
+    problem = CalibrationProblem(em, BaseFrame(mset, tool_points=None if orientation else [[0.01, -0.02, 0.05]]))
     for p in (em.zero(), rng.normal(scale=2e-3, size=em.n_params)):
         r, J = problem.jacobian(p)
         np.testing.assert_allclose(r, problem.residuals(p), atol=1e-12)

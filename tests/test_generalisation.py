@@ -14,13 +14,13 @@ from pincal.cli import main
 from pincal.identification import calibrate
 from pincal.identification.campaigns import STRESS_CASES, fixed_choice_errors, make_campaign, validation_rms_mm
 from pincal.identification.checks import predicted_accuracy, tradeoff
+from pincal.identification.cross_validation import folds_of_groups, item_groups
 from pincal.identification.identifiability import FreeParameters, observable_parameters
+from pincal.identification.kinds import BaseFrame
 from pincal.identification.lm import LmSettings, levenberg_marquardt
 from pincal.identification.metrics import ErrorStats
 from pincal.identification.prior import Prior, PriorParameters
 from pincal.identification.residuals import CalibrationProblem
-from pincal.identification.selection import Candidate, folds_by_configuration, problems_for, select_model
-from pincal.identification.steps import registered_nominal
 from pincal.identification.tracker import initial_registration
 from pincal.kinematics.error_model import Poe42
 from pincal.measurements import MeasurementSet
@@ -87,7 +87,7 @@ def test_paper_experiment_keeps_its_figures(tx60):
 def test_prior_rows_and_jacobian_match_finite_differences(tx60):
     """PriorParameters: residuals = data rows + sigma q_k / s_k rows, Jacobian equal to central differences."""
     c = simulate_campaign(tx60, table2_truth(tx60), 20, seed=3, orientation=False, tool_points=REFLECTORS)
-    problem = CalibrationProblem(Poe42(tx60), c.measurements, estimate_points=True, tool_points=REFLECTORS)
+    problem = CalibrationProblem(Poe42(tx60), BaseFrame(c.measurements, REFLECTORS, estimate_points=True))
     mask = np.ones(problem.n_params, dtype=bool)
     prior = Prior(angle_rad=2e-3, length_m=1e-3)
     free = PriorParameters(problem, mask, None, prior, sigma=0.5)
@@ -122,47 +122,14 @@ def test_a_prior_holds_unseen_directions_at_nominal_and_leaves_seen_ones(tx60):
 def test_folds_never_split_a_configuration():
     """Every configuration (all its reflector rows) is held out in exactly one fold; fold sizes differ by <= 1."""
     c = simulate_campaign(cached_poe("tx60"), cached_poe("tx60"), 23, seed=0, orientation=False, tool_points=REFLECTORS)
-    folds = folds_by_configuration(c.measurements, 5, seed=2)
+    groups = item_groups(CalibrationProblem(Poe42(cached_poe("tx60")), c.measurements))
+    folds = folds_of_groups(groups, 5, seed=2)
     ids = c.measurements.configuration_ids
     assert np.all(np.sum(folds, axis=0) == 1)
     sizes = [len(set(ids[f])) for f in folds]
     assert max(sizes) - min(sizes) <= 1
     for f in folds:
         assert not set(ids[f]) & set(ids[~f])
-
-
-def test_linearised_cross_validation_matches_refitting_each_fold(tx60):
-    """The one-step fold fits predict the held-out cost of full refits to within 2 % (plain and prior)."""
-    c = simulate_campaign(tx60, table2_truth(tx60), 40, seed=5, orientation=False, tool_points=REFLECTORS[:2])
-    tracker = np.eye(4)
-    tracker[:3, :3], tracker[:3, 3] = lie.exp3([0.3, -0.2, 1.0]), [1.0, 0.5, -0.3]
-    m = c.measurements
-    mset = MeasurementSet(m.joints, lie.act(tracker, m.positions), targets=m.targets, target_labels=m.target_labels)
-    X0, points = initial_registration(tx60, mset)
-    problem = CalibrationProblem(Poe42(tx60), mset, tool_points=points, estimate_points=True, tracker=X0)
-    start = registered_nominal(problem, LmSettings())
-    problems, starts = problems_for(problem, [Candidate("poe42")], start)
-    for prior in (None, Prior(1e-3, 1e-3)):
-        cand = Candidate("poe42", prior)
-        sel = select_model(problems, starts, [cand], LmSettings(), k=4, seed=0, observability_tolerance=1e-7)
-        mask = observable_parameters(problem, start)
-        plain = FreeParameters(problem, mask, start)
-        sigma = np.sqrt(
-            levenberg_marquardt(plain.jacobian, plain.residuals, plain.zero(), LmSettings()).cost
-            / (problem.n_residuals - plain.n_params)
-        )
-        cost, n = 0.0, 0
-        for test in folds_by_configuration(mset, 4, seed=0):
-            train = problem.with_measurements(mset.subset(~test))
-            fold = (
-                FreeParameters(train, mask, start)
-                if prior is None
-                else PriorParameters(train, mask, start, prior, sigma)
-            )
-            q = levenberg_marquardt(fold.jacobian, fold.residuals, fold.zero(), LmSettings()).x
-            r = problem.with_measurements(mset.subset(test)).weighted_errors(fold.expand(q))
-            cost, n = cost + float(np.sum(r**2)), n + len(r)
-        assert sel.scores[0].cost_per_row == pytest.approx(cost / n, rel=0.02)
 
 
 # ---------------------------------------------------------------------- items 1-4 of the issue

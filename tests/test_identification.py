@@ -151,7 +151,7 @@ def test_table_and_progress(default_split):
     result = calibrate(nominal, ident, validation=valid, progress=lambda stage, k, n, best: seen.add(stage))
     text = result.table()
     assert "nominal model" in text and "SIMULATED" in text and "igwo" in text
-    assert seen == {"lm", "igwo"}
+    assert seen == {"cross-validation", "igwo"}  # the probe is the cross-validation's fit; igwo kept it
     assert "xi_SH" in result.paper_table_text()
 
 

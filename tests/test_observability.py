@@ -5,6 +5,7 @@ import pytest
 
 from pincal import lie
 from pincal.exceptions import InputError
+from pincal.identification.kinds import BaseFrame
 from pincal.identification.observability import (
     indices_from_singular_values,
     observability,
@@ -37,7 +38,7 @@ def test_rank_deficient_set_reports_zero_indices(tx60):
     T = tx60.forward(Q)
     offset = np.array([[0.03, 0.0, 0.05]])
     mset = MeasurementSet(Q, lie.act(T, offset[0]))
-    o = observability(CalibrationProblem(Poe42(tx60), mset, tool_points=offset))
+    o = observability(CalibrationProblem(Poe42(tx60), BaseFrame(mset, tool_points=offset)))
     assert o.rank == 39
     assert o.O1 == 0 and o.O3 == 0 and o.O5 == 0
     on_axis = observability(CalibrationProblem(Poe42(tx60), MeasurementSet(Q, T[:, :3, 3])))

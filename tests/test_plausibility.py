@@ -100,16 +100,26 @@ def test_gross_errors_suggest_outlier_rejection():
     assert "heavy-tails" not in codes(bad, outliers="reject")
 
 
-def test_seven_configurations_are_flagged_and_refused():
-    """7 full poses for 42 parameters: few configurations and an unsupported prediction; the check refuses."""
+def test_seven_configurations_are_refused_and_twelve_flagged():
+    """7 full poses (42 residuals, 30 parameters at least): refused under every prior; 12 poses: few-configurations."""
     ident, valid = campaign()
     seven = ident.subset(np.arange(len(ident)) < 7)
-    found = codes(seven, valid)
-    assert "few-configurations" in found and "prediction-unsupported" in found
-    with pytest.raises(InputError, match=r"7 rows give 42 residuals for 42 free parameters; at least 14 rows"):
+    with pytest.raises(InputError, match=r"7 distinct configurations give 42 distinct residuals for 30 free param"):
+        calibrate(cached_poe("tx60"), seven, validation=valid)
+    twelve = ident.subset(np.arange(len(ident)) < 12)
+    assert "few-configurations" in codes(twelve, valid)
+    with pytest.raises(InputError, match=r"7 distinct configurations give 42 distinct residuals for 42 free"):
         check_enough_configurations(7, 42, 6, source=None)
     check_enough_configurations(14, 42, 6)  # the stated minimum passes
     assert minimum_rows(42, 3) == 28
+
+
+def test_repeats_of_few_configurations_are_refused_as_few():
+    """7 configurations measured 20 times each: still 42 distinct residuals, refused (rows are not geometry)."""
+    ident, _ = campaign()
+    seven = ident.subset(np.tile(np.arange(7), 20))
+    with pytest.raises(InputError, match=r"7 distinct configurations give 42 distinct residuals"):
+        calibrate(cached_poe("tx60"), seven, method="lm")
 
 
 def test_a_joint_that_never_moves_is_flagged():

@@ -5,6 +5,7 @@ import pytest
 
 from pincal import lie
 from pincal.exceptions import InputError
+from pincal.identification.kinds import BaseFrame, TrackerFrame
 from pincal.identification.residuals import CalibrationProblem, Weighting
 from pincal.kinematics.error_model import Poe42
 from pincal.measurements import MeasurementSet
@@ -59,7 +60,7 @@ def test_sigma_weighting_and_row_weights(tx60):
     weights = np.array([1.0, 2.0, 0.5, 1.0])
     mset = MeasurementSet(mset.joints, mset.positions, mset.rotations, weights=weights)
     w = Weighting(sigma_position_m=2e-5, sigma_orientation_rad=1e-4)
-    r = CalibrationProblem(Poe42(tx60), mset, w).weighted_errors(np.zeros(42))
+    r = CalibrationProblem(Poe42(tx60), mset, w).weighted(np.zeros(42)).reshape(-1, 6)
     np.testing.assert_allclose(r[:, :3], weights[:, None] * dp / 2e-5, rtol=1e-9)
     np.testing.assert_allclose(r[:, 3:], weights[:, None] * dphi / 1e-4, rtol=1e-9)
     assert "sigma_p = 0.02 mm" in w.describe()
@@ -82,11 +83,11 @@ def test_position_only_residuals_and_tool_points(tx60):
     targets = np.array([0, 1, 0, 1, 0, 1])
     T = tx60.forward(Q)
     mset = MeasurementSet(Q, lie.act(T, points[targets]), targets=targets)
-    problem = CalibrationProblem(Poe42(tx60), mset, tool_points=points)
-    assert problem.n_residuals == 18 and problem.residuals_per_row == 3
+    problem = CalibrationProblem(Poe42(tx60), BaseFrame(mset, tool_points=points))
+    assert problem.n_residuals == 18 and problem.n_items == 6
     np.testing.assert_allclose(problem.residuals(np.zeros(42)), 0, atol=1e-12)
     with pytest.raises(InputError, match="tool_points"):
-        CalibrationProblem(Poe42(tx60), mset, tool_points=points[:1])
+        BaseFrame(mset, tool_points=points[:1])
 
 
 def test_joint_count_mismatch(tx60):
@@ -110,13 +111,11 @@ def test_jacobian_with_points_and_tracker_matches_central_differences(tx60, orie
     y = lie.act(tracker, lie.act(T, points[targets]))
     rotations = tracker[:3, :3] @ T[:, :3, :3] if orientation else None
     mset = MeasurementSet(Q, y + rng.normal(scale=1e-3, size=y.shape), rotations, targets=targets)
-    problem = CalibrationProblem(
-        Poe42(tx60),
-        mset,
-        tool_points=points + 0.01,
-        estimate_points=with_points,
-        tracker=lie.exp6(lie.log6(tracker) + 0.01) if with_tracker else None,
-    )
+    if with_tracker:
+        kind = TrackerFrame(mset, points + 0.01, with_points, tracker=lie.exp6(lie.log6(tracker) + 0.01))
+    else:
+        kind = BaseFrame(mset, points + 0.01, with_points)
+    problem = CalibrationProblem(Poe42(tx60), kind)
     p = rng.normal(scale=2e-3, size=problem.n_params)
     r, J = problem.jacobian(p)
     np.testing.assert_allclose(r, problem.residuals(p), atol=1e-12)
@@ -128,7 +127,7 @@ def test_jacobian_with_points_and_tracker_matches_central_differences(tx60, orie
         err = np.linalg.norm(J[:, k] - fd) / max(np.linalg.norm(fd), 1e-300)
         assert err <= 1e-6 or np.linalg.norm(fd) < 1e-9, (problem.param_names[k], err)
     np.testing.assert_allclose(problem.fitness(p[None])[0], problem.fitness(p), rtol=1e-12)
-    expected = np.linalg.norm(problem.weighted_errors(p), axis=1).sum()
+    expected = problem.item_norms(p).sum()
     assert problem.fitness(p) == pytest.approx(expected, rel=1e-12)
 
 
@@ -136,7 +135,7 @@ def test_parameter_layout_names(tx60):
     """Kinematic, target and tracker blocks are named and sized in that order."""
     Q = tx60.random_configurations(4, 0)
     mset = MeasurementSet(Q, tx60.forward(Q)[:, :3, 3], targets=np.array([0, 1, 0, 1]))
-    problem = CalibrationProblem(Poe42(tx60), mset, estimate_points=True, tracker=np.eye(4))
+    problem = CalibrationProblem(Poe42(tx60), TrackerFrame(mset, estimate_points=True, tracker=np.eye(4)))
     assert problem.n_params == 42 + 6 + 6
     assert problem.param_names[42] == "target_0.dx [m]" and problem.param_names[-1] == "tracker.dwz [rad]"
     assert problem.param_units[-1] == "rad" and problem.param_units[-4] == "m"

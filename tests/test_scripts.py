@@ -17,7 +17,7 @@ SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
         ("benchmark.py", ["--busy", "--no-check", "--repeats", "1", "--sizes", "55"], "busy / quiet"),
         ("benchmark_global.py", ["--quick"], "Part 3"),
         ("benchmark_peer.py", ["--seeds", "1"], "pincal lm, revolute"),
-        ("benchmark_pose_selection.py", ["--ks", "8", "--draws", "1"], "O1-sel"),
+        ("benchmark_pose_selection.py", ["--ks", "10", "--draws", "1"], "O1-sel"),
         ("reproduce_paper.py", ["--out", "{tmp}"], "IGWO+LM validation ACPE / noise floor"),
         ("make_default_data.py", ["{tmp}/again.csv"], "simulated"),
         ("benchmark_compliance.py", ["--seeds", "1"], "SIMULATED: mean validation ACPE"),

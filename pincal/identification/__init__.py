@@ -3,8 +3,9 @@
 from pincal.identification.gwo import GreyWolfOptimizer, OptimizerResult, PackSettings
 from pincal.identification.igwo import ImprovedGreyWolfOptimizer
 from pincal.identification.lm import LmResult, LmSettings, levenberg_marquardt
+from pincal.identification.pipeline import calibrate
 from pincal.identification.result import IdentificationResult, StageResult
-from pincal.identification.two_stage import METHODS, CalibrationSettings, SearchBox, calibrate
+from pincal.identification.settings import METHODS, CalibrationSettings, SearchBox
 
 __all__ = [
     "METHODS",

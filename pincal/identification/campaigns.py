@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pincal.identification.identifiability import FreeParameters
+from pincal.identification.kinds import TrackerFrame
 from pincal.identification.lm import LmSettings, levenberg_marquardt
 from pincal.identification.residuals import CalibrationProblem
 from pincal.identification.result import IdentificationResult
@@ -204,26 +205,19 @@ def validation_rms_mm(
     problem = result.problem
     p = result.nominal_parameters if nominal else result.full_parameters
     assert p is not None
-    if not re_register or problem.tracker0 is None:
+    if not re_register or not isinstance(problem.kind, TrackerFrame):
         dp, _ = problem.with_measurements(validation).errors(p)
     else:
         kinematic = problem.kinematic(p)
-        points = problem.points(p)
+        points = problem.kind.points(problem.nuisance(p))
         index = validation.target_index(result.target_labels)
         x = lie.act(problem.poe(p).forward(validation.joints), points[index])
-        again = CalibrationProblem(
-            result.error_model,
-            validation,
-            problem.weighting,
-            points,
-            False,
-            kabsch(x, validation.positions),
-            result.target_labels,
-        )
+        kind = TrackerFrame(validation, points, False, result.target_labels, kabsch(x, validation.positions))
+        again = CalibrationProblem(result.error_model, kind, problem.weighting)
         q = np.zeros(again.n_params)
         q[again.kinematic_block] = kinematic
         mask = np.zeros(again.n_params, dtype=bool)
-        mask[again.tracker_block] = True
+        mask[again.nuisance_block] = True  # the tracker's six (the points are held)
         free = FreeParameters(again, mask, q)
         fit = levenberg_marquardt(free.jacobian, free.residuals, free.zero(), LmSettings())
         dp, _ = again.errors(free.expand(fit.x))
@@ -236,7 +230,8 @@ def fixed_choice_errors(campaign: StressCampaign) -> dict[str, float]:
     The best of them is the "best in hindsight" the default is judged against: no user could
     pick it without the validation data. Keys: ``"poe42"``, ``"poe42 1 mm"``, ``"revolute 0.3 mm"``, ...
     """
-    from pincal.identification.two_stage import DEFAULT_PRIORS, calibrate
+    from pincal.identification.pipeline import calibrate
+    from pincal.identification.settings import DEFAULT_PRIORS
 
     case = campaign.case
     out = {}

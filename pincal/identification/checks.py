@@ -27,6 +27,16 @@ from pincal.identification.residuals import CalibrationProblem
 from pincal.identification.selection import Selection
 from pincal.kinematics.lie import Array
 
+#: Two mean errors closer than this (relative) are equal: a kept nominal model is not "worse".
+RELATIVE_TOLERANCE = 1e-6
+#: ... or closer than this [mm].
+ABSOLUTE_TOLERANCE_MM = 1e-6
+
+
+def exceeds(after: float, before: float) -> bool:
+    """``after`` above ``before`` by more than the comparison tolerance (rounding is not a change)."""
+    return after > before + max(RELATIVE_TOLERANCE * abs(before), ABSOLUTE_TOLERANCE_MM)
+
 
 def _fmt(stats: ErrorStats) -> str:
     text = f"{stats.acpe_mm:.4g} mm"
@@ -37,7 +47,7 @@ def _fmt(stats: ErrorStats) -> str:
 
 def worse_than_nominal(before: ErrorStats | None, after: ErrorStats | None, where: str) -> Diagnostic | None:
     """The calibrated model's mean position error on ``where`` above the nominal model's."""
-    if before is None or after is None or after.acpe_mm <= before.acpe_mm:
+    if before is None or after is None or not exceeds(after.acpe_mm, before.acpe_mm):
         return None
     return Diagnostic(
         code="worse-than-nominal",
@@ -54,9 +64,11 @@ def tradeoff(before: ErrorStats | None, after: ErrorStats | None, where: str) ->
     """Position worse while attitude better, or the reverse."""
     if before is None or after is None or before.acae_deg is None or after.acae_deg is None:
         return None
-    position_worse = after.acpe_mm > before.acpe_mm
-    attitude_worse = after.acae_deg > before.acae_deg
-    if position_worse == attitude_worse:
+    position_worse = exceeds(after.acpe_mm, before.acpe_mm)
+    attitude_worse = exceeds(after.acae_deg, before.acae_deg)
+    position_better = exceeds(before.acpe_mm, after.acpe_mm)
+    attitude_better = exceeds(before.acae_deg, after.acae_deg)
+    if not ((position_worse and attitude_better) or (attitude_worse and position_better)):
         return None
     worse, better = ("position", "attitude") if position_worse else ("attitude", "position")
     return Diagnostic(
@@ -93,7 +105,7 @@ def cross_validation_checks(selection: Selection | None) -> list[Diagnostic]:
                 fix="measure more configurations, spread over the workspace, or with less noise",
             )
         )
-    elif nominal and chosen.cost_per_row > nominal[0].cost_per_row:
+    elif nominal and exceeds(chosen.cost_per_row, nominal[0].cost_per_row):
         out.append(
             Diagnostic(
                 code="worse-than-nominal",

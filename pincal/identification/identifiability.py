@@ -30,16 +30,18 @@ DEFAULT_TOLERANCE = 1e-7
 
 
 def priority_order(problem: CalibrationProblem) -> Array:
-    """Parameter indices in the order they are offered a place: tracker, targets, joints, tool, compliance.
+    """Parameter indices in the order they are offered a place: the kind's nuisance, joints, tool, compliance.
+
+    The nuisance parameters come first, in the kind's own order (a tracker frame before the
+    reflector points): they are what a campaign genuinely does not know.
 
     Compliance comes last: a deflection that the geometry can already explain (a torque that
     barely changes over the poses acts as a joint offset) is fixed, not the geometry.
     """
     kin = np.arange(problem.n_kinematic)
-    points = np.arange(problem.point_block.start, problem.point_block.stop)
-    tracker = np.arange(problem.tracker_block.start, problem.tracker_block.stop)
+    nuisance = problem.nuisance_block.start + np.asarray(problem.kind.priority, dtype=int)
     compliance = np.arange(problem.compliance_block.start, problem.compliance_block.stop)
-    return np.concatenate([tracker, points, kin, compliance])
+    return np.concatenate([nuisance, kin, compliance])
 
 
 def observable_parameters(

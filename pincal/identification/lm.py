@@ -34,7 +34,8 @@ class LmSettings:
 
     Attributes:
         max_iterations: iteration budget (accepted and rejected steps both count).
-        ftol: stop when an accepted step lowers the cost by less than this fraction.
+        ftol: stop when an accepted step lowers the cost by less than this fraction, or when a
+            step whose predicted reduction is below it fails.
         xtol: stop when the step is shorter than ``xtol * (|p| + xtol)``.
         gtol: stop when the scaled gradient ``max |J^T r| / sqrt(D)`` falls below ``gtol * |r|``.
         tau: initial damping ``mu`` (relative to ``diag(J^T J)``; small: start near Gauss-Newton).
@@ -125,11 +126,11 @@ def levenberg_marquardt(
         if np.linalg.norm(h) <= s.xtol * (np.linalg.norm(x) + s.xtol):
             reason = "xtol"
             break
+        predicted = float(h @ (mu * diag * h - g))
         x_new = x + h
         r_new = residuals(x_new)
         n_res += 1
         cost_new = float(r_new @ r_new)
-        predicted = float(h @ (mu * diag * h - g))
         rho = (cost - cost_new) / predicted if predicted > 0 else -1.0
         if rho > 0:
             x = x_new
@@ -147,6 +148,11 @@ def levenberg_marquardt(
             if decrease <= s.ftol * history[-2]:
                 reason = "ftol"
                 break
+        elif predicted <= s.ftol * cost:
+            # A rejected step that promised less than ftol: the optimum up to rounding (MINPACK's
+            # test on the predicted reduction); damping more would only compare rounding errors.
+            reason = "ftol"
+            break
         else:
             mu *= nu
             nu *= 2.0

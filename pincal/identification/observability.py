@@ -125,10 +125,18 @@ def scaled_jacobian(problem: JacobianSource, p: ArrayLike | None = None, scaling
         raise InputError(f"unknown column scaling {scaling!r}; choose one of {', '.join(SCALINGS)}")
     p = problem.zero() if p is None else np.asarray(p, dtype=float)
     _, J = problem.jacobian(p)
-    if scaling == "unit":
-        norms = np.linalg.norm(J, axis=0)
-        J = J / np.where(norms > 0, norms, 1.0)
-    return J
+    return _unit_columns(J) if scaling == "unit" else J
+
+
+#: A column below this fraction of the largest is numerically zero (rounding of an exact cancellation).
+ZERO_COLUMN = 1e-12
+
+
+def _unit_columns(J: Array) -> Array:
+    """Columns divided by their norms; numerically zero columns (:data:`ZERO_COLUMN`) set to zero."""
+    norms = np.linalg.norm(J, axis=0)
+    seen = norms > ZERO_COLUMN * (norms.max() if norms.size else 1.0)
+    return np.where(seen, J / np.where(seen, norms, 1.0), 0.0)
 
 
 def observability(problem: JacobianSource, p: ArrayLike | None = None, scaling: str = "unit") -> ObservabilityIndices:
@@ -150,6 +158,5 @@ def observability_of_jacobian(J: ArrayLike, n_poses: int, scaling: str = "unit")
         raise InputError(f"unknown column scaling {scaling!r}; choose one of {', '.join(SCALINGS)}")
     J = np.asarray(J, dtype=float)
     if scaling == "unit":
-        norms = np.linalg.norm(J, axis=0)
-        J = J / np.where(norms > 0, norms, 1.0)
+        J = _unit_columns(J)
     return indices_from_singular_values(np.linalg.svd(J, compute_uv=False), n_poses, scaling)

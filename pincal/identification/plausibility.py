@@ -60,38 +60,45 @@ PREDICTION_FACTOR = 2.0
 
 
 def minimum_rows(n_free_parameters: int, residuals_per_row: int, ratio: float = MINIMUM_RATIO) -> int:
-    """Rows needed for ``ratio`` times as many residuals as free parameters."""
+    """Rows (configurations) needed for ``ratio`` times as many residuals as free parameters."""
     return max(1, math.ceil(ratio * n_free_parameters / max(residuals_per_row, 1)))
 
 
 def check_enough_configurations(
-    n_rows: int, n_free_parameters: int, residuals_per_row: int, source: str | None = None
+    n_configurations: int,
+    n_free_parameters: int,
+    residuals_per_configuration: float,
+    source: str | None = None,
+    n_residuals: int | None = None,
 ) -> None:
-    """Refuse data with fewer than :data:`MINIMUM_RATIO` residuals per free parameter.
+    """Refuse data with fewer than :data:`MINIMUM_RATIO` distinct residuals per free parameter (any prior).
 
     With as many residuals as parameters a fit is exact whatever the data (identification error
     1e-13 mm, predicted accuracy 1e-10 mm); twice as many is the least that leaves the noise
-    something to average over.
+    something to average over. Only distinct configurations count: a pose measured 20 times
+    adds noise averaging, not geometry.
 
     Args:
-        n_rows: identification rows.
+        n_configurations: distinct identification configurations.
         n_free_parameters: parameters the fit identifies.
-        residuals_per_row: 6 for full poses, 3 for points.
+        residuals_per_configuration: distinct residuals per configuration (6 for a full pose, 3
+            per reflector point).
         source: the data's file, to name in the message.
+        n_residuals: the distinct residuals (default ``n_configurations * residuals_per_configuration``).
 
     Raises:
         InputError: below the minimum; the message states the minimum and a comfortable number.
     """
-    m = n_rows * residuals_per_row
+    m = round(n_configurations * residuals_per_configuration) if n_residuals is None else n_residuals
     if m >= MINIMUM_RATIO * n_free_parameters:
         return
+    per = max(residuals_per_configuration, 1e-300)
     where = f"{source}: " if source else ""
     raise InputError(
-        f"{where}{n_rows} rows give {m} residuals for {n_free_parameters} free parameters; at least "
-        f"{minimum_rows(n_free_parameters, residuals_per_row)} rows are needed "
-        f"({MINIMUM_RATIO:g} residuals per parameter), "
-        f"{minimum_rows(n_free_parameters, residuals_per_row, COMFORTABLE_RATIO)} are comfortable: measure more "
-        "configurations"
+        f"{where}{_count(n_configurations, 'distinct configuration')} give {m} distinct residuals for "
+        f"{n_free_parameters} free parameters; at least {math.ceil(MINIMUM_RATIO * n_free_parameters / per)} "
+        f"configurations are needed ({MINIMUM_RATIO:g} residuals per parameter, for every prior), "
+        f"{math.ceil(COMFORTABLE_RATIO * n_free_parameters / per)} are comfortable: measure more configurations"
     )
 
 
@@ -250,7 +257,7 @@ def _heavy_tails(result: Any) -> list[Diagnostic]:
     """Rows whose weighted residual is far above the median: gross errors in the data."""
     if result.problem is None or result.full_parameters is None or len(result.identification) < 5:
         return []
-    norms = np.linalg.norm(result.problem.weighted_errors(result.full_parameters), axis=1)
+    norms = result.problem.item_norms(result.full_parameters)
     median = float(np.median(norms))
     if not median > 0:
         return []
@@ -259,7 +266,7 @@ def _heavy_tails(result: Any) -> list[Diagnostic]:
         return []
     dp, _ = result.problem.errors(result.full_parameters)
     pos_mm = np.linalg.norm(dp, axis=1) * 1e3
-    rows = result.identification.rows
+    rows = result.identification.rows[result.problem.kind.layout.item_rows[:, 0]]
     order = far[np.argsort(-norms[far])]
     shown = ", ".join(f"line {int(rows[i])} ({pos_mm[i]:.3g} mm)" for i in order[:5])
     more = f", and {far.size - 5} more" if far.size > 5 else ""
@@ -282,10 +289,11 @@ def _heavy_tails(result: Any) -> list[Diagnostic]:
 
 
 def _few_configurations(result: Any) -> list[Diagnostic]:
-    """Fewer residuals than comfortable for the free parameters."""
+    """Fewer distinct residuals than comfortable for the free parameters (repeated poses add no geometry)."""
     n_free, per_row = _n_free(result), _residuals_per_row(result)
     n_rows = len(result.identification)
-    m = n_rows * per_row
+    n_conf = result.identification.n_configurations
+    m = result.problem.n_distinct_residuals if result.problem is not None else n_rows * per_row
     if m >= COMFORTABLE_RATIO * n_free:
         return []
     return [
@@ -296,11 +304,11 @@ def _few_configurations(result: Any) -> list[Diagnostic]:
                 "is optimistic"
             ),
             evidence=(
-                f"{n_rows} rows give {m} residuals for {n_free} free parameters "
-                f"({m / max(n_free, 1):.3g} per parameter; comfortable: {COMFORTABLE_RATIO:g})"
+                f"{n_rows} rows in {n_conf} distinct configurations give {m} distinct residuals for {n_free} free "
+                f"parameters ({m / max(n_free, 1):.3g} per parameter; comfortable: {COMFORTABLE_RATIO:g})"
             ),
             fix=(
-                f"measure at least {minimum_rows(n_free, per_row, COMFORTABLE_RATIO)} rows "
+                f"measure at least {minimum_rows(n_free, per_row, COMFORTABLE_RATIO)} distinct configurations "
                 "(pincal select-poses chooses informative ones)"
             ),
         )

@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike
 
 from pincal.exceptions import InputError
 from pincal.identification.identifiability import observable_parameters
+from pincal.identification.kinds import BaseFrame
 from pincal.identification.observability import ObservabilityIndices, indices_from_singular_values
 from pincal.identification.residuals import CalibrationProblem, Weighting
 from pincal.kinematics.error_model import make_error_model
@@ -82,14 +83,13 @@ def _blocks(
     T_rows = np.repeat(T, K, axis=0)
     positions = np.einsum("nij,nj->ni", T_rows[:, :3, :3], points[targets]) + T_rows[:, :3, 3]
     mset = MeasurementSet(joints, positions, T_rows[:, :3, :3] if orientation else None, targets=targets)
-    problem = CalibrationProblem(
-        make_error_model(error_model, nominal), mset, weighting, points, estimate_points=not orientation
-    )
+    kind = BaseFrame(mset, points, estimate_points=not orientation)
+    problem = CalibrationProblem(make_error_model(error_model, nominal), kind, weighting)
     _, J = problem.jacobian(problem.zero())
     J = J[:, observable_parameters(problem)]  # what calibration would fix is not selected for
     norms = np.linalg.norm(J, axis=0)
     J = J / np.where(norms > 0, norms, 1.0)
-    rows = problem.residuals_per_row * K
+    rows = problem.n_residuals // len(Q)
     return J.reshape(len(Q), rows, -1)
 
 

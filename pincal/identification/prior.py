@@ -99,6 +99,10 @@ class PriorParameters(FreeParameters):
     def jacobian(self, q: ArrayLike) -> tuple[Array, Array]:
         """Residuals and Jacobian with the prior rows (a diagonal block) appended."""
         r, J = super().jacobian(q)
+        return self.augment(q, r, J)
+
+    def augment(self, q: ArrayLike, r: Array, J: Array) -> tuple[Array, Array]:
+        """The data residuals ``r`` and Jacobian ``J`` at ``q`` (known already) with the prior rows appended."""
         Jp = np.zeros((len(self.prior_columns), self.n_params))
         Jp[np.arange(len(self.prior_columns)), self.prior_columns] = self.prior_weights
         return np.concatenate([r, self.prior_residuals(q)]), np.vstack([J, Jp])

@@ -51,8 +51,13 @@ def kabsch(source: ArrayLike, target: ArrayLike, weights: ArrayLike | None = Non
     return X
 
 
-def point_estimates(nominal: PoeModel, measurements: MeasurementSet, tracker: ArrayLike | None = None) -> Array:
-    r"""Linear least-squares reflector points in the tool frame, one per label the rows measure.
+def point_estimates(
+    nominal: PoeModel,
+    measurements: MeasurementSet,
+    tracker: ArrayLike | None = None,
+    labels: tuple[str, ...] | None = None,
+) -> Array:
+    r"""Linear least-squares reflector points in the tool frame, one per label.
 
     With the model's tool poses :math:`(R_j, p_j)` held fixed and the tracker-from-base
     transform :math:`X` (identity for base-frame rows), :math:`y_j = R_X (R_j t + p_j) + t_X`
@@ -60,14 +65,16 @@ def point_estimates(nominal: PoeModel, measurements: MeasurementSet, tracker: Ar
     :math:`R_j^T (R_X^T (y_j - t_X) - p_j)` over the rows of that reflector.
 
     Returns:
-        ``(K, 3)`` points [m] in the order of ``measurements.used_labels``.
+        ``(K, 3)`` points [m] in the order of ``labels`` (default ``measurements.used_labels``; a
+        label no row measures gets the tool origin).
     """
+    labels = measurements.used_labels if labels is None else tuple(labels)
     X = np.eye(4) if tracker is None else np.asarray(tracker, dtype=float)
     T = nominal.forward(measurements.joints)
     R, p = T[:, :3, :3], T[:, :3, 3]
     local = np.einsum("nji,nj->ni", R, (measurements.positions - X[:3, 3]) @ X[:3, :3] - p)
-    index = measurements.target_index(measurements.used_labels)
-    return np.array([local[index == k].mean(axis=0) for k in range(len(measurements.used_labels))])
+    index = measurements.target_index(labels)
+    return np.array([local[index == k].mean(axis=0) if np.any(index == k) else np.zeros(3) for k in range(len(labels))])
 
 
 def initial_registration(
@@ -76,6 +83,7 @@ def initial_registration(
     tool_points: ArrayLike | None = None,
     estimate_points: bool = True,
     rounds: int = 5,
+    labels: tuple[str, ...] | None = None,
 ) -> tuple[Array, Array]:
     """First estimate of the tracker-from-base transform (and of the reflector points).
 
@@ -86,11 +94,12 @@ def initial_registration(
             order of ``measurements.used_labels`` (default the tool origin).
         estimate_points: refine the points by linear least squares between registrations.
         rounds: registration / point-estimation rounds.
+        labels: the targets the points belong to (default ``measurements.used_labels``).
 
     Returns:
         ``(T_TB, points)``: 4x4 transform and ``(K, 3)`` points [m].
     """
-    labels = measurements.used_labels
+    labels = measurements.used_labels if labels is None else tuple(labels)
     index = measurements.target_index(labels)
     points = np.zeros((len(labels), 3)) if tool_points is None else np.array(tool_points, dtype=float)
     T = nominal.forward(measurements.joints)
@@ -100,7 +109,7 @@ def initial_registration(
         X = kabsch(lie.act(T, points[index]), y, w)
         if not estimate_points:
             break
-        points = point_estimates(nominal, measurements, X)
+        points = point_estimates(nominal, measurements, X, labels)
     return X, points
 
 

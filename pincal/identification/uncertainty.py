@@ -24,7 +24,6 @@ from numpy.typing import ArrayLike
 from pincal.identification.identifiability import FreeParameters
 from pincal.identification.residuals import CalibrationProblem, Weighting
 from pincal.kinematics.lie import Array
-from pincal.measurements.sets import MeasurementSet
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,19 +93,11 @@ def parameter_uncertainty(
     Q = rng.uniform(Qd.min(axis=0), Qd.max(axis=0), size=(n_workspace, Qd.shape[1]))
     # The prediction's sensitivity is the problem's own (the tracker block included, so that a
     # base-frame error absorbed by the tracker frame is not counted): the Jacobian of position-only
-    # rows of the first reflector at these configurations, unweighted.
-    label = problem.target_labels[:1]
-    probe = MeasurementSet(Q, np.zeros((n_workspace, 3)), targets=np.zeros(n_workspace, dtype=int), target_labels=label)
-    workspace = CalibrationProblem(
-        problem.error_model,
-        probe,
-        Weighting(),
-        problem.tool_points,
-        problem.estimate_points,
-        problem.tracker0,
-        problem.target_labels,
-        compliance=problem.compliance,
-    )
+    # rows of the measured point at these configurations, unweighted (MeasurementKind.workspace).
+    kind = problem.kind.workspace(Q)
+    if kind is None:
+        return Uncertainty(std, float(np.sqrt(sigma0_sq)), dof, float("nan"), float("nan"), 0)
+    workspace = CalibrationProblem(problem.error_model, kind, Weighting(), compliance=problem.compliance)
     _, Jw = workspace.jacobian(free.expand(q))
     s_p, _ = Weighting().scales
     Jf = (Jw[:, free.index] / s_p).reshape(n_workspace, 3, -1)

@@ -42,7 +42,7 @@ from pincal.exceptions import InputError, ShapeError
 from pincal.kinematics import lie
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PRISMATIC, PoeModel
-from pincal.kinematics.products import _joint_exp_soa
+from pincal.kinematics.products import joint_exponentials_soa
 
 ANGLE, LENGTH = "rad", "m"
 _AXES = "xyz"
@@ -95,6 +95,30 @@ class ErrorModel(ABC):
     @abstractmethod
     def twist_jacobians(self, p: ArrayLike) -> list[Array]:
         """Per joint, ``d xi_k / d p_block_k`` as a ``(6, block size)`` array, at one ``p``."""
+
+    def twist_jacobian_stack(self, p: ArrayLike) -> Array | None:
+        """The twist Jacobians of every joint stacked ``(n, 6, w)``, zero-padded to the widest block.
+
+        None when every block is the identity (the product with it is then skipped); the
+        columns that belong to the parameters are :attr:`stack_columns`.
+        """
+        blocks = self.twist_jacobians(p)
+        width = max((b.shape[1] for b in blocks), default=0)
+        out = np.zeros((len(blocks), 6, width))
+        for k, b in enumerate(blocks):
+            out[k, :, : b.shape[1]] = b
+        return out
+
+    @property
+    def stack_columns(self) -> Array:
+        """Indices of the joint parameters in the flattened ``(n * w)`` columns of :meth:`twist_jacobian_stack`."""
+        if not hasattr(self, "_stack_columns"):
+            sizes = [b.stop - b.start for b in self.blocks[:-1]]
+            width = max(sizes, default=0)
+            self._stack_columns = np.concatenate(
+                [k * width + np.arange(size) for k, size in enumerate(sizes)] or [np.zeros(0, dtype=int)]
+            ).astype(int)
+        return self._stack_columns
 
     @abstractmethod
     def joint_parameters(self, twists: ArrayLike) -> Array:
@@ -187,6 +211,10 @@ class Poe42(ErrorModel):
         """Identity blocks."""
         return [np.eye(6)] * self.nominal.n_joints
 
+    def twist_jacobian_stack(self, p: ArrayLike) -> Array | None:
+        """None: every block is the identity."""
+        return None
+
     def joint_parameters(self, twists: ArrayLike) -> Array:
         """Twist differences, flattened."""
         return (np.asarray(twists, dtype=float) - self.nominal.twists).reshape(-1)
@@ -273,6 +301,11 @@ class RevoluteErrors(ErrorModel):
 
     def twist_jacobians(self, p: ArrayLike) -> list[Array]:
         """Analytic ``d xi / d (alpha, beta[, gamma, eta])`` per joint."""
+        J = self.twist_jacobian_stack(p)
+        return [J[k, :, :2] if self._prismatic[k] else J[k] for k in range(self.nominal.n_joints)]
+
+    def twist_jacobian_stack(self, p: ArrayLike) -> Array:
+        """``(n, 6, 4)`` for every joint at once; a prismatic joint's last two columns are zero."""
         p = self._check(p)
         _, norm, axis, q = self._axes_and_points(p)
         J = np.zeros((self.nominal.n_joints, 6, 4))
@@ -283,7 +316,8 @@ class RevoluteErrors(ErrorModel):
             J[:, 3:, j] = np.where(self._prismatic[:, None], 0.0, da)
         J[:, :3, 2] = lie.cross(self._b, axis)
         J[:, :3, 3] = lie.cross(self._c, axis)
-        return [J[k, :, :2] if self._prismatic[k] else J[k] for k in range(self.nominal.n_joints)]
+        J[self._prismatic, :, 2:] = 0.0  # a prismatic joint has no shift parameters
+        return J
 
     def joint_parameters(self, twists: ArrayLike) -> Array:
         """Exact inverse for twists that are pure revolute (same pitch) or prismatic joints."""
@@ -327,6 +361,27 @@ def make_error_model(name: str, nominal: PoeModel) -> ErrorModel:
     return ERROR_MODELS[name](nominal)
 
 
+def joint_exponentials(twists: Array, Q: Array) -> Array:
+    r"""Every joint's exponential :math:`\exp(\hat\xi_i\theta_i)` at every configuration, ``(N, n, 4, 4)``.
+
+    Args:
+        twists: ``(n, 6)`` joint twists (Pinocchio order).
+        Q: ``(N, n)`` joint values.
+    """
+    N, n = Q.shape
+    # All joints in one pass of the component-wise exponential (poe_forward_soa's kernel):
+    # no Python loop over joints, equal to lie.exp6 within a few ulps.
+    R, p = joint_exponentials_soa(twists, Q.T)  # components (n, N)
+    E = np.empty((N, n, 4, 4))
+    for a in range(3):
+        for b in range(3):
+            E[:, :, a, b] = R[a][b].T
+        E[:, :, a, 3] = p[a].T
+    E[:, :, 3, :3] = 0.0
+    E[:, :, 3, 3] = 1.0
+    return E
+
+
 def chain_products(twists: Array, Q: Array) -> Array:
     r"""Prefix products of the joint exponentials for one parameter set.
 
@@ -337,17 +392,9 @@ def chain_products(twists: Array, Q: Array) -> Array:
     N, n = Q.shape
     prefix = np.empty((N, n + 1, 4, 4))
     prefix[:, 0] = np.eye(4)
-    E = np.zeros((N, 4, 4))
-    E[:, 3, 3] = 1.0
-    for i in range(n):
-        # The exponential component by component (poe_forward_soa's kernel): ~3x faster than
-        # lie.exp6 on (N, 6) twists, equal to it within a few ulps.
-        R, p = _joint_exp_soa(twists[i], Q[:, i])
-        for a in range(3):
-            for b in range(3):
-                E[:, a, b] = R[a][b]
-            E[:, a, 3] = p[a]
-        np.matmul(prefix[:, i], E, out=prefix[:, i + 1])
+    E = joint_exponentials(twists, Q)
+    for i in range(n):  # the product itself is sequential
+        np.matmul(prefix[:, i], E[:, i], out=prefix[:, i + 1])
     return prefix
 
 
@@ -363,19 +410,38 @@ def spatial_jacobian(error_model: ErrorModel, p: ArrayLike, Q: ArrayLike) -> tup
         ``T`` ``(N, 4, 4)`` tool poses and ``J`` ``(N, 6, B)`` with
         :math:`(\delta g\, g^{-1})^\vee = J\, \delta p` (spatial twist, Pinocchio order).
     """
+    T, J, _ = chain_jacobian(error_model, p, Q)
+    return T, J
+
+
+def chain_jacobian(error_model: ErrorModel, p: ArrayLike, Q: ArrayLike) -> tuple[Array, Array, Array]:
+    r""":func:`spatial_jacobian` and the chain's joint columns, from one set of chain products.
+
+    Returns:
+        ``T`` ``(N, 4, 4)``, ``J`` ``(N, 6, B)`` (as :func:`spatial_jacobian`) and ``C``
+        ``(N, 6, n)``: column i is the spatial twist of the tool per unit motion of joint i,
+        :math:`\mathrm{Ad}(\prod_{k<i} e^{\hat\xi_k\theta_k})\,\xi_i` (what a compliance
+        parameter moves, through the joints it deflects).
+    """
     p = error_model._check(p)
     Q = np.asarray(Q, dtype=float)
+    N, n = Q.shape
     twists = error_model.twists(p)
     prefix = chain_products(twists, Q)
     T = prefix[:, -1] @ error_model.tool(p)
-    J = np.empty((len(Q), 6, error_model.n_params))
+    J = np.empty((N, 6, error_model.n_params))
     X = twists[None] * Q[:, :, None]  # (N, n, 6): xi_i theta_i
     A = lie.left_jacobian6(X)  # (N, n, 6, 6)
     A *= Q[:, :, None, None]  # eq. 6, in place
     Ad = lie.adjoint(prefix[:, :-1])  # (N, n, 6, 6)
+    C = np.einsum("nkab,kb->nak", Ad, twists)
     AdA = Ad @ A
-    for k, D in enumerate(error_model.twist_jacobians(p)):
-        identity = D.shape == (6, 6) and np.array_equal(D, np.eye(6))  # poe42: skip the product
-        J[:, :, error_model.blocks[k]] = AdA[:, k] if identity else AdA[:, k] @ D
+    D = error_model.twist_jacobian_stack(p)  # (n, 6, w) or None for identity blocks
+    n_joint_params = error_model.blocks[-1].start
+    if D is None:
+        J[:, :, :n_joint_params] = AdA.transpose(0, 2, 1, 3).reshape(N, 6, 6 * n)
+    else:
+        blocks = (AdA @ D).transpose(0, 2, 1, 3).reshape(N, 6, -1)  # joint after joint, w columns each
+        J[:, :, :n_joint_params] = blocks[:, :, error_model.stack_columns]
     J[:, :, error_model.blocks[-1]] = lie.adjoint(T) @ error_model.tool_jacobian(p)
-    return T, J
+    return T, J, C

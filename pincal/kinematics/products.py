@@ -72,9 +72,13 @@ def poe_forward_soa(twists: ArrayLike, tool: ArrayLike, Q: ArrayLike) -> tuple[l
         R_acc = [[np.full(shape, float(a == b)) for b in range(3)] for a in range(3)]
         p_acc = [np.zeros(shape) for _ in range(3)]
     else:
-        R_acc, p_acc = _joint_exp_soa(twists[..., 0, :], Q[..., 0])
+        # Every joint's exponential in one pass ((..., n, N) components), then the chain product.
+        R_all, p_all = joint_exponentials_soa(twists, np.swapaxes(Q, -1, -2))
+        R_acc = [[R_all[a][b][..., 0, :] for b in range(3)] for a in range(3)]
+        p_acc = [p_all[a][..., 0, :] for a in range(3)]
     for i in range(1, n):
-        R, p = _joint_exp_soa(twists[..., i, :], Q[..., i])
+        R = [[R_all[a][b][..., i, :] for b in range(3)] for a in range(3)]
+        p = [p_all[a][..., i, :] for a in range(3)]
         p_acc = [p_acc[a] + R_acc[a][0] * p[0] + R_acc[a][1] * p[1] + R_acc[a][2] * p[2] for a in range(3)]
         R_acc = [
             [R_acc[a][0] * R[0][b] + R_acc[a][1] * R[1][b] + R_acc[a][2] * R[2][b] for b in range(3)] for a in range(3)
@@ -88,8 +92,19 @@ def poe_forward_soa(twists: ArrayLike, tool: ArrayLike, Q: ArrayLike) -> tuple[l
     return R_acc, p_acc
 
 
-def _joint_exp_soa(xi: Array, theta: Array) -> tuple[list[list[Array]], list[Array]]:
-    """``exp(xi theta)`` of twists ``(..., 6)`` and joint values ``(N,)`` as ``(..., N)`` components."""
+def joint_exponentials_soa(xi: Array, theta: Array) -> tuple[list[list[Array]], list[Array]]:
+    r"""``exp(xi theta)`` as structure-of-arrays components: ``R[a][b]`` and ``p[a]``.
+
+    Args:
+        xi: twists ``(..., 6)`` (Pinocchio order); e.g. ``(n, 6)``, one per joint.
+        theta: joint values broadcasting against ``xi[..., :1]`` with one more trailing axis,
+            e.g. ``(n, N)`` for ``(n, 6)`` twists: every joint's exponential at every
+            configuration in one pass.
+
+    Returns:
+        The rotation entries and the translation of each exponential, arrays of the broadcast
+        shape (the formula is :func:`poe_forward_soa`'s).
+    """
     x = [xi[..., k, None] * theta for k in range(3)]
     u = [xi[..., 3 + k, None] * theta for k in range(3)]
     t2 = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]

@@ -1,0 +1,47 @@
+"""Kinds of measurement: what a row says about the tool pose (:mod:`.base` is the interface).
+
+- :class:`BaseFrame` (``frame="base"``): tool points or poses measured in the robot's base frame;
+- :class:`TrackerFrame` (``frame="tracker"``): the same in a tracker's own frame, its placement
+  estimated.
+
+:func:`make_kind` builds the kind a ``frame`` names; a new kind is a new module here and a line
+in :data:`KINDS`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pincal.exceptions import InputError
+from pincal.identification.kinds.base import ChainTerm, KindLayout, Linearisation, MeasurementKind, ResidualBlock
+from pincal.identification.kinds.fixed_frame import BaseFrame, TrackerFrame
+from pincal.measurements.sets import MeasurementSet
+
+#: The kind of each ``frame``.
+KINDS: dict[str, type[MeasurementKind]] = {"base": BaseFrame, "tracker": TrackerFrame}
+
+__all__ = [
+    "KINDS",
+    "BaseFrame",
+    "ChainTerm",
+    "KindLayout",
+    "Linearisation",
+    "MeasurementKind",
+    "ResidualBlock",
+    "TrackerFrame",
+    "make_kind",
+]
+
+
+def make_kind(frame: str, measurements: MeasurementSet, **options: Any) -> MeasurementKind:
+    """The measurement kind called ``frame`` on ``measurements``, with its options (start values).
+
+    Options a kind does not take are ignored when None, refused otherwise.
+
+    Raises:
+        InputError: an unknown frame, or an option the kind does not take.
+    """
+    if frame not in KINDS:
+        raise InputError(f"unknown frame {frame!r}; choose one of {', '.join(KINDS)}")
+    kind = KINDS[frame]
+    return kind.from_options(measurements, **options)

@@ -1,0 +1,272 @@
+r"""The interface every kind of measurement implements: what a row says about the tool pose.
+
+A calibration problem (:class:`~pincal.identification.residuals.CalibrationProblem`) is a
+kinematic chain, whose tool poses :math:`T_j = g(\theta_j; p)` (eq. 1) it computes with their
+spatial Jacobian (eq. 7), and a *measurement kind*, which turns those poses into residuals.
+A kind knows nothing of joints or error models; the chain knows nothing of trackers, sensors or
+probes. A kind provides:
+
+- its *nuisance parameters* (the tracker frame, reflector points, a sensor's mounting, the
+  fixed targets, ...) with names and units (:attr:`param_names`, :attr:`param_units`), and
+  closed-form *start values* on the nominal model (:meth:`started`);
+- the *residuals* of the rows (:meth:`residuals`, SI: metres and radians, before weighting) and
+  the *error vectors* the metrics report (:meth:`errors`: a position error vector per item in
+  the base frame, whose length is the residual's, and an attitude error where measured);
+- their *linearisation* (:meth:`linearise`): the residuals' derivative with respect to a spatial
+  twist of each row's tool pose, :math:`\delta T\,T^{-1} = \hat\xi`, and with respect to the
+  nuisance parameters;
+- the *gauge*: whether the data fix the base frame and the length scale (:attr:`fixes_base`,
+  :attr:`fixes_scale`), and how the nuisance parameters change when the base frame is moved
+  (:meth:`rebase`), so that a solution can be re-expressed nearest the nominal base.
+
+Residuals come in *items*: one per row for most kinds (a reflector reading, a pose), one per pair
+of rows for a ball bar. Item ``m`` owns the residual components
+``item_offsets[m]:item_offsets[m + 1]`` and reads the rows ``item_rows[m]``; cross-validation
+holds out items together with every other item that reads one of their configurations.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from pincal.exceptions import InputError
+from pincal.kinematics.lie import Array
+from pincal.kinematics.poe import PoeModel
+from pincal.measurements.sets import MeasurementSet
+
+
+@dataclass(frozen=True, eq=False)
+class ChainTerm:
+    r"""How a block of residual components depends on one row's tool pose.
+
+    Attributes:
+        rows: ``(M,)`` the row whose pose item m of the block reads, or None for rows ``0..M-1``
+            in order (one item per row).
+        G: ``(M, d, 6)``: :math:`\partial r_{m} / \partial\xi` for a spatial twist
+            :math:`\xi = (v, \omega)` of that row's tool pose (Pinocchio order).
+    """
+
+    rows: np.ndarray | None
+    G: Array
+
+
+@dataclass(frozen=True, eq=False)
+class ResidualBlock:
+    """A run of items with ``d`` components each, and the chain terms they depend on.
+
+    Attributes:
+        start: first residual component of the block.
+        n_items: items in the block.
+        dimension: components per item.
+        terms: the chain terms (their derivatives add up: a ball-bar item reads two rows).
+    """
+
+    start: int
+    n_items: int
+    dimension: int
+    terms: tuple[ChainTerm, ...]
+
+    @property
+    def stop(self) -> int:
+        """One past the last residual component of the block."""
+        return self.start + self.n_items * self.dimension
+
+
+@dataclass(frozen=True, eq=False)
+class Linearisation:
+    """The residuals of a kind at given tool poses and nuisance parameters, with their derivatives.
+
+    Attributes:
+        residuals: ``(R,)`` unweighted residual components [m or rad].
+        blocks: the chain terms, block by block (together they cover every component).
+        nuisance: ``(R, n_nu)`` derivative with respect to the nuisance parameters.
+    """
+
+    residuals: Array
+    blocks: tuple[ResidualBlock, ...]
+    nuisance: Array
+
+
+@dataclass(frozen=True, eq=False)
+class KindLayout:
+    """Where each item's components lie and which rows it reads (see the module docstring).
+
+    Attributes:
+        item_offsets: ``(M + 1,)`` component offsets of the items.
+        item_rows: ``(M, r)`` rows each item reads.
+        component_angles: ``(R,)`` True where the component is an angle [rad], else a length [m].
+        item_weights: ``(M,)`` weight of each item's residual (from the rows' weights).
+    """
+
+    item_offsets: np.ndarray
+    item_rows: np.ndarray
+    component_angles: np.ndarray
+    item_weights: Array
+    _component_item: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def n_items(self) -> int:
+        """Number of items."""
+        return len(self.item_offsets) - 1
+
+    @property
+    def n_components(self) -> int:
+        """Number of residual components."""
+        return int(self.item_offsets[-1])
+
+    @property
+    def component_item(self) -> np.ndarray:
+        """``(R,)`` the item of every residual component."""
+        if self._component_item is None:
+            sizes = np.diff(self.item_offsets)
+            object.__setattr__(self, "_component_item", np.repeat(np.arange(self.n_items), sizes))
+        assert self._component_item is not None
+        return self._component_item
+
+    @classmethod
+    def rows(cls, n_rows: int, dimension: int, angles: Sequence[bool], weights: Array | None) -> KindLayout:
+        """One item of ``dimension`` components per row; ``angles`` ``(dimension,)`` marks the angle components."""
+        return cls(
+            item_offsets=np.arange(n_rows + 1) * dimension,
+            item_rows=np.arange(n_rows)[:, None],
+            component_angles=np.tile(np.asarray(angles, dtype=bool), n_rows),
+            item_weights=np.ones(n_rows) if weights is None else np.asarray(weights, dtype=float),
+        )
+
+
+class MeasurementKind(ABC):
+    """A kind of measurement: its nuisance parameters, residuals, their derivatives and its gauge.
+
+    Instances are immutable: they hold the rows and the nuisance parameters' start values;
+    :meth:`with_measurements` and :meth:`started` return new ones.
+    """
+
+    #: Name of the kind (``calibrate(frame=...)``, ``report.json`` ``frame``).
+    name: ClassVar[str]
+    #: The data tell where the robot's base frame is (readings in a known frame).
+    fixes_base: ClassVar[bool] = True
+    #: The data hold a length (a reading, a radius, a distance) and so fix the scale.
+    fixes_scale: ClassVar[bool] = True
+
+    def __init__(self, measurements: MeasurementSet) -> None:
+        self.measurements = measurements
+
+    @classmethod
+    def from_options(cls, measurements: MeasurementSet, **options: Any) -> MeasurementKind:
+        """The kind from :func:`pincal.calibrate`'s options (``tool_points``, ``estimate_points``, ...).
+
+        Options this kind does not take must be None (or False).
+
+        Raises:
+            InputError: an option this kind does not take.
+        """
+        taken = cls.options()
+        extra = [name for name, value in options.items() if name not in taken and value not in (None, False)]
+        if extra:
+            raise InputError(f"frame {cls.name!r} takes no {', '.join(extra)} (it takes {', '.join(taken) or 'none'})")
+        return cls(measurements, **{name: value for name, value in options.items() if name in taken})
+
+    @classmethod
+    def options(cls) -> tuple[str, ...]:
+        """The :func:`pincal.calibrate` options this kind takes (keyword arguments of its constructor)."""
+        return ()
+
+    # ------------------------------------------------------------------ layout
+    @property
+    @abstractmethod
+    def param_names(self) -> tuple[str, ...]:
+        """``"block.label [unit]"`` of every nuisance parameter."""
+
+    @property
+    @abstractmethod
+    def param_units(self) -> tuple[str, ...]:
+        """``"m"`` or ``"rad"`` of every nuisance parameter."""
+
+    @property
+    def n_params(self) -> int:
+        """Number of nuisance parameters."""
+        return len(self.param_names)
+
+    @property
+    def priority(self) -> np.ndarray:
+        """The nuisance parameters in the order the identifiability scan offers them a place (default: as laid out)."""
+        return np.arange(self.n_params)
+
+    @property
+    @abstractmethod
+    def layout(self) -> KindLayout:
+        """Items, their components and their rows."""
+
+    @property
+    def has_orientation(self) -> bool:
+        """The residuals include attitude components."""
+        return bool(np.any(self.layout.component_angles))
+
+    # ------------------------------------------------------------------ math
+    @abstractmethod
+    def residuals(self, T: Array, nu: Array) -> Array:
+        """Unweighted residual components ``(..., R)`` of tool poses ``(..., N, 4, 4)`` and nuisance ``(..., n_nu)``."""
+
+    @abstractmethod
+    def errors(self, T: Array, nu: Array) -> tuple[Array, Array | None]:
+        """Per item, the position error vector ``(..., M, 3)`` [m] and attitude error ``(..., M, 3)`` [rad] or None."""
+
+    def evaluate(self, T: Array, nu: Array) -> tuple[Array, Array, Array | None]:
+        """:meth:`residuals` and :meth:`errors` together (a kind may share the work between them)."""
+        dp, dphi = self.errors(T, nu)
+        return self.residuals(T, nu), dp, dphi
+
+    def item_squared_norms(self, T: Array, nu: Array, scales: tuple[float, float]) -> Array:
+        """``(..., M)`` squared norm of each item's scaled residual (lengths times ``scales[0]``, angles ``scales[1]``).
+
+        Eq. 13's hot loop (before the item weights); a kind may compute it without the full residual.
+        """
+        layout = self.layout
+        r = np.where(layout.component_angles, scales[1], scales[0]) * self.residuals(T, nu)
+        return np.add.reduceat(r * r, layout.item_offsets[:-1], axis=-1)
+
+    @abstractmethod
+    def linearise(self, T: Array, nu: Array) -> Linearisation:
+        """Residuals and derivatives at one set of tool poses ``(N, 4, 4)`` and nuisance ``(n_nu,)``."""
+
+    # ------------------------------------------------------------------ start, gauge, state
+    @abstractmethod
+    def with_measurements(self, measurements: MeasurementSet) -> MeasurementKind:
+        """The same kind (start values, settings) on other rows."""
+
+    @abstractmethod
+    def started(self, nominal: PoeModel) -> MeasurementKind:
+        """A copy whose start values are closed-form estimates on the nominal model (registration, points)."""
+
+    def rebase(self, nu: Array, X: Array) -> Array:
+        r"""Nuisance parameters that keep every prediction when the base frame moves by ``X``.
+
+        The kinematics re-expressed in a base moved by ``X`` (twists :math:`\mathrm{Ad}(X)\xi`,
+        tool :math:`X g_{SH}`) give tool poses :math:`X T_j`; the returned parameters make the
+        residuals of those poses equal to the residuals of :math:`T_j` under ``nu``.
+
+        Raises:
+            NotImplementedError: a kind whose data fix the base frame has no such freedom.
+        """
+        raise NotImplementedError(f"{self.name} data fix the base frame")
+
+    def workspace(self, Q: Array) -> MeasurementKind | None:
+        """The same kind (same nuisance layout) on position-only rows at configurations ``Q``, or None.
+
+        Its residual is the point whose predicted accuracy
+        :func:`~pincal.identification.uncertainty.parameter_uncertainty` reports.
+        """
+        return None
+
+    @abstractmethod
+    def state(self, nu: Array) -> dict[str, Any]:
+        """The fitted nuisance quantities by name (SI, numpy arrays), for the result and the report."""
+
+    def describe(self) -> str:
+        """One line: what the rows measure."""
+        return self.name

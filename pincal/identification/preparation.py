@@ -1,0 +1,183 @@
+"""Step 1 of a calibration: the problem it starts from.
+
+:func:`prepare_problem` builds the measurement kind (:func:`~pincal.identification.kinds.make_kind`)
+with closed-form start values on the nominal model (a tracker registration, reflector points), the
+compliance block's basis where one is asked for or may pay, the *registered nominal* start (the
+nominal kinematics with the kind's nuisance parameters fitted: the start, and the honest "before"),
+the parameters the data can identify, and, with ``outliers="reject"``, the rows kept.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from pincal.diagnostics import Diagnostic
+from pincal.exceptions import InputError
+from pincal.identification.identifiability import FreeParameters, observable_parameters
+from pincal.identification.kinds import make_kind
+from pincal.identification.lm import LmSettings, levenberg_marquardt
+from pincal.identification.outliers import RejectedRow, reject_outliers
+from pincal.identification.residuals import CalibrationProblem
+from pincal.identification.settings import CalibrationRequest
+from pincal.kinematics.compliance import ComplianceBasis, ComplianceSettings
+from pincal.kinematics.error_model import make_error_model
+from pincal.kinematics.lie import Array
+from pincal.kinematics.poe import PoeModel
+from pincal.measurements.sets import MeasurementSet
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedProblem:
+    """What every later step starts from.
+
+    Attributes:
+        nominal: the nominal model.
+        problem: the rigid problem of the first error model on the identification rows (its
+            kind carries the start values).
+        start: its registered nominal parameters (kinematic errors zero, nuisance fitted).
+        observable: mask of the parameters the identification rows can identify at the start.
+        jacobian: the problem's Jacobian at ``start`` (reused by the model choice).
+        basis: the compliance block's basis the candidates may use, or None.
+        identification: the identification rows (outliers removed).
+        validation: the validation rows, or None.
+        rejected: rows rejected as outliers.
+        warnings: what reading the data found suspect.
+    """
+
+    nominal: PoeModel
+    problem: CalibrationProblem
+    start: Array
+    observable: Array
+    jacobian: Array
+    basis: ComplianceBasis | None
+    identification: MeasurementSet
+    validation: MeasurementSet | None
+    rejected: tuple[RejectedRow, ...]
+    warnings: tuple[Diagnostic, ...]
+
+
+def registered_nominal(problem: CalibrationProblem, settings: LmSettings, start: ArrayLike | None = None) -> Array:
+    """The nominal kinematics with the kind's nuisance parameters fitted (kinematic errors zero, rigid).
+
+    The model a calibration is compared with: the nominal robot under its best registration,
+    reflector points or targets, not under their first guess. Without nuisance parameters, the
+    start itself.
+
+    Args:
+        problem: the calibration problem.
+        settings: Levenberg-Marquardt stopping rules.
+        start: full parameter vector to start from (default ``problem.zero()``).
+    """
+    p0 = problem.zero() if start is None else np.array(start, dtype=float)
+    p0[problem.kinematic_block] = 0.0
+    p0[problem.compliance_block] = 0.0  # the nominal robot is rigid
+    mask = np.zeros(problem.n_params, dtype=bool)
+    mask[problem.nuisance_block] = True
+    if not mask.any():
+        return p0
+    free = FreeParameters(problem, mask, p0)
+    return free.expand(levenberg_marquardt(free.jacobian, free.residuals, free.zero(), settings).x)
+
+
+def free_mask(problem: CalibrationProblem, request: CalibrationRequest, start: Array, jacobian: Array) -> Array:
+    """The parameters to fit: the observable ones (or all, with ``fix_unobservable=False``)."""
+    s = request.settings
+    if not s.fix_unobservable:
+        return np.ones(problem.n_params, dtype=bool)
+    return observable_parameters(problem, start, s.observability_tolerance, jacobian=jacobian)
+
+
+def compliance_basis(
+    poe: PoeModel, compliance: ComplianceSettings | str | None, measurements: MeasurementSet
+) -> ComplianceBasis | None:
+    """The compliance block's basis: asked for, or (``"auto"``) wherever the data's torques vary."""
+    if compliance is None:
+        return None
+    if isinstance(compliance, str):
+        try:
+            basis = ComplianceBasis(poe, ComplianceSettings(), measurements.joints)
+        except InputError:  # no joint whose gravity torque varies over these poses
+            return None
+        return basis if basis.n_params else None
+    return ComplianceBasis(poe, compliance, measurements.joints)
+
+
+def data_warnings(identification: MeasurementSet, validation: MeasurementSet | None) -> tuple[Diagnostic, ...]:
+    """What reading the measurement sets found suspect (each warning once), and validation rows that identify too."""
+    seen: dict[Diagnostic, None] = {}
+    for mset in (identification, validation):
+        if mset is not None:
+            seen.update(dict.fromkeys(mset.warnings))
+    if validation is not None:
+        shared = _shared_rows(identification, validation)
+        if shared:
+            seen[
+                Diagnostic(
+                    code="validation-is-identification",
+                    message=(
+                        "validation rows are also identification rows: their errors measure the fit, not the "
+                        "prediction of new poses."
+                    ),
+                    evidence=f"{shared} of {len(validation)} validation rows equal identification rows",
+                    fix="validate on configurations measured apart (another file, or --split N on one file)",
+                )
+            ] = None
+    return tuple(seen)
+
+
+def _shared_rows(a: MeasurementSet, b: MeasurementSet) -> int:
+    """Rows of ``b`` whose joints and reading equal a row of ``a``."""
+    keys = {np.round(np.r_[q, y], 12).tobytes() for q, y in zip(a.joints, a.positions, strict=True)}
+    return sum(np.round(np.r_[q, y], 12).tobytes() in keys for q, y in zip(b.joints, b.positions, strict=True))
+
+
+def prepare_problem(
+    poe: PoeModel,
+    measurements: MeasurementSet,
+    validation: MeasurementSet | None,
+    request: CalibrationRequest,
+    *,
+    tool_points: ArrayLike | None = None,
+    estimate_points: bool | None = None,
+) -> PreparedProblem:
+    """Build the start of a calibration (module docstring).
+
+    Args:
+        poe: the nominal model.
+        measurements: identification rows.
+        validation: validation rows, or None.
+        request: the checked arguments.
+        tool_points: ``(K, 3)`` measured point per target in the tool frame [m] (start values).
+        estimate_points: estimate the target points (default: for position-only data).
+    """
+    s = request.settings
+    estimate = (not measurements.has_orientation) if estimate_points is None else bool(estimate_points)
+    kind = make_kind(request.frame, measurements, tool_points=tool_points, estimate_points=estimate).started(poe)
+    basis = compliance_basis(poe, request.compliance, measurements)
+    problem = CalibrationProblem(make_error_model(request.error_models[0], poe), kind, s.weighting)
+    start = registered_nominal(problem, s.lm)
+    rejected: tuple[RejectedRow, ...] = ()
+    identification = measurements
+    if request.outliers == "reject":
+        _, J = problem.jacobian(start)
+        keep, rows = reject_outliers(problem, free_mask(problem, request, start, J), s, start)
+        rejected = tuple(rows)
+        identification = measurements.subset(keep)
+        problem = problem.with_measurements(identification)
+        start = registered_nominal(problem, s.lm, start)
+    _, J0 = problem.jacobian(start)
+    return PreparedProblem(
+        nominal=poe,
+        problem=problem,
+        start=start,
+        observable=free_mask(problem, request, start, J0),
+        jacobian=J0,
+        basis=basis,
+        identification=identification,
+        validation=validation,
+        rejected=rejected,
+        warnings=data_warnings(measurements, validation),
+    )
