@@ -21,6 +21,7 @@ from pincal.exceptions import InputError
 from pincal.measurements.datasets import load_default
 from pincal.measurements.simulation import random_truth, simulate_campaign
 from pincal.output.export import (
+    check_tool_frame,
     default_sidecar_path,
     export_urdf,
     load_calibrated,
@@ -274,6 +275,22 @@ def test_tool_frame_on_a_moving_link_is_refused(tmp_path):
     moved = poe.replace_kinematics(poe.twists, poe.tool * pin.exp6(np.full(6, 1e-4)))
     with pytest.raises(InputError, match="not a link attached by a fixed joint"):
         export_urdf(moved, pincal.robot_urdf_path("tx60"), tmp_path / "x.urdf")
+
+
+def test_calibrate_refuses_a_joint_frame_as_tool_before_fitting(tmp_path, capsys):
+    """`calibrate --tool-frame wrist_3_link` (FIGAROH's UR10 frame) exits 2 before any fit, naming tool0 instead."""
+    from pincal.cli import main
+
+    data = tmp_path / "d.csv"
+    chain = ["ur10", "--tool-frame", "wrist_3_link"]
+    assert main(["simulate", *chain, "--out", str(data), "--poses", "12", "--position-only", "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["calibrate", *chain, "--data", str(data), "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "iterations" not in err, err  # one line, no progress bar: nothing was fitted
+    assert "'wrist_3_link' is the frame of joint 'wrist_3_joint' itself" in err and "ee_link, tool0" in err
+    assert not (tmp_path / "r").exists()
+    check_tool_frame(pincal.load_robot("ur10"), "tool0")  # a link on a fixed joint passes
 
 
 def test_load_calibrated_without_or_with_a_foreign_sidecar(tmp_path):

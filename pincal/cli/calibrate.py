@@ -23,6 +23,7 @@ from pincal.cli.common import (
     poe_from_arguments,
     port_value,
     seed_value,
+    xacro_arguments,
 )
 from pincal.exceptions import InputError
 from pincal.output.result_files import CALIBRATED_URDF, IDENTIFICATION_CSV, VALIDATION_CSV
@@ -105,6 +106,7 @@ def run_and_write(
     robot_name: str | None,
     urdf: str | Path | None,
     inputs: tuple[str | Path, ...] = (),
+    xacro_args: dict[str, str] | None = None,
 ) -> tuple[Any, Path]:
     """Calibrate with the arguments' method, print the table, write the result folder.
 
@@ -140,7 +142,9 @@ def run_and_write(
     print(result.table())
     n_split = getattr(args, "split", None)
     split = None if n_split is None else {"identification_configurations": n_split, "seed": args.seed}
-    files = write_result_folder(result, out, args.force, robot_name=robot_name, urdf=urdf, inputs=inputs, split=split)
+    files = write_result_folder(
+        result, out, args.force, robot_name=robot_name, urdf=urdf, inputs=inputs, split=split, xacro_args=xacro_args
+    )
     _info(args, f"wrote {out}/: {', '.join(files)}")
     return result, out
 
@@ -154,6 +158,7 @@ def write_result_folder(
     urdf: str | Path | None = None,
     inputs: tuple[str | Path, ...] = (),
     split: dict[str, int] | None = None,
+    xacro_args: dict[str, str] | None = None,
 ) -> list[str]:
     """Write a calibration's result folder whole or not at all; returns the file names written.
 
@@ -162,10 +167,11 @@ def write_result_folder(
         out: the folder.
         force: replace an existing result folder.
         robot_name: the robot's name (``"tx60"``, an example-robot-data name), or None with ``urdf``.
-        urdf: the nominal robot's URDF file, or None with ``robot_name``.
+        urdf: the nominal robot's URDF or xacro file, or None with ``robot_name``.
         inputs: files the command read (never inside ``out``).
         split: ``{"identification_configurations": N, "seed": s}`` when the rows were split
             (``--split N``), recorded as the report's ``split``; None otherwise.
+        xacro_args: the arguments of a xacro ``urdf`` (its expansion is the copy and the export's input).
     """
     from pincal.files import write_json_atomic
     from pincal.kinematics.robots import robot_urdf_path
@@ -180,8 +186,10 @@ def write_result_folder(
         report["split"] = split
         files: dict[str, Any] = {}
         if urdf is not None:  # self-contained: later commands use the copy, and warn if the original changed
-            report["robot"].update(copy_nominal_urdf(urdf, tmp))
+            report["robot"].update(copy_nominal_urdf(urdf, tmp, xacro_args))
             files["nominal_urdf"] = report["robot"]["urdf_copy"]
+            if "xacro" in report["robot"]:
+                urdf_in = tmp / report["robot"]["urdf_copy"]
         sets = {IDENTIFICATION_CSV: result.identification, VALIDATION_CSV: result.validation}
         for name, mset in sets.items():
             if mset is None:
@@ -256,10 +264,12 @@ def compliance_of(args: argparse.Namespace) -> Any:
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Calibrate a robot from a measurement file and write the result folder."""
     from pincal.measurements.measurement_files import read_measurements
+    from pincal.output.export import check_tool_frame
 
     if args.validation and args.split is not None:
         raise InputError("give --validation or --split, not both")
     poe, label = poe_from_arguments(args)
+    check_tool_frame(poe.model, poe.tool_frame)  # before any work: the result folder holds a calibrated URDF
     check = not args.no_limit_check
     data = read_measurements(args.data, poe, check_limits=check)
     inputs: list[str | Path] = [args.data]
@@ -273,7 +283,16 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     if args.urdf:
         inputs.append(args.urdf)
     robot_name, urdf = (None, args.urdf) if args.urdf else (label, None)
-    run_and_write(args, poe, identification, validation, robot_name=robot_name, urdf=urdf, inputs=tuple(inputs))
+    run_and_write(
+        args,
+        poe,
+        identification,
+        validation,
+        robot_name=robot_name,
+        urdf=urdf,
+        inputs=tuple(inputs),
+        xacro_args=xacro_arguments(args),
+    )
     return 0
 
 

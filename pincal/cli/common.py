@@ -22,10 +22,33 @@ def add_robot_arguments(parser: argparse.ArgumentParser, default_robot: str | No
         default=None,
         help=f"robot name: 'tx60' (packaged) or an example-robot-data name (default: {default_robot})",
     )
-    parser.add_argument("--urdf", help="URDF file of the robot (instead of a robot name)")
+    parser.add_argument("--urdf", help="URDF file of the robot, or a .xacro file (instead of a robot name)")
+    add_xacro_argument(parser)
     parser.add_argument("--tool-frame", help="tool frame {H} (default: the robot's usual tool frame)")
     parser.add_argument("--base-frame", help="base frame {S} (default: the robot's usual base, else the root)")
     parser.set_defaults(default_robot=default_robot)
+
+
+def add_xacro_argument(parser: argparse.ArgumentParser) -> None:
+    """``--xacro-arg name:=value`` (repeatable): the arguments of a ``--urdf`` xacro file."""
+    parser.add_argument(
+        "--xacro-arg",
+        action="append",
+        default=[],
+        metavar="NAME:=VALUE",
+        help="argument of a .xacro --urdf, as on xacro's command line (repeatable; default: the file's defaults)",
+    )
+
+
+def xacro_arguments(args: argparse.Namespace) -> dict[str, str]:
+    """The ``--xacro-arg`` values as ``{name: value}``; an error without a xacro ``--urdf``."""
+    from pincal.kinematics.xacro_files import is_xacro, parse_xacro_arguments
+
+    given = parse_xacro_arguments(getattr(args, "xacro_arg", None))
+    urdf = getattr(args, "urdf", None)
+    if given and not (urdf and is_xacro(urdf)):
+        raise InputError("--xacro-arg needs --urdf FILE.xacro (a xacro robot description)")
+    return given
 
 
 def model_from_arguments(args: argparse.Namespace) -> tuple[pin.Model, str, RobotFrames | None]:
@@ -33,8 +56,9 @@ def model_from_arguments(args: argparse.Namespace) -> tuple[pin.Model, str, Robo
     robot = getattr(args, "robot", None)
     if args.urdf and robot:
         raise InputError("give a robot name or --urdf, not both")
+    xacro_arguments(args)  # --xacro-arg without a xacro file is an error
     if args.urdf:
-        return load_urdf(args.urdf), str(args.urdf), None
+        return load_urdf(args.urdf, xacro_arguments(args)), str(args.urdf), None
     name = robot or args.default_robot
     if name is None:
         raise InputError("name a robot or give --urdf")

@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-from pincal.cli.common import poe_from_arguments, port_value, positive_value, seconds_value
+from pincal.cli.common import add_xacro_argument, poe_from_arguments, port_value, positive_value, seconds_value
 from pincal.exceptions import InputError
 
 
@@ -139,7 +140,9 @@ def serve_folder(folder: str | Path, port: int | None = None) -> int:
 
 def cmd_view(args: argparse.Namespace) -> int:
     """Open the Meshcat view of a result folder or of a data set."""
+    from pincal.cli.common import xacro_arguments
     from pincal.kinematics.robots import robot_urdf_path
+    from pincal.kinematics.xacro_files import description_text, is_xacro
     from pincal.measurements.measurement_files import read_measurements
     from pincal.view.scene import build_scene
 
@@ -151,9 +154,10 @@ def cmd_view(args: argparse.Namespace) -> int:
         if not Path(folder).is_dir():
             raise InputError(f"--package-dir {folder}: not a folder")
     if is_result:
-        if args.urdf or args.tool_frame or args.base_frame:
-            raise InputError("a result folder names its robot; drop --urdf, --tool-frame and --base-frame")
+        if args.urdf or args.tool_frame or args.base_frame or args.xacro_arg:
+            raise InputError("a result folder names its robot; drop --urdf, --xacro-arg, --tool-frame and --base-frame")
         scene, urdf = scene_of_folder(target, args.data, args.factor, args.calibrated_factor)
+        package_dirs = [*args.package_dir, *_xacro_folders(target)]
     else:
         if args.data is None:
             raise InputError(
@@ -166,10 +170,28 @@ def cmd_view(args: argparse.Namespace) -> int:
         data = read_measurements(args.data, poe)
         scene = build_scene(poe, None, data, factor=args.factor)
         urdf = Path(args.urdf) if args.urdf else robot_urdf_path(label)
+        package_dirs = [*args.package_dir, *(urdf.resolve().parents if is_xacro(urdf) else ())]
     pose = 1 if args.pose is None else args.pose
     if scene.n_configurations and pose > scene.n_configurations:
         raise InputError(f"--pose {args.pose}: the data hold {scene.n_configurations} configurations")
-    return serve(scene, urdf, port=args.port, pose=pose, duration=args.duration, package_dirs=args.package_dir)
+    with tempfile.TemporaryDirectory(prefix="pincal-view-") as folder:
+        if is_xacro(urdf):  # the view draws the expansion; meshes are looked up beside the xacro file
+            expanded = Path(folder) / (urdf.name.removesuffix(".xacro").removesuffix(".urdf") + ".urdf")
+            expanded.write_text(description_text(urdf, xacro_arguments(args)), encoding="utf-8")
+            urdf = expanded
+        return serve(scene, urdf, port=args.port, pose=pose, duration=args.duration, package_dirs=package_dirs)
+
+
+def _xacro_folders(folder: str | Path) -> list[Path]:
+    """For a result folder calibrated from a xacro file: that file's folder and those above it (mesh paths)."""
+    from pincal.files import read_json_file
+    from pincal.output.result_files import REPORT_FILE
+
+    path = Path(folder)
+    report = read_json_file(path / REPORT_FILE if path.is_dir() else path, "report")
+    robot = report.get("robot") if isinstance(report, dict) else None
+    source = robot.get("urdf") if isinstance(robot, dict) and robot.get("xacro") else None
+    return list(Path(source).parents) if isinstance(source, str) else []
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -184,7 +206,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="a result folder (pincal calibrate/demo), or a robot name with --data",
     )
-    view.add_argument("--urdf", help="URDF file of the robot (with --data, instead of a robot name)")
+    view.add_argument("--urdf", help="URDF or .xacro file of the robot (with --data, instead of a robot name)")
+    add_xacro_argument(view)
     view.add_argument("--tool-frame", help="tool frame {H} (with --data)")
     view.add_argument("--base-frame", help="base frame {S} (with --data)")
     view.add_argument("--data", metavar="D.csv", help="measurements to show (default: the result folder's rows)")

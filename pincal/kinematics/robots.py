@@ -7,7 +7,7 @@ import os
 import re
 import sys
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -103,23 +103,38 @@ def default_frames(name: str) -> RobotFrames | None:
     return DEFAULT_FRAMES.get(name)
 
 
-def load_urdf(path: str | Path) -> pin.Model:
-    """Build a fixed-base ``pin.Model`` from a URDF file.
+def load_urdf(path: str | Path, xacro_args: Mapping[str, str] | None = None) -> pin.Model:
+    """Build a fixed-base ``pin.Model`` from a URDF file, or from a xacro file expanded by xacro.
+
+    Args:
+        path: a URDF file, or a xacro file (name ending in ``.xacro``, e.g. ``ur.urdf.xacro``),
+            expanded by :func:`pincal.kinematics.xacro_files.expand_xacro`.
+        xacro_args: the xacro arguments ``{name: value}`` (``xacro file name:=value``); only
+            for a xacro file.
 
     Raises:
-        InputError: the file is missing or Pinocchio cannot parse it (the message names the file).
+        InputError: the file is missing, xacro cannot expand it, or Pinocchio cannot parse it
+            (the message names the file).
     """
+    from pincal.kinematics.xacro_files import expand_xacro, is_xacro
+
     path = Path(path)
-    if not path.is_file():
+    xml = None
+    if is_xacro(path):
+        xml = expand_xacro(path, xacro_args)
+    elif xacro_args:
+        raise InputError(f"{path}: xacro arguments apply to a .xacro file, and this is a URDF")
+    elif not path.is_file():
         raise InputError(f"{path}: no such URDF file")
     with _captured_stderr() as said:
         try:
-            return pin.buildModelFromUrdf(str(path))
+            return pin.buildModelFromUrdf(str(path)) if xml is None else pin.buildModelFromXML(xml)
         except (RuntimeError, ValueError) as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             reason = "; ".join(said())
+            what = "a URDF" if xml is None else "a xacro file whose expansion"
             raise InputError(
-                f"{path}: not a URDF Pinocchio can read ({first}{': ' if reason else ''}{reason})"
+                f"{path}: not {what} Pinocchio can read ({first}{': ' if reason else ''}{reason})"
             ) from exc
 
 

@@ -12,6 +12,7 @@ whole or not at all); they stay importable from here.
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -97,13 +98,16 @@ class LoadedCalibration:
         """The nominal URDF to export from and draw meshes with.
 
         The original file while it is unchanged (its relative mesh paths resolve there), else
-        the result folder's copy; the packaged or example-robot-data file for a robot name.
+        the result folder's copy; the copy (its expansion) for a xacro file; the packaged or
+        example-robot-data file for a robot name.
         """
         from pincal.kinematics.robots import robot_urdf_path
 
         value = self.report["robot"].get("urdf")
         if value is None:
             return robot_urdf_path(self.report["robot"]["name"])
+        if self.report["robot"].get("xacro") is not None and self.nominal_urdf is not None:
+            return self.nominal_urdf  # a xacro file's expansion
         original = Path(value)
         return self.nominal_urdf if self.nominal_urdf is not None and not _same_bytes(original, self) else original
 
@@ -190,6 +194,11 @@ def _nominal_urdf(path: Path, robot: dict, original: Path) -> tuple[Path, tuple[
         raise InputError(f"{path}: the result folder lacks {copy_name}, its copy of the nominal URDF")
     if file_sha256(copy) != digest:
         raise InputError(f"{copy}: changed since the calibration (SHA-256 differs from report.json's); restore it")
+    xacro = robot.get("xacro")
+    if isinstance(xacro, dict):  # the copy is the xacro file's expansion: the URDF calibrated
+        if original.is_file() and file_sha256(original) != xacro.get("sha256"):
+            return copy, (f"warning: {original} changed since the calibration; using its expansion {copy}",)
+        return copy, ()
     if not original.is_file():
         return copy, (f"note: {original} is gone; using the result folder's copy {copy}",)
     if file_sha256(original) != digest:
@@ -206,15 +215,28 @@ def file_sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def copy_nominal_urdf(urdf: str | Path, folder: Path) -> dict[str, str]:
+def copy_nominal_urdf(urdf: str | Path, folder: Path, xacro_args: Mapping[str, str] | None = None) -> dict[str, Any]:
     """Copy the nominal URDF into a result folder (bytes as given, mesh paths unchanged).
 
+    A xacro file is expanded (:func:`pincal.kinematics.xacro_files.expand_xacro`, with
+    ``xacro_args``) and its expansion is the copy, so later commands need neither xacro nor
+    the packages it includes.
+
     Returns:
-        The report's ``robot`` entries: ``urdf_copy`` (:data:`NOMINAL_URDF`) and ``urdf_sha256``.
+        The report's ``robot`` entries: ``urdf_copy`` (:data:`NOMINAL_URDF`) and ``urdf_sha256``
+        (of the copy), and for a xacro file ``xacro`` (its own SHA-256 and the arguments).
     """
-    data = Path(urdf).read_bytes()
+    from pincal.kinematics.xacro_files import description_text, is_xacro, xacro_record
+
+    if is_xacro(urdf):
+        data = description_text(urdf, xacro_args).encode("utf-8")
+    else:
+        data = Path(urdf).read_bytes()
     (folder / NOMINAL_URDF).write_bytes(data)
-    return {"urdf_copy": NOMINAL_URDF, "urdf_sha256": hashlib.sha256(data).hexdigest()}
+    entries: dict[str, Any] = {"urdf_copy": NOMINAL_URDF, "urdf_sha256": hashlib.sha256(data).hexdigest()}
+    if is_xacro(urdf):
+        entries["xacro"] = xacro_record(urdf, xacro_args)
+    return entries
 
 
 def _field(data: Any, key: str, kind: type | tuple[type, ...], path: Path, prefix: str = "") -> Any:
