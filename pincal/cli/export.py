@@ -10,11 +10,15 @@ from pincal.exceptions import InputError
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    """Write the calibrated URDF of a result folder (and its sidecar)."""
+    """Write the calibrated URDF of a result folder (and its sidecar), the UR calibration file or a DH table."""
     from pincal.output.export import default_sidecar_path, export_urdf
     from pincal.output.folders import check_output_file
     from pincal.output.result_files import load_calibration
 
+    if args.format != "urdf":
+        return _export_table(args)
+    if args.table_format:
+        raise InputError("--table-format is for --format dh or mdh")
     loaded = load_calibration(args.result_dir)
     print_notes(loaded)
     urdf_in = Path(args.urdf_in) if args.urdf_in else loaded.urdf
@@ -24,6 +28,38 @@ def cmd_export(args: argparse.Namespace) -> int:
     check_output_file(sidecar, args.force, (*inputs, args.out), option="--sidecar")
     report = export_urdf(loaded, urdf_in, args.out, sidecar=sidecar, overwrite=args.force)
     print(report.summary())
+    return 0
+
+
+def _export_table(args: argparse.Namespace) -> int:
+    """``--format ur-kinematics | dh | mdh``: one file from the result folder's calibrated model."""
+    from pincal.output.folders import check_output_file
+    from pincal.output.result_files import load_calibration
+
+    for option, value in (("--urdf-in", args.urdf_in), ("--sidecar", args.sidecar)):
+        if value:
+            raise InputError(f"{option} is for --format urdf; --format {args.format} writes one file")
+    if args.format == "ur-kinematics" and args.table_format:
+        raise InputError("--table-format is for --format dh or mdh (the UR file is YAML)")
+    if args.format != "ur-kinematics":
+        from pincal.output.dh_files import dh_format
+
+        dh_format(args.out, args.table_format)  # refuse an unknown suffix before any work
+    loaded = load_calibration(args.result_dir)
+    print_notes(loaded)
+    out = check_output_file(args.out, args.force, (loaded.path, loaded.urdf))
+    source = str(loaded.path)
+    if args.format == "ur-kinematics":
+        from pincal.output.ros_kinematics import write_ur_kinematics
+
+        ur = write_ur_kinematics(loaded, out, overwrite=args.force, source=source)
+        print(ur.summary(out))
+        return 0
+    from pincal.output.dh_files import write_dh_table
+
+    table = write_dh_table(loaded, out, args.format, file_format=args.table_format, overwrite=args.force, source=source)
+    print(f"wrote {out}")
+    print(table.summary())
     return 0
 
 
@@ -77,11 +113,25 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add ``export`` and ``compensate``."""
     export = sub.add_parser(
         "export",
-        help="write the calibrated robot as a URDF (only the chain's joint origins change) plus a sidecar JSON",
+        help="write the calibrated robot: a URDF (only the chain's joint origins change) plus a sidecar JSON, "
+        "ur_description's kinematics YAML, or a DH table (docs/guide/ros.md)",
     )
     export.add_argument("result_dir", help="result folder (holding report.json) or the report file")
+    export.add_argument(
+        "--format",
+        choices=("urdf", "ur-kinematics", "dh", "mdh"),
+        default="urdf",
+        help="urdf: the calibrated URDF and sidecar; ur-kinematics: the kinematics_params YAML of ur_description; "
+        "dh / mdh: a standard / modified (Craig, Hayati's beta) DH table with base and tool transforms "
+        "(default: urdf)",
+    )
+    export.add_argument(
+        "--table-format",
+        choices=("csv", "yaml"),
+        help="file format of a DH table (default: from the --out suffix, .csv or .yaml/.yml)",
+    )
     export.add_argument("--urdf-in", help="nominal URDF to start from (default: the one the calibration used)")
-    export.add_argument("--out", required=True, help="URDF file to write")
+    export.add_argument("--out", required=True, help="file to write (the URDF, the YAML or the table)")
     export.add_argument("--sidecar", help="sidecar JSON to write (default: OUT with suffix .calibration.json)")
     export.add_argument("--force", action="store_true", help="overwrite existing output files")
     export.set_defaults(func=cmd_export)
