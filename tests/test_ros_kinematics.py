@@ -14,6 +14,7 @@ import yaml
 from pincal import InputError, PoeModel, load_robot, robot_urdf_path
 from pincal.cli import main
 from pincal.kinematics.error_model import make_error_model
+from pincal.kinematics.nearest_urdf import nearest_urdf_model
 from pincal.output.export import export_urdf
 from pincal.output.ros_kinematics import UR_JOINTS, UR_KEYS, ur_kinematics, write_ur_kinematics, yaml_number
 
@@ -174,3 +175,23 @@ def test_export_command_writes_the_file_from_a_ur5_result(ur5, tmp_path, capsys)
     assert yaml.safe_load((tmp_path / "k.yaml").read_text())["kinematics"]["hash"].startswith("pincal_")
     assert main(["export", str(out), "--format", "ur-kinematics", "--out", str(tmp_path / "k.yaml")]) == 2
     assert "exists; use --force" in capsys.readouterr().err
+
+
+UR_LIKE = Path(__file__).parent / "data" / "ur_like" / "urdf" / "ur_like.urdf.xacro"
+
+
+def test_xacro_round_trip_through_kinematics_params(tmp_path):
+    """A UR-like xacro that reads its origins with xacro.load_yaml, as ur_description does, takes the file back."""
+    from pincal import load_urdf
+
+    nominal = PoeModel.from_pinocchio(load_urdf(UR_LIKE), "tool0")
+    rng = np.random.default_rng(11)
+    moved = nominal.replace_kinematics(nominal.twists + rng.uniform(-1e-3, 1e-3, (6, 6)), nominal.tool)
+    calibrated, _ = nearest_urdf_model(moved)  # a SIMULATED calibration: moved axes, unit gains, no pitch
+    ur = write_ur_kinematics(calibrated, tmp_path / "k.yaml")
+    again = PoeModel.from_pinocchio(load_urdf(UR_LIKE, {"kinematics_params": str(tmp_path / "k.yaml")}), "tool0")
+    Q = nominal.random_configurations(N_CONFIGURATIONS, rng=5)
+    position, angle = pose_gaps(again.forward(Q) @ ur.tool_correction.homogeneous, calibrated.forward(Q))
+    assert position.max() < 1e-9 and angle.max() < 1e-9
+    position, _ = pose_gaps(again.forward(Q), calibrated.forward(Q))
+    assert abs(position.max() * 1e3 - ur.deviation.max_mm) < 1e-9

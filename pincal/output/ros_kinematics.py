@@ -317,7 +317,7 @@ def _substituted(nominal: PoeModel, origins: dict[str, pin.SE3]) -> PoeModel:
 
 # ---------------------------------------------------------------------- the file
 def _numbers(values: np.ndarray) -> str:
-    return " ".join(f"{v:.6g}" for v in values)
+    return " ".join(f"{0.0 if abs(v) < 1e-15 else v:.6g}" for v in values)
 
 
 def _yaml_text(ur: UrKinematics, source: str) -> str:
