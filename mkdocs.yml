@@ -47,6 +47,7 @@ nav:
       - Laser-tracker workflows: guide/tracker-workflows.md
       - Command line: guide/command-line.md
       - The calibrated robot out: guide/calibrated-robot-out.md
+      - A calibrated robot in ROS: guide/ros.md
       - Compensation: guide/compensation.md
       - The view: guide/view.md
       - Joint compliance: guide/compliance.md

@@ -21,7 +21,6 @@ from pincal.exceptions import InputError
 from pincal.measurements.datasets import load_default
 from pincal.measurements.simulation import random_truth, simulate_campaign
 from pincal.output.export import (
-    check_tool_frame,
     default_sidecar_path,
     export_urdf,
     load_calibrated,
@@ -290,6 +289,8 @@ def test_calibrate_refuses_a_joint_frame_as_tool_before_fitting(tmp_path, capsys
     assert err.count("\n") == 1 and "iterations" not in err, err  # one line, no progress bar: nothing was fitted
     assert "'wrist_3_link' is the frame of joint 'wrist_3_joint' itself" in err and "ee_link, tool0" in err
     assert not (tmp_path / "r").exists()
+    from pincal.kinematics.robots import check_tool_frame
+
     check_tool_frame(pincal.load_robot("ur10"), "tool0")  # a link on a fixed joint passes
 
 

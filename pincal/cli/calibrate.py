@@ -263,8 +263,8 @@ def compliance_of(args: argparse.Namespace) -> Any:
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Calibrate a robot from a measurement file and write the result folder."""
+    from pincal.kinematics.robots import check_tool_frame
     from pincal.measurements.measurement_files import read_measurements
-    from pincal.output.export import check_tool_frame
 
     if args.validation and args.split is not None:
         raise InputError("give --validation or --split, not both")

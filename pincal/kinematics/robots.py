@@ -217,3 +217,44 @@ def frames_tool_first(model: pin.Model) -> list[str]:
 def _tool_like(name: str) -> bool:
     lowered = name.lower() + "_"
     return any(word in lowered for word in TOOL_FRAME_WORDS)
+
+
+def check_tool_frame(model: pin.Model, tool_frame: str) -> None:
+    """Refuse, before any fitting, a tool frame that a calibrated URDF cannot move: a joint's own frame.
+
+    The export moves the tool frame through the ``<origin>`` of the fixed joint it hangs from; a
+    joint's own frame (or its child link's, e.g. UR's ``wrist_3_link``) has only the joint's
+    origin, which must keep the joint axis, so it cannot take the calibrated tool's offset.
+
+    Raises:
+        InputError: naming the frames that hang from the same joint by a fixed joint (e.g.
+            ``tool0``), which differ from it by a fixed offset and can be calibrated instead.
+    """
+    if not model.existFrame(tool_frame):
+        return  # PoeModel.from_pinocchio names the valid frames
+    frame = model.frames[model.getFrameId(tool_frame)]
+    if _hangs_from_fixed_joint(model, frame):
+        return
+    joint = frame.parentJoint
+    fixed = [f.name for f in model.frames if f.parentJoint == joint and _hangs_from_fixed_joint(model, f)]
+    ranked = [name for name in likely_tool_frames(model) if name in fixed] + fixed
+    names = list(dict.fromkeys(n for n in ranked if model.frames[model.getFrameId(n)].type == pin.FrameType.BODY))
+    instead = (
+        f"calibrate one that hangs from it by a fixed joint instead: {', '.join(names)}"
+        if names
+        else f"add a fixed joint and a tool link below {tool_frame!r} to the URDF and calibrate that link"
+    )
+    raise InputError(
+        f"tool frame {tool_frame!r} is the frame of joint {model.names[joint]!r} itself, which a calibrated URDF "
+        f"cannot move (its origin must keep the joint axis); {instead}"
+    )
+
+
+def _hangs_from_fixed_joint(model: pin.Model, frame: pin.Frame) -> bool:
+    """A fixed joint's frame, or a link placed by one."""
+    if frame.type == pin.FrameType.FIXED_JOINT:
+        return True
+    if frame.type == pin.FrameType.BODY and frame.parentFrame < len(model.frames):
+        parent = model.frames[frame.parentFrame]
+        return parent is not frame and parent.type != pin.FrameType.JOINT and _hangs_from_fixed_joint(model, parent)
+    return False
