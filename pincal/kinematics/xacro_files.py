@@ -92,7 +92,7 @@ def description_text(path: str | Path, xacro_args: Mapping[str, str] | None = No
     if is_xacro(path):
         return expand_xacro(path, xacro_args)
     if xacro_args:
-        raise InputError(f"{path}: --xacro-arg applies to a .xacro file, and this is a URDF")
+        raise InputError(f"{path}: xacro arguments apply to a .xacro file, and this is a URDF")
     try:
         return path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
@@ -157,16 +157,20 @@ def _find_packages_near(path: Path) -> Iterator[None]:
     """
     from xacro import substitution_args
 
-    original = substitution_args._eval_find
-    original_eval = substitution_args._eval_dict.get("find")
+    original = getattr(substitution_args, "_eval_find", None)
+    table = getattr(substitution_args, "_eval_dict", None)
+    if original is None or not isinstance(table, dict):  # another xacro layout: its own $(find)
+        yield
+        return
 
     def find(pkg: str) -> str:
         return find_package(pkg, path)
 
+    original_eval = table.get("find")
     substitution_args._eval_find = find
-    substitution_args._eval_dict["find"] = find
+    table["find"] = find
     try:
         yield
     finally:
         substitution_args._eval_find = original
-        substitution_args._eval_dict["find"] = original_eval
+        table["find"] = original_eval
