@@ -19,7 +19,7 @@ from pincal.identification.metrics import ErrorStats, error_stats
 from pincal.identification.observability import observability_of_jacobian
 from pincal.identification.plausibility import plausibility_diagnostics
 from pincal.identification.preparation import PreparedProblem
-from pincal.identification.residuals import CalibrationProblem
+from pincal.identification.residuals import CalibrationProblem, HeldOutRows
 from pincal.identification.result import IdentificationResult
 from pincal.identification.selection import ModelChoice
 from pincal.identification.settings import CalibrationRequest
@@ -82,7 +82,7 @@ def build_result(
     choice: ModelChoice,
     staged: StagedFit,
     request: CalibrationRequest,
-    validation: CalibrationProblem | None,
+    validation: HeldOutRows | None,
     total_time_s: float,
 ) -> IdentificationResult:
     """The result of a calibration (module docstring).
@@ -92,7 +92,7 @@ def build_result(
         choice: the chosen candidate (step 2).
         staged: the stages run on it (step 3).
         request: the checked arguments.
-        validation: the chosen problem on the validation rows, or None.
+        validation: the chosen problem's predictions of the validation rows, or None.
         total_time_s: the wall time so far [s].
     """
     s = request.settings

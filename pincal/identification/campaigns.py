@@ -206,7 +206,7 @@ def validation_rms_mm(
     p = result.nominal_parameters if nominal else result.full_parameters
     assert p is not None
     if not re_register or not isinstance(problem.kind, TrackerFrame):
-        dp, _ = problem.with_measurements(validation).errors(p)
+        dp, _ = problem.held_out(validation).errors(p)
     else:
         kinematic = problem.kinematic(p)
         points = problem.kind.points(problem.nuisance(p))

@@ -96,7 +96,7 @@ def calibrate(
     )
     choice = choose_model(prepared, request, progress)
     problem = choice.problem.problem
-    validation_problem = None if validation is None else problem.with_measurements(validation)
+    validation_problem = None if validation is None else problem.held_out(validation)
     staged = fit_in_stages(choice, request, validation_problem, progress)
     result = build_result(prepared, choice, staged, request, validation_problem, 0.0)
     return dataclasses.replace(result, total_time_s=time.perf_counter() - start)

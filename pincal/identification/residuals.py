@@ -302,6 +302,48 @@ class CalibrationProblem:
         J *= self.component_scales[:, None]
         return self.component_scales * lin.residuals, J
 
+    def held_out(self, measurements: MeasurementSet) -> HeldOutRows:
+        """This problem's predictions of other rows (a validation set), with the fitted nuisance carried over."""
+        return HeldOutRows(self, measurements)
+
     def jacobian_matrix(self, p: ArrayLike) -> Array:
         """Only the Jacobian ``(R, B)`` of :meth:`jacobian` (for solvers that ask for it separately)."""
         return self.jacobian(p)[1]
+
+
+class HeldOutRows:
+    """A calibration problem's predictions of rows it was not fitted to (validation rows).
+
+    The chain (kinematics and compliance) is the problem's; the measurement kind takes the
+    validation rows (:meth:`MeasurementKind.for_validation`) and carries the fitted nuisance
+    parameters over (:meth:`MeasurementKind.carry`), fitting with the model held fixed what the
+    identification rows never saw (a new fixed target).
+
+    Args:
+        problem: the problem the parameters belong to.
+        measurements: the rows to predict.
+    """
+
+    def __init__(self, problem: CalibrationProblem, measurements: MeasurementSet) -> None:
+        self.problem = problem
+        self.target = problem.with_kind(problem.kind.for_validation(measurements))
+
+    @property
+    def measurements(self) -> MeasurementSet:
+        """The rows predicted."""
+        return self.target.measurements
+
+    def parameters(self, p: ArrayLike) -> Array:
+        """The validation problem's parameter vector of the problem's ``p`` (one vector)."""
+        p = self.problem._check(p)
+        target = self.target
+        pv = np.zeros(target.n_params)
+        pv[target.kinematic_block] = self.problem.kinematic(p)
+        pv[target.compliance_block] = p[self.problem.compliance_block]
+        nu = self.problem.nuisance(p)
+        pv[target.nuisance_block] = self.problem.kind.carry(nu, target.poses(pv), target.kind)
+        return pv
+
+    def errors(self, p: ArrayLike) -> tuple[Array, Array | None]:
+        """Per item, the position error vector ``(M, 3)`` [m] and attitude error or None, at the problem's ``p``."""
+        return self.target.errors(self.parameters(p))

@@ -37,7 +37,7 @@ from pincal.identification.identifiability import FreeParameters
 from pincal.identification.igwo import ImprovedGreyWolfOptimizer
 from pincal.identification.lm import LmResult, LmSettings, levenberg_marquardt
 from pincal.identification.metrics import ErrorStats, error_stats
-from pincal.identification.residuals import CalibrationProblem
+from pincal.identification.residuals import HeldOutRows
 from pincal.identification.result import StageResult
 from pincal.identification.selection import ModelChoice
 from pincal.identification.settings import CalibrationRequest
@@ -49,10 +49,10 @@ class StageRecorder:
 
     Args:
         free: the free parameters of the chosen candidate (with its prior rows, if any).
-        validation: the same problem on the validation rows, or None.
+        validation: the problem's predictions of the validation rows, or None.
     """
 
-    def __init__(self, free: FreeParameters, validation: CalibrationProblem | None) -> None:
+    def __init__(self, free: FreeParameters, validation: HeldOutRows | None) -> None:
         self.free = free
         self.problem = free.problem
         self.validation = validation
@@ -125,7 +125,7 @@ class StagedFit:
 def fit_in_stages(
     choice: ModelChoice,
     request: CalibrationRequest,
-    validation: CalibrationProblem | None,
+    validation: HeldOutRows | None,
     progress: Progress | None = None,
 ) -> StagedFit:
     """Fit the chosen candidate by the request's method (module docstring).

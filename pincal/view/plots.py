@@ -53,8 +53,8 @@ def _before_after(result: IdentificationResult, mset: MeasurementSet) -> tuple[t
     the target points and tracker registration fitted to it, the calibrated one with their
     joint estimates.
     """
-    problem = result.problem.with_measurements(mset)
-    nominal = result.nominal_parameters if result.nominal_parameters is not None else problem.zero()
+    problem = result.problem.held_out(mset)
+    nominal = result.nominal_parameters if result.nominal_parameters is not None else result.problem.zero()
     before = per_pose_errors(*problem.errors(nominal))
     after = per_pose_errors(*problem.errors(result.full_parameters))
     return before, after

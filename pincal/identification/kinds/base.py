@@ -255,6 +255,23 @@ class MeasurementKind(ABC):
         """
         raise NotImplementedError(f"{self.name} data fix the base frame")
 
+    def for_validation(self, measurements: MeasurementSet) -> MeasurementKind:
+        """The kind on validation rows (default :meth:`with_measurements`; its nuisance layout may differ).
+
+        A kind whose nuisance parameters belong to what the rows saw (e.g. fixed targets) may
+        take validation rows of things the identification never saw; :meth:`carry` then fits them.
+        """
+        return self.with_measurements(measurements)
+
+    def carry(self, nu: Array, T: Array, validation: MeasurementKind) -> Array:
+        """The validation kind's nuisance from the fitted one, at the validation rows' tool poses ``T``.
+
+        Default: the same parameters (the validation kind is this one on other rows). A kind
+        whose validation rows may see what the identification did not (a new target) fits that
+        part here with the model held fixed.
+        """
+        return nu
+
     def workspace(self, Q: Array) -> MeasurementKind | None:
         """The same kind (same nuisance layout) on position-only rows at configurations ``Q``, or None.
 
