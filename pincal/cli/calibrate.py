@@ -341,6 +341,8 @@ def _prior_argument(text: str) -> Any:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``demo`` and ``calibrate``."""
+    from pincal.identification.settings import FRAMES
+
     demo = sub.add_parser(
         "demo",
         help="calibrate the embedded SIMULATED TX60 campaign (IGWO+LM, 110/50 split) and write the results",
@@ -366,7 +368,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     cal.add_argument(
         "--frame",
         default="base",
-        choices=("base", "tracker"),
+        choices=FRAMES,
         help="frame of the measurements: the robot's base frame, or the tracker's own (registration estimated) "
         "(default: base)",
     )

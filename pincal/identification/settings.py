@@ -18,6 +18,7 @@ from pincal.exceptions import InputError
 from pincal.identification.global_sample import DEFAULT_GLOBAL_CONFIGURATIONS
 from pincal.identification.gwo import PackSettings
 from pincal.identification.identifiability import DEFAULT_TOLERANCE
+from pincal.identification.kinds import KINDS
 from pincal.identification.lm import LmSettings
 from pincal.identification.prior import Prior
 from pincal.identification.residuals import Weighting
@@ -27,8 +28,8 @@ from pincal.kinematics.lie import Array
 
 #: The identification methods: the paper's two stages, and the stages alone.
 METHODS = ("igwo+lm", "lm", "igwo", "gwo", "gwo+lm")
-#: The frames (kinds of measurement) :func:`pincal.calibrate` takes.
-FRAMES = ("base", "tracker")
+#: The frames (kinds of measurement) :func:`pincal.calibrate` takes (:data:`pincal.identification.kinds.KINDS`).
+FRAMES = tuple(KINDS)
 #: ``outliers=``: keep every row, or reject gross errors.
 OUTLIER_MODES = (None, "reject")
 #: The priors ``prior="auto"`` compares: wide (manufacturing tolerances), then tighter.
