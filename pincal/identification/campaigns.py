@@ -49,8 +49,8 @@ class StressCase:
         n_reflectors: reflectors per configuration (position-only rows); 0 for full-pose rows.
         noise_mm: measurement noise per axis [mm].
         truth: ``"table2"`` (the paper's errors, 6 joints), ``"random"`` (poe42 errors up to
-            1 mm / 1 mrad), ``"small"`` (up to 0.2 mm / 0.2 mrad) or ``"urdf"`` (joint placements
-            off by up to 0.5 mm / 0.05 deg per axis).
+            1 mm / 1 mrad), ``"small"`` (up to 0.2 mm / 0.2 mrad), ``"urdf"`` (joint placements
+            off by up to 0.5 mm / 0.05 deg per axis) or ``"urdf-1mm"`` (up to 1 mm / 1 mrad).
         compliance_rad_per_nm: unmodelled joint compliance under gravity, or 0.
         region: share of each joint's range the identification poses are drawn from (1: all).
         other_day: the validation rows are measured with the tracker placed elsewhere.
@@ -85,6 +85,18 @@ STRESS_CASES = (
     StressCase("UR10 URDF-like errors, 1 reflector", "ur10", 35, 1, 0.3, truth="urdf"),
     StressCase("Panda URDF-like errors, 50 % region", "panda", 37, 1, 0.5, truth="urdf", region=0.5),
     StressCase("URDF-like errors, 1 reflector, 30 % region", "tx60", 30, 1, 0.3, truth="urdf", region=0.3),
+    # Like a real motion-capture campaign of a mobile manipulator (issue 18): torso + 7 joints, one
+    # marker, unknown mocap frame, 37 poses in a narrow region, 0.3 mm noise, a small sag.
+    StressCase(
+        "TIAGo-like mocap, 1 marker, 37 poses, 35 % region",
+        "tiago",
+        37,
+        1,
+        0.3,
+        truth="urdf-1mm",
+        compliance_rad_per_nm=2e-5,
+        region=0.35,
+    ),
 )
 
 
@@ -120,7 +132,8 @@ def _truth(case: StressCase, nominal: PoeModel, seed: int) -> PoeModel:
     if case.truth in ("random", "small"):
         size = 1e-3 if case.truth == "random" else 0.2e-3
         return random_truth(nominal, seed, angle_rad=size, length_m=size)[0]
-    model = perturb_joint_placements(nominal.model, seed, 0.5e-3, float(np.radians(0.05)))
+    size_m, size_rad = (1e-3, 1e-3) if case.truth == "urdf-1mm" else (0.5e-3, float(np.radians(0.05)))
+    model = perturb_joint_placements(nominal.model, seed, size_m, size_rad, joints=list(nominal.joint_names))
     return PoeModel.from_pinocchio(model, nominal.tool_frame, nominal.base_frame)
 
 

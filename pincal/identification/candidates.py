@@ -83,18 +83,30 @@ class CandidateProblem:
     Attributes:
         problem: the calibration problem (error model, kind, compliance block) on the identification rows.
         start: its start (kinematic errors zero, the registered nuisance parameters, rigid).
-        observable: mask of the parameters the rows can identify there.
-        jacobian: the problem's Jacobian at ``start``.
+        observable: mask of the parameters the rows can identify (scanned at ``point``).
+        jacobian: the problem's Jacobian at ``point``.
+        point: where the Jacobian and the scan were taken: the start, or a fit already made
+            that a block is tried on (None: the start).
+        residuals_at_point: the weighted residuals there (None: not computed yet).
     """
 
     problem: CalibrationProblem
     start: Array
     observable: Array
     jacobian: Array
+    point: Array | None = None
+    residuals_at_point: Array | None = None
+
+    @property
+    def at_start(self) -> bool:
+        """The Jacobian and the scan are the start's."""
+        return self.point is None
 
     @property
     def residuals_at_start(self) -> Array:
         """The weighted residuals at the start."""
+        if self.at_start and self.residuals_at_point is not None:
+            return self.residuals_at_point
         return self.problem.residuals(self.start)
 
 
@@ -171,18 +183,21 @@ def fit_candidates(
         The fit of each candidate.
     """
     problem = cp.problem
-    r0 = cp.residuals_at_start
     plain = FreeParameters(problem, cp.observable, cp.start)
-    J0 = cp.jacobian[:, plain.index]
     fits: dict[Candidate, CandidateFit] = {}
     for candidate in candidates:
         if candidate.nominal:
-            fits[candidate] = nominal_fit(candidate, cp, r0)
+            fits[candidate] = nominal_fit(candidate, cp, cp.residuals_at_start)
     fitted = [c for c in candidates if not c.nominal]
     if not fitted:
         return fits
     # Known (q, data residuals, data Jacobian): where each LM run may start without an evaluation.
-    known: list[tuple[Array, Array, Array]] = [(plain.zero(), r0, J0)]
+    if cp.at_start:
+        known: list[tuple[Array, Array, Array]] = [(plain.zero(), cp.residuals_at_start, cp.jacobian[:, plain.index])]
+    else:
+        assert cp.point is not None
+        r_point = cp.residuals_at_point if cp.residuals_at_point is not None else problem.residuals(cp.point)
+        known = [(plain.reduce(cp.point), r_point, cp.jacobian[:, plain.index])]
     if start_from is not None:
         p = cp.start.copy()
         n = min(len(start_from), problem.n_params)
@@ -293,4 +308,5 @@ def nominal_fit(candidate: Candidate, cp: CandidateProblem, r0: Array) -> Candid
     mask[problem.kinematic_block] = False
     mask[problem.compliance_block] = False
     free = FreeParameters(problem, mask, cp.start)
-    return CandidateFit(candidate, free, free, free.zero(), r0, cp.jacobian[:, free.index], None)
+    J = cp.jacobian if cp.at_start else problem.jacobian(cp.start)[1]
+    return CandidateFit(candidate, free, free, free.zero(), r0, J[:, free.index], None)

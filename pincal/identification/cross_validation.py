@@ -30,7 +30,6 @@ import numpy as np
 
 from pincal.identification.candidates import LINEARITY_TOLERANCE, Candidate, CandidateFit, solve_normal
 from pincal.identification.lm import LmSettings, levenberg_marquardt
-from pincal.identification.metrics import per_pose_errors
 from pincal.identification.residuals import CalibrationProblem
 from pincal.kinematics.lie import Array
 
@@ -77,7 +76,7 @@ class CandidateScore:
         }
 
 
-def item_groups(problem: CalibrationProblem) -> Array:
+def item_groups(problem: CalibrationProblem) -> np.ndarray:
     """``(M,)`` group of each item: items that read a common configuration share a group, numbered 0, 1, ..."""
     ids = problem.measurements.configuration_ids
     item_rows = problem.kind.layout.item_rows
@@ -102,7 +101,7 @@ def item_groups(problem: CalibrationProblem) -> Array:
     return groups.astype(int)
 
 
-def folds_of_groups(groups: Array, k: int, seed: int = 0) -> list[Array]:
+def folds_of_groups(groups: np.ndarray, k: int, seed: int = 0) -> list[np.ndarray]:
     """``k`` boolean masks of held-out items; every group in exactly one fold, fold sizes (in groups) within one."""
     n_groups = int(groups.max()) + 1 if len(groups) else 0
     order = np.random.default_rng(seed).permutation(n_groups)
@@ -111,7 +110,9 @@ def folds_of_groups(groups: Array, k: int, seed: int = 0) -> list[Array]:
     return [fold_of[groups] == f for f in range(k)]
 
 
-def cross_validate(fit: CandidateFit, held_out: list[Array], groups: Array, settings: LmSettings) -> CandidateScore:
+def cross_validate(
+    fit: CandidateFit, held_out: list[np.ndarray], groups: np.ndarray, settings: LmSettings
+) -> CandidateScore:
     """The held-out error of each fold's fit of one candidate (module docstring).
 
     Args:
@@ -120,40 +121,105 @@ def cross_validate(fit: CandidateFit, held_out: list[Array], groups: Array, sett
         groups: ``(M,)`` group of each item (for the per-group costs).
         settings: Levenberg-Marquardt stopping rules of the refits.
     """
+    return cross_validate_all([fit], held_out, groups, settings)[0]
+
+
+def cross_validate_all(
+    fits: list[CandidateFit], held_out: list[np.ndarray], groups: np.ndarray, settings: LmSettings
+) -> list[CandidateScore]:
+    """:func:`cross_validate` of several candidates of one problem, their fold estimates evaluated in one pass.
+
+    Candidates whose fits share a Jacobian (Gauss-Newton steps from one linearisation) share its
+    per-fold normal equations too.
+    """
+    if not fits:
+        return []
+    problem = fits[0].problem
+    layout = problem.kind.layout
+    component_masks = [mask[layout.component_item] for mask in held_out]
+    normals: dict[int, tuple[Array, list[Array]]] = {}
+    all_estimates, plans = [], []
+    for fit in fits:
+        J = fit.jacobian
+        if id(J) not in normals:  # the fold Gram matrices of this Jacobian
+            normals[id(J)] = (J.T @ J, [J[comp].T @ J[comp] for comp in component_masks])
+        A, folds_A = normals[id(J)]
+        r, q, w = fit.residuals, fit.q, fit.prior_weights
+        P = w * w
+        g = J.T @ r
+        steps = []
+        for comp, A_f in zip(component_masks, folds_A, strict=True):
+            H = A - A_f
+            H[np.diag_indices_from(H)] += P
+            steps.append(solve_normal(H, -(g - J[comp].T @ r[comp]) - P * q))
+        estimates = q + np.array(steps).reshape(len(held_out), -1)
+        plans.append((fit, estimates, A, P))
+        all_estimates.append(fit.free.expand(estimates))
+    squares_all, position_all, angle_all = _item_squares(problem, np.concatenate(all_estimates))
+    k = len(held_out)
+    return [
+        _score(
+            fit,
+            estimates,
+            A,
+            P,
+            squares_all[i * k : (i + 1) * k],
+            position_all[i * k : (i + 1) * k],
+            None if angle_all is None else angle_all[i * k : (i + 1) * k],
+            component_masks,
+            held_out,
+            groups,
+            settings,
+        )
+        for i, (fit, estimates, A, P) in enumerate(plans)
+    ]
+
+
+def _item_squares(problem: CalibrationProblem, p: Array) -> tuple[Array, Array, Array | None]:
+    """Squared weighted norm of every item, its position error [m] and attitude angle [rad], ``(..., M)``."""
+    s_p, s_phi = problem.weighting.scales
+    position, angle = problem.error_norms(p)
+    squares = (s_p * position) ** 2 if angle is None else (s_p * position) ** 2 + (s_phi * angle) ** 2
+    return squares * problem.kind.layout.item_weights**2, position, angle
+
+
+def _score(
+    fit: CandidateFit,
+    estimates: Array,
+    A: Array,
+    P: Array,
+    squares: Array,
+    position: Array,
+    angle: Array | None,
+    component_masks: list[np.ndarray],
+    held_out: list[np.ndarray],
+    groups: np.ndarray,
+    settings: LmSettings,
+) -> CandidateScore:
+    """One candidate's score from its fold estimates evaluated (refitting the folds outside the linear range)."""
     problem = fit.problem
     layout = problem.kind.layout
-    component_item = layout.component_item
-    r, J, q = fit.residuals, fit.jacobian, fit.q
-    w = fit.prior_weights
-    P = w * w
-    A, g = J.T @ J, J.T @ r
-    steps = []
-    component_masks = [mask[component_item] for mask in held_out]
-    for comp in component_masks:
-        J_f, r_f = J[comp], r[comp]
-        H = A - J_f.T @ J_f
-        H[np.diag_indices_from(H)] += P
-        steps.append(solve_normal(H, -(g - J_f.T @ r_f) - P * q))
-    estimates = q + np.array(steps).reshape(len(held_out), -1)
-    weighted, dp, dphi = problem.evaluate(fit.free.expand(estimates))
+    r, J, q, w = fit.residuals, fit.jacobian, fit.q, fit.prior_weights
+    squares, position = squares.copy(), position.copy()
+    angle = None if angle is None else angle.copy()
     n_refitted = 0
-    for f, comp in enumerate(component_masks):
+    for f, (comp, items) in enumerate(zip(component_masks, held_out, strict=True)):
         train = ~comp
         delta = estimates[f] - q
         predicted = float(np.sum((r[train] + J[train] @ delta) ** 2))
-        actual = float(np.sum(weighted[f, train] ** 2))
+        actual = float(squares[f, ~items].sum())
         if abs(actual - predicted) > LINEARITY_TOLERANCE * max(actual + float(np.sum((w * estimates[f]) ** 2)), 1e-300):
             estimates[f] = _refit(fit, train, estimates[f], settings)
-            weighted[f], dp[f], dphi_f = problem.evaluate(fit.free.expand(estimates[f]))
-            if dphi is not None:
-                dphi[f] = dphi_f
+            sq, pos, ang = _item_squares(problem, fit.free.expand(estimates[f]))
+            squares[f], position[f] = sq, pos
+            if angle is not None and ang is not None:
+                angle[f] = ang
             n_refitted += 1
     fold_of_item = np.argmax(np.array(held_out), axis=0)
-    every = np.arange(len(component_item))
-    chosen = weighted[fold_of_item[component_item], every]
-    item_costs = np.add.reduceat(chosen * chosen, layout.item_offsets[:-1])
     items = np.arange(layout.n_items)
-    pos_mm, ang_deg = per_pose_errors(dp[fold_of_item, items], None if dphi is None else dphi[fold_of_item, items])
+    item_costs = squares[fold_of_item, items]
+    pos_mm = position[fold_of_item, items] * 1e3
+    ang_deg = None if angle is None else np.degrees(angle[fold_of_item, items])
     return CandidateScore(
         candidate=fit.candidate,
         cost_per_row=float(item_costs.sum()) / max(layout.n_items, 1),
@@ -165,7 +231,7 @@ def cross_validate(fit: CandidateFit, held_out: list[Array], groups: Array, sett
     )
 
 
-def _refit(fit: CandidateFit, train: Array, x0: Array, settings: LmSettings) -> Array:
+def _refit(fit: CandidateFit, train: np.ndarray, x0: Array, settings: LmSettings) -> Array:
     """Levenberg-Marquardt on the training components only (with the candidate's prior rows), from ``x0``."""
     w = fit.prior_weights
     prior_rows = np.flatnonzero(w)
@@ -188,4 +254,7 @@ def effective_parameters(A: Array, P: Array) -> float:
         return 0.0
     H = A.copy()
     H[np.diag_indices_from(H)] += P
-    return float(np.trace(np.linalg.lstsq(H, A, rcond=None)[0]))
+    try:
+        return float(np.trace(np.linalg.solve(H, A)))
+    except np.linalg.LinAlgError:  # singular (a parameter no row and no prior holds)
+        return float(np.trace(np.linalg.lstsq(H, A, rcond=None)[0]))

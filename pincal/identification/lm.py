@@ -64,7 +64,9 @@ class LmResult:
         n_jacobians: residual-and-Jacobian evaluations.
         n_residuals: residual-only evaluations.
         reason: why it stopped (``"ftol"``, ``"xtol"``, ``"gtol"`` or ``"max_iterations"``).
-        jacobian: ``J`` at ``x`` (for uncertainty and observability).
+        jacobian: ``J`` at ``x`` (for uncertainty and observability); when the last step lowered
+            the cost by less than ``ftol`` it is the Jacobian one step before ``x`` (the step too
+            small to change it), not evaluated again.
         residuals: ``r`` at ``x``.
         wall_time_s: elapsed time [s].
     """
@@ -119,6 +121,9 @@ def levenberg_marquardt(
     reason = "max_iterations"
     it = 0
     for it in range(1, s.max_iterations + 1):
+        if not len(x):  # nothing to fit
+            reason, it = "gtol", 0
+            break
         if np.max(np.abs(g) / np.sqrt(diag)) <= s.gtol * max(np.sqrt(cost), 1e-300):
             reason = "gtol"
             break
@@ -132,6 +137,15 @@ def levenberg_marquardt(
         n_res += 1
         cost_new = float(r_new @ r_new)
         rho = (cost - cost_new) / predicted if predicted > 0 else -1.0
+        if rho > 0 and cost - cost_new <= s.ftol * cost:
+            # Converged: the step changed the cost by less than ftol, and the Jacobian there would
+            # differ from the one at hand by as little; it is not evaluated again.
+            x, r, cost = x_new, r_new, cost_new
+            history.append(cost)
+            if progress is not None:
+                progress("lm", it, s.max_iterations, cost)
+            reason = "ftol"
+            break
         if rho > 0:
             x = x_new
             r, J = jacobian(x)
@@ -175,7 +189,7 @@ def levenberg_marquardt(
 def _floored_diagonal(JtJ: Array) -> Array:
     """diag(J^T J) with zero (unobservable) columns raised so that the damped system stays regular."""
     d = np.diag(JtJ).copy()
-    return np.maximum(d, 1e-12 * max(float(d.max()), 1e-300))
+    return np.maximum(d, 1e-12 * max(float(d.max(initial=0.0)), 1e-300))
 
 
 def _solve_damped(JtJ: Array, diag: Array, mu: float, g: Array) -> Array:

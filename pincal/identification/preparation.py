@@ -40,6 +40,7 @@ class PreparedProblem:
         start: its registered nominal parameters (kinematic errors zero, nuisance fitted).
         observable: mask of the parameters the identification rows can identify at the start.
         jacobian: the problem's Jacobian at ``start`` (reused by the model choice).
+        residuals: its weighted residuals there.
         basis: the compliance block's basis the candidates may use, or None.
         identification: the identification rows (outliers removed).
         validation: the validation rows, or None.
@@ -52,6 +53,7 @@ class PreparedProblem:
     start: Array
     observable: Array
     jacobian: Array
+    residuals: Array
     basis: ComplianceBasis | None
     identification: MeasurementSet
     validation: MeasurementSet | None
@@ -168,13 +170,14 @@ def prepare_problem(
         identification = measurements.subset(keep)
         problem = problem.with_measurements(identification)
         start = registered_nominal(problem, s.lm, start)
-    _, J0 = problem.jacobian(start)
+    r0, J0 = problem.jacobian(start)
     return PreparedProblem(
         nominal=poe,
         problem=problem,
         start=start,
         observable=free_mask(problem, request, start, J0),
         jacobian=J0,
+        residuals=r0,
         basis=basis,
         identification=identification,
         validation=validation,

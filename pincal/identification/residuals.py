@@ -26,7 +26,7 @@ from pincal.kinematics.compliance import ComplianceBasis, GravityDeflection, wit
 from pincal.kinematics.error_model import ErrorModel, chain_jacobian
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
-from pincal.kinematics.products import poe_forward
+from pincal.kinematics.products import poe_forward, poe_forward_soa
 from pincal.measurements.sets import MeasurementSet
 
 
@@ -262,10 +262,24 @@ class CalibrationProblem:
 
     def fitness(self, p: ArrayLike) -> Array:
         r"""Eq. 13, :math:`f = \sum_m |r_m|`, for ``(B,)`` or ``(P, B)`` parameters (the optimizers' hot loop)."""
+        return self.item_weighted_norms(p).sum(axis=-1)
+
+    def error_norms(self, p: ArrayLike) -> tuple[Array, Array | None]:
+        """Per item, the position error's length [m] and the attitude error's angle [rad] (or None), ``(..., M)``.
+
+        What eq. 13 and the metrics need, for ``(B,)`` or ``(P, B)`` parameters, without the error vectors.
+        """
         p = self._check(p)
-        T, nu = self.poses(p), self.nuisance(p)
-        squares = self.kind.item_squared_norms(T, nu, self.weighting.scales)
-        return (self.kind.layout.item_weights * np.sqrt(squares)).sum(axis=-1)
+        k = self.kinematic(p)
+        R, t = poe_forward_soa(self.error_model.twists(k), self.error_model.tool(k), self.joints(p))
+        return self.kind.error_norms_soa(R, t, self.nuisance(p))
+
+    def item_weighted_norms(self, p: ArrayLike) -> Array:
+        """``(..., M)`` norm of each item's weighted residual, from :meth:`error_norms`."""
+        s_p, s_phi = self.weighting.scales
+        position, angle = self.error_norms(p)
+        squares = (s_p * position) ** 2 if angle is None else (s_p * position) ** 2 + (s_phi * angle) ** 2
+        return self.kind.layout.item_weights * np.sqrt(squares)
 
     def cost(self, p: ArrayLike) -> Array:
         r"""Least-squares cost :math:`\sum_m |r_m|^2` for ``(B,)`` or ``(P, B)`` parameters."""

@@ -31,14 +31,17 @@ from pincal.identification.cross_validation import (
     MIN_CONFIGURATIONS_FOR_CV,
     CandidateScore,
     cross_validate,
+    cross_validate_all,
     folds_of_groups,
     item_groups,
 )
 from pincal.identification.gwo import Progress
 from pincal.identification.plausibility import MINIMUM_RATIO, check_enough_configurations
 from pincal.identification.preparation import PreparedProblem, free_mask, registered_nominal
+from pincal.identification.residuals import CalibrationProblem
 from pincal.identification.settings import CalibrationRequest
 from pincal.kinematics.error_model import make_error_model
+from pincal.kinematics.lie import Array
 from pincal.measurements.sets import MeasurementSet
 
 #: Above this many configurations the comparison runs on a seeded sample of them (its cost then
@@ -174,9 +177,25 @@ def compliance_pays(rigid: CandidateScore, compliant: CandidateScore) -> bool:
 
 
 def candidate_problem(
-    prepared: PreparedProblem, request: CalibrationRequest, error_model: str, compliance: bool, rows: MeasurementSet
+    prepared: PreparedProblem,
+    request: CalibrationRequest,
+    error_model: str,
+    compliance: bool,
+    rows: MeasurementSet,
+    at: Array | None = None,
 ) -> CandidateProblem:
-    """The problem of an error model, rigid or with the prepared compliance block, on ``rows``: start and scan."""
+    """The problem of an error model, rigid or with the prepared compliance block, on ``rows``: start and scan.
+
+    Args:
+        prepared: the prepared problem.
+        request: the checked arguments.
+        error_model: the error model's name.
+        compliance: with the prepared compliance block.
+        rows: the rows.
+        at: a whole parameter vector (of the rigid problem; the compliance block is appended at
+            zero) to take the Jacobian and the scan at instead of the start: the block is tried
+            on a fit already made, where one Jacobian serves the scan and the fit's first step.
+    """
     base = prepared.problem
     problem = base.with_chain(
         make_error_model(error_model, prepared.nominal), prepared.basis if compliance else None
@@ -191,9 +210,30 @@ def candidate_problem(
         and not compliance
         and (problem.error_model.name == base.error_model.name)
     ):
-        return CandidateProblem(problem, start, prepared.observable, prepared.jacobian)
-    _, J0 = problem.jacobian(start)
-    return CandidateProblem(problem, start, free_mask(problem, request, start, J0), J0)
+        return CandidateProblem(problem, start, prepared.observable, prepared.jacobian, None, prepared.residuals)
+    point = start
+    if at is not None:
+        point = start.copy()
+        point[: min(len(at), problem.n_params)] = at[: problem.n_params]
+    if at is None and rows is prepared.identification and not compliance and base.error_model.name == "poe42":
+        # At the nominal model every error model's Jacobian is poe42's times d(twists)/d(parameters).
+        r, J = prepared.residuals, _mapped_jacobian(prepared.jacobian, base, problem)
+        return CandidateProblem(problem, start, free_mask(problem, request, start, J), J, None, r)
+    r, J = problem.jacobian(point)
+    return CandidateProblem(problem, start, free_mask(problem, request, point, J), J, None if at is None else point, r)
+
+
+def _mapped_jacobian(J_poe42: Array, poe42: CalibrationProblem, problem: CalibrationProblem) -> Array:
+    """The Jacobian of ``problem`` at the nominal model from that of the same problem under poe42 (chain rule)."""
+    em = problem.error_model
+    M = np.zeros((poe42.n_kinematic, em.n_params))
+    for k, D in enumerate(em.twist_jacobians(em.zero())):
+        M[6 * k : 6 * k + 6, em.blocks[k]] = D
+    M[-6:, em.blocks[-1]] = np.eye(6)  # the same tool block (right perturbation)
+    J = np.empty((len(J_poe42), problem.n_params))
+    J[:, problem.kinematic_block] = J_poe42[:, poe42.kinematic_block] @ M
+    J[:, problem.n_kinematic :] = J_poe42[:, poe42.n_kinematic :]
+    return J
 
 
 def _enough_residuals(cp: CandidateProblem) -> bool:
@@ -256,10 +296,9 @@ def choose_model(
         wanted = [c for c in candidates if c.error_model == name] + ([nominal] if name == nominal.error_model else [])
         fitted = fit_candidates(cv_problems[name], wanted, s.lm, s.residual_sigma_floor)
         fits.update(fitted)
-        for c in wanted:
-            scores.append(cross_validate(fitted[c], held_out, groups, s.lm))
-            if progress is not None:
-                progress(CROSS_VALIDATION, len(scores), len(candidates) + 1, scores[-1].cost_per_row)
+        scores += cross_validate_all([fitted[c] for c in wanted], held_out, groups, s.lm)
+        if progress is not None:
+            progress(CROSS_VALIDATION, len(scores), len(candidates) + 1, min(x.cost_per_row for x in scores))
     if nominal not in fits:  # the first error model was refused: the nominal model in the next one's problem
         fitted = fit_candidates(cv_problems[usable[0]], [nominal], s.lm, s.residual_sigma_floor)
         fits.update(fitted)
@@ -273,9 +312,9 @@ def choose_model(
         fitted_scores = [x for x in scores if not x.candidate.nominal]
         base = chosen if not chosen.nominal else choose(fitted_scores, allow_nominal=False).candidate
         trial = Candidate(base.error_model, base.prior, compliance=True)
-        cp = candidate_problem(prepared, request, base.error_model, True, rows)
         warm = fits[base]
-        fitted = fit_candidates(cp, [trial], s.lm, s.residual_sigma_floor, sigma=warm.sigma, start_from=warm.parameters)
+        cp = candidate_problem(prepared, request, base.error_model, True, rows, at=warm.parameters)
+        fitted = fit_candidates(cp, [trial], s.lm, s.residual_sigma_floor, sigma=warm.sigma)
         fits.update(fitted)
         trial_score = cross_validate(fitted[trial], held_out, groups, s.lm)
         scores.append(trial_score)

@@ -65,8 +65,18 @@ class SearchBox:
         return -half, half
 
 
+#: Early stop of a pack seeded with the LM probe: iterations without improvement (docs/method.md:
+#: on the hard truths of scripts/benchmark_global.py no seeded pack ever improved on the probe,
+#: at 15 as at 5; the paper's unseeded pack runs its whole budget).
+SEEDED_PATIENCE = 5
+#: Configurations the fitness of a pack seeded with the LM probe runs on: its job is to look for a
+#: basin better than the probe's, which a sample of configurations tells apart as well as all of
+#: them (the unseeded pack uses ``global_configurations``; LM and the final choice use every row).
+SEEDED_CONFIGURATIONS = 30
+
+
 def _default_pack() -> PackSettings:
-    return PackSettings(n_wolves=30, n_iterations=100, c_variant="2r", patience=15, tolerance=1e-4)
+    return PackSettings(n_wolves=30, n_iterations=100, c_variant="2r", patience=SEEDED_PATIENCE, tolerance=1e-4)
 
 
 @dataclass(frozen=True)
@@ -94,6 +104,8 @@ class CalibrationSettings:
         global_configurations: the global stage's fitness runs on a seeded sample of this
             many configurations when there are more (None: on every row); LM uses every row
             (:mod:`pincal.identification.global_sample`).
+        seeded_configurations: the same for a pack seeded with the LM probe
+            (:data:`SEEDED_CONFIGURATIONS`; None: ``global_configurations``).
         sigma_floor: the smallest residual sigma a prior is scaled by, in weighted units
             (default :data:`SIGMA_FLOOR_MM`, or 1 when the weighting gives the measurement sigmas).
     """
@@ -111,6 +123,7 @@ class CalibrationSettings:
     cv_folds: int = 5
     priors: tuple[Prior, ...] = DEFAULT_PRIORS
     global_configurations: int | None = DEFAULT_GLOBAL_CONFIGURATIONS
+    seeded_configurations: int | None = SEEDED_CONFIGURATIONS
     sigma_floor: float | None = None
 
     def __post_init__(self) -> None:

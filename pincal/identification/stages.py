@@ -37,6 +37,7 @@ from pincal.identification.identifiability import FreeParameters
 from pincal.identification.igwo import ImprovedGreyWolfOptimizer
 from pincal.identification.lm import LmResult, LmSettings, levenberg_marquardt
 from pincal.identification.metrics import ErrorStats, error_stats
+from pincal.identification.prior import PriorParameters
 from pincal.identification.residuals import HeldOutRows
 from pincal.identification.result import StageResult
 from pincal.identification.selection import ModelChoice
@@ -57,22 +58,37 @@ class StageRecorder:
         self.problem = free.problem
         self.validation = validation
         self.records: list[StageResult] = []
+        self._evaluated: dict[bytes, tuple[ErrorStats, ErrorStats | None, float, float]] = {}
 
     def stats(self, q: Array) -> tuple[ErrorStats, ErrorStats | None]:
         """Errors of the free parameters ``q`` on the identification and validation rows."""
+        return self._evaluate(q)[:2]
+
+    def _evaluate(self, q: Array) -> tuple[ErrorStats, ErrorStats | None, float, float]:
+        """Errors on both sets, eq. 13 and the least-squares cost of ``q``: one evaluation per set and ``q``."""
+        key = np.asarray(q, dtype=float).tobytes()
+        if key not in self._evaluated:
+            self._evaluated[key] = self._evaluate_new(q)
+        return self._evaluated[key]
+
+    def _evaluate_new(self, q: Array) -> tuple[ErrorStats, ErrorStats | None, float, float]:
         p = self.free.expand(q)
-        ident = error_stats(*self.problem.errors(p))
+        r, dp, dphi = self.problem.evaluate(p)
         valid = None if self.validation is None else error_stats(*self.validation.errors(p))
-        return ident, valid
+        starts = self.problem.kind.layout.item_offsets[:-1]
+        fitness = float(np.sqrt(np.add.reduceat(r * r, starts)).sum())
+        prior_rows = self.free.prior_residuals(q) if isinstance(self.free, PriorParameters) else np.zeros(0)
+        cost = float(r @ r) + float(prior_rows @ prior_rows)
+        return error_stats(dp, dphi), valid, fitness + float(np.abs(prior_rows).sum()), cost
 
     def record(self, name: str, q: Array, history: Array, t: float, n_eval: int, n_it: int, note: str) -> StageResult:
         """Record a stage's estimate ``q`` with its history and counts."""
-        ident, valid = self.stats(q)
+        ident, valid, fitness, cost = self._evaluate(q)
         stage = StageResult(
             name=name,
             parameters=self.problem.kinematic(self.free.expand(q)).copy(),
-            fitness=float(self.free.fitness(q)),
-            cost=float(self.free.cost(q)),
+            fitness=fitness,
+            cost=cost,
             history=np.asarray(history, dtype=float),
             identification=ident,
             validation=valid,
@@ -165,7 +181,8 @@ def fit_in_stages(
     # The early stop serves a pack that starts from the probe; a random pack needs its budget.
     pack = s.pack if len(initial) > 1 else dataclasses.replace(s.pack, patience=None)
     optimizer_cls = ImprovedGreyWolfOptimizer if global_name == "igwo" else GreyWolfOptimizer
-    fitness, n_sampled = global_stage_fitness(free, s.global_configurations, request.seed)
+    sample = s.global_configurations if probe is None or s.seeded_configurations is None else s.seeded_configurations
+    fitness, n_sampled = global_stage_fitness(free, sample, request.seed)
     found = optimizer_cls(pack, seed=request.seed).minimize(fitness, lower, upper, np.array(initial), progress)
     note = f"{'early stop' if found.stopped_early else 'budget'} after {found.n_iterations} iterations"
     if n_sampled is not None:

@@ -260,68 +260,72 @@ def ad(xi: ArrayLike) -> Array:
 def left_jacobian6(xi: ArrayLike) -> Array:
     r"""Left Jacobian of SE(3), ``pin.Jexp6(-xi)``: ``exp(xi + d) = exp(J_l d) exp(xi)``.
 
-    Closed form as a polynomial in :math:`\Omega = \mathrm{ad}_\xi` (Okamura and
-    Park; method.md section 5, with :math:`\theta = 1`), :math:`t = |\omega|`:
+    The closed form of Okamura and Park (docs/method.md, with :math:`\theta = 1`) is a polynomial in
+    :math:`\Omega = \mathrm{ad}_\xi`, :math:`t = |\omega|`:
 
-    .. math:: J_l = I + \frac{4 - t\sin t - 4\cos t}{2t^2}\Omega
-                  + \frac{4t - 5\sin t + t\cos t}{2t^3}\Omega^2
-                  + \frac{2 - t\sin t - 2\cos t}{2t^4}\Omega^3
-                  + \frac{2t - 3\sin t + t\cos t}{2t^5}\Omega^4.
+    .. math:: J_l = I + a_1\Omega + a_2\Omega^2 + a_3\Omega^3 + a_4\Omega^4,\quad
+              a_1 = \tfrac{4 - t\sin t - 4\cos t}{2t^2},\ a_2 = \tfrac{4t - 5\sin t + t\cos t}{2t^3},\
+              a_3 = \tfrac{2 - t\sin t - 2\cos t}{2t^4},\ a_4 = \tfrac{2t - 3\sin t + t\cos t}{2t^5}.
 
-    The paper's twist coefficient matrix (eq. 6) is ``A_i = theta_i * left_jacobian6(theta_i * xi_i)``.
+    It is evaluated block by block, without the 6x6 powers: with :math:`W = [\omega]_\times`,
+    :math:`V = [v]_\times`, :math:`W^3 = -t^2 W` and the identities :math:`[a]_\times[b]_\times = b a^T - (a\cdot b) I`,
+    :math:`[a]_\times[b]_\times[a]_\times = -(a\cdot b)[a]_\times`,
+
+    .. math:: J_l = \begin{pmatrix} J_3 & Q \\ 0 & J_3 \end{pmatrix},\quad
+              J_3 = I + b_1 W + b_2 W^2,\quad
+              Q = b_1 V + b_2 (v\omega^T + \omega v^T - 2 (\omega\cdot v) I)
+                  - 2 a_3 (\omega\cdot v) W - 2 a_4 (\omega\cdot v) W^2,
+
+    with :math:`b_1 = a_1 - t^2 a_3 = (1 - \cos t)/t^2` and :math:`b_2 = a_2 - t^2 a_4 = (t - \sin t)/t^3`
+    (:math:`J_3` is the left Jacobian of SO(3)). The paper's twist coefficient matrix (eq. 6) is
+    ``A_i = theta_i * left_jacobian6(theta_i * xi_i)``.
     """
     xi = np.asarray(xi, dtype=float)
-    a1, a2, a3, a4 = _left_jacobian6_coefficients(np.linalg.norm(xi[..., 3:], axis=-1)[..., None, None])
-    O1 = ad(xi)
-    O2 = O1 @ O1
-    O3 = O2 @ O1
-    O4 = O2 @ O2
-    # In place: the identification Jacobian calls this on (N, n) twists, where temporaries cost
-    # a third of the time.
-    O1 *= a1
-    O2 *= a2
-    O3 *= a3
-    O4 *= a4
-    O1 += O2
-    O1 += O3
-    O1 += O4
-    diagonal = np.arange(6)
-    O1[..., diagonal, diagonal] += 1.0
-    return O1
+    v, w = xi[..., :3], xi[..., 3:]
+    t2 = np.einsum("...i,...i->...", w, w)
+    b1, b2, a3, a4 = _left_jacobian6_coefficients(np.sqrt(t2))
+    wv = np.einsum("...i,...i->...", w, v)
+    W, V = hat3(w), hat3(v)
+    W2 = w[..., :, None] * w[..., None, :]
+    diagonal = np.arange(3)
+    W2[..., diagonal, diagonal] -= t2[..., None]
+    vw = v[..., :, None] * w[..., None, :]
+    out = np.empty(xi.shape[:-1] + (6, 6))
+    J3 = b1[..., None, None] * W + b2[..., None, None] * W2
+    J3[..., diagonal, diagonal] += 1.0
+    out[..., :3, :3] = J3
+    out[..., 3:, 3:] = J3
+    out[..., 3:, :3] = 0.0
+    Q = b1[..., None, None] * V + b2[..., None, None] * (vw + np.swapaxes(vw, -1, -2))
+    Q -= (2 * a3 * wv)[..., None, None] * W + (2 * a4 * wv)[..., None, None] * W2
+    Q[..., diagonal, diagonal] -= (2 * b2 * wv)[..., None]
+    out[..., :3, 3:] = Q
+    return out
 
 
 def _left_jacobian6_coefficients(t: Array) -> tuple[Array, Array, Array, Array]:
-    """The four coefficients of :func:`left_jacobian6` at angles ``t``."""
+    """``b1, b2, a3, a4`` of :func:`left_jacobian6` at angles ``t`` (one sine and cosine each)."""
     t2 = t * t
     t4 = t2 * t2
-    # The closed forms cancel like t**k/t**k; their series (to t**8) take over
-    # below 0.1 rad, where the first omitted term is below 1e-18.
     t8 = t4 * t4
-    a1 = _series_or(
-        t,
-        0.5 - t4 / 720 + t4 * t2 / 20160 - t8 / 1209600,
-        lambda s: (4 - s * np.sin(s) - 4 * np.cos(s)) / (2 * s**2),
-        _JL_SERIES_THRESHOLD,
-    )
-    a2 = _series_or(
-        t,
-        1 / 6 - t4 / 5040 + t4 * t2 / 181440 - t8 / 13305600,
-        lambda s: (4 * s - 5 * np.sin(s) + s * np.cos(s)) / (2 * s**3),
-        _JL_SERIES_THRESHOLD,
-    )
-    a3 = _series_or(
-        t,
+    # The closed forms cancel like t**k/t**k; their series (to t**8) take over below 0.1 rad,
+    # where the first omitted term is below 1e-18.
+    small = t < _JL_SERIES_THRESHOLD
+    s_ = np.where(small, 1.0, t)
+    sin, cos = np.sin(s_), np.cos(s_)
+    b1 = np.where(small, 0.5 - t2 / 24 * (1 - t2 / 30 * (1 - t2 / 56)), (1 - cos) / (s_ * s_))
+    b2 = np.where(small, 1 / 6 - t2 / 120 * (1 - t2 / 42 * (1 - t2 / 72)), (s_ - sin) / s_**3)
+    a3 = np.where(
+        small,
         1 / 24 - t2 / 360 + t4 / 13440 - t4 * t2 / 907200 + t8 / 95800320,
-        lambda s: (2 - s * np.sin(s) - 2 * np.cos(s)) / (2 * s**4),
-        _JL_SERIES_THRESHOLD,
+        (2 - s_ * sin - 2 * cos) / (2 * s_**4),
     )
-    a4 = _series_or(
-        t,
+    a4 = np.where(
+        small,
         1 / 120 - t2 / 2520 + t4 / 120960 - t4 * t2 / 9979200 + t8 / 1245404160,
-        lambda s: (2 * s - 3 * np.sin(s) + s * np.cos(s)) / (2 * s**5),
-        _JL_SERIES_THRESHOLD,
+        (2 * s_ - 3 * sin + s_ * cos) / (2 * s_**5),
     )
-    return a1, a2, a3, a4
+    return b1, b2, a3, a4
 
 
 def right_jacobian6(xi: ArrayLike) -> Array:

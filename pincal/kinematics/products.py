@@ -103,8 +103,12 @@ def joint_exponentials_soa(xi: Array, theta: Array) -> tuple[list[list[Array]], 
 
     Returns:
         The rotation entries and the translation of each exponential, arrays of the broadcast
-        shape (the formula is :func:`poe_forward_soa`'s).
+        shape (the formula is :func:`poe_forward_soa`'s). Stacks of twists (an optimizer's
+        parameter sets, ``xi`` of three or more dimensions) take :func:`_screw_exponentials_soa`,
+        which computes per twist what does not depend on the joint value.
     """
+    if np.ndim(xi) >= 3:
+        return _screw_exponentials_soa(xi, theta)
     x = [xi[..., k, None] * theta for k in range(3)]
     u = [xi[..., 3 + k, None] * theta for k in range(3)]
     t2 = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
@@ -127,6 +131,50 @@ def joint_exponentials_soa(xi: Array, theta: Array) -> tuple[list[list[Array]], 
         [c + Bu[0] * u[0], Bu[0] * u[1] - Au[2], Bu[0] * u[2] + Au[1]],
         [Bu[1] * u[0] + Au[2], c + Bu[1] * u[1], Bu[1] * u[2] - Au[0]],
         [Bu[2] * u[0] - Au[1], Bu[2] * u[1] + Au[0], c + Bu[2] * u[2]],
+    ]
+    return R, p
+
+
+def _screw_exponentials_soa(xi: Array, theta: Array) -> tuple[list[list[Array]], list[Array]]:
+    r""":func:`joint_exponentials_soa` in screw form, with per-twist factors computed once.
+
+    With the gain :math:`g = |\omega|`, the unit axis :math:`e = \omega/g` and the angle
+    :math:`\phi = g\theta`: :math:`R = \cos\phi\, I + \sin\phi\,[e]_\times + (1 - \cos\phi)\, e e^T`
+    and :math:`p = (I - R)(e\times v)/g + e\,(e\cdot v/g)\,\phi` (Murray, Li and Sastry, eq. 2.36,
+    for the unit twist :math:`(v/g, e)`); a prismatic twist (:math:`\omega = 0`) gives
+    :math:`R = I`, :math:`p = v\theta`. Only :math:`\phi`, its sine and cosine are per joint value;
+    :math:`e e^T`, :math:`e\times v/g` and :math:`e\cdot v/g` are per twist.
+    """
+    v, w = xi[..., :3], xi[..., 3:]
+    g2 = np.einsum("...i,...i->...", w, w)
+    prismatic = g2 == 0.0
+    g = np.sqrt(np.where(prismatic, 1.0, g2))
+    e = w / g[..., None]  # zero for a prismatic twist
+    phi = g[..., None] * theta
+    s = np.sin(phi)
+    c = np.where(prismatic[..., None], 1.0, np.cos(phi))
+    omc = 1.0 - c
+    exv = np.cross(e, v) / g[..., None]
+    ev = np.einsum("...i,...i->...", e, v) / g
+    slide = np.where(prismatic[..., None], v, 0.0)  # p = v theta for a prismatic twist
+    ee = e[..., :, None] * e[..., None, :]
+    R: list[list[Array]] = [[c] * 3 for _ in range(3)]
+    for a in range(3):
+        for b in range(3):
+            entry = omc * ee[..., a, b, None]
+            if a == b:
+                entry = entry + c
+            else:
+                k = 3 - a - b  # the skew part: +e_k for (2,1), (0,2), (1,0); -e_k for the others
+                sign = 1.0 if (a, b) in ((2, 1), (0, 2), (1, 0)) else -1.0
+                entry = entry + (sign * e[..., k, None]) * s
+            R[a][b] = entry
+    p = [
+        exv[..., a, None]
+        - (R[a][0] * exv[..., 0, None] + R[a][1] * exv[..., 1, None] + R[a][2] * exv[..., 2, None])
+        + (e[..., a] * ev)[..., None] * phi
+        + slide[..., a, None] * theta
+        for a in range(3)
     ]
     return R, p
 

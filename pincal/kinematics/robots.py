@@ -38,6 +38,8 @@ DEFAULT_FRAMES = {
     "kinova": RobotFrames(tool="j2s6s200_end_effector"),
     "xarm7": RobotFrames(tool="link_eef"),
     "z1": RobotFrames(tool="gripperStator"),
+    # a mobile manipulator: the prismatic torso and the 7-joint arm, measured from the mobile base
+    "tiago": RobotFrames(tool="arm_tool_link", base="base_link"),
 }
 
 

@@ -221,14 +221,22 @@ class MeasurementKind(ABC):
         dp, dphi = self.errors(T, nu)
         return self.residuals(T, nu), dp, dphi
 
-    def item_squared_norms(self, T: Array, nu: Array, scales: tuple[float, float]) -> Array:
-        """``(..., M)`` squared norm of each item's scaled residual (lengths times ``scales[0]``, angles ``scales[1]``).
+    def error_norms_soa(self, R: list[list[Array]], t: list[Array], nu: Array) -> tuple[Array, Array | None]:
+        """Per item, the length of the position error [m] and the attitude error angle [rad] (or None).
 
-        Eq. 13's hot loop (before the item weights); a kind may compute it without the full residual.
+        From tool poses in structure-of-arrays form (``R[a][b]``, ``t[a]``, each ``(..., N)``, as
+        :func:`~pincal.kinematics.products.poe_forward_soa` gives them): the hot loop of eq. 13 and
+        of cross-validation, which need the norms, not the vectors. The default assembles the
+        poses and takes the norms of :meth:`errors`; a kind may work on the components directly.
         """
-        layout = self.layout
-        r = np.where(layout.component_angles, scales[1], scales[0]) * self.residuals(T, nu)
-        return np.add.reduceat(r * r, layout.item_offsets[:-1], axis=-1)
+        T = np.zeros(R[0][0].shape + (4, 4))
+        for a in range(3):
+            for b in range(3):
+                T[..., a, b] = R[a][b]
+            T[..., a, 3] = t[a]
+        T[..., 3, 3] = 1.0
+        dp, dphi = self.errors(T, nu)
+        return np.linalg.norm(dp, axis=-1), None if dphi is None else np.linalg.norm(dphi, axis=-1)
 
     @abstractmethod
     def linearise(self, T: Array, nu: Array) -> Linearisation:

@@ -82,6 +82,8 @@ class BaseFrame(MeasurementKind):
         self._points_given = tool_points is not None
         self.estimate_points = bool(estimate_points)
         self._targets = measurements.target_index(self.target_labels)
+        if measurements.rotations is not None:
+            self._rotations_soa = [[measurements.rotations[:, a, b] for b in range(3)] for a in range(3)]
         dimension = 6 if measurements.has_orientation else 3
         self._layout = KindLayout.rows(
             len(measurements), dimension, _POSE if dimension == 6 else _POSITION, measurements.weights
@@ -155,19 +157,27 @@ class BaseFrame(MeasurementKind):
         e = dp if dphi is None else np.concatenate([dp, dphi], axis=-1)
         return e.reshape(e.shape[:-2] + (-1,)), dp, dphi
 
-    def item_squared_norms(self, T: Array, nu: Array, scales: tuple[float, float]) -> Array:
-        """``s_p^2 |dp|^2 + s_phi^2 angle^2`` per row: only the angle of the attitude error (not its axis)."""
-        y, R = self._predict(T, np.asarray(nu, dtype=float))
+    def error_norms_soa(self, R: list[list[Array]], t: list[Array], nu: Array) -> tuple[Array, Array | None]:
+        """Position error lengths and attitude error angles from the pose components (no 4x4 matrix, no log3)."""
+        nu = np.asarray(nu, dtype=float)
+        pts = np.take(self.points(nu), self._targets, axis=-2)  # (..., N, 3)
+        pt = [pts[..., a] for a in range(3)]
+        y = [t[a] + R[a][0] * pt[0] + R[a][1] * pt[1] + R[a][2] * pt[2] for a in range(3)]
+        X = self.frame(nu)
+        if X is not None:
+            Xs = [[X[..., a, b, None] for b in range(4)] for a in range(3)]
+            y = [Xs[a][0] * y[0] + Xs[a][1] * y[1] + Xs[a][2] * y[2] + Xs[a][3] for a in range(3)]
+            R = [[Xs[a][0] * R[0][b] + Xs[a][1] * R[1][b] + Xs[a][2] * R[2][b] for b in range(3)] for a in range(3)]
         m = self.measurements
-        dp = m.positions - y
-        squares = scales[0] ** 2 * np.einsum("...i,...i->...", dp, dp)
+        position = np.sqrt(sum((m.positions[:, a] - y[a]) ** 2 for a in range(3)))
         if m.rotations is None:
-            return squares
-        M = m.rotations @ np.swapaxes(R, -1, -2)
-        trace = np.einsum("...ii->...", M)
-        skew = np.stack([M[..., 2, 1] - M[..., 1, 2], M[..., 0, 2] - M[..., 2, 0], M[..., 1, 0] - M[..., 0, 1]], -1)
-        angle = np.arctan2(0.5 * np.linalg.norm(skew, axis=-1), np.clip(0.5 * (trace - 1.0), -1.0, 1.0))
-        return squares + (scales[1] * angle) ** 2
+            return position, None
+        Rm = self._rotations_soa
+        # M = R_meas R^T: its trace and skew part give the angle of the attitude error.
+        trace = sum(Rm[a][b] * R[a][b] for a in range(3) for b in range(3))
+        skew = [sum(Rm[j][c] * R[i][c] - Rm[i][c] * R[j][c] for c in range(3)) for i, j in ((1, 2), (2, 0), (0, 1))]
+        sin_norm = 0.5 * np.sqrt(skew[0] ** 2 + skew[1] ** 2 + skew[2] ** 2)
+        return position, np.arctan2(sin_norm, np.clip(0.5 * (trace - 1.0), -1.0, 1.0))
 
     def linearise(self, T: Array, nu: Array) -> Linearisation:
         """Residuals and derivatives (module docstring)."""
