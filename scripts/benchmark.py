@@ -3,6 +3,10 @@
 All on SIMULATED TX60 campaigns (the embedded data's recipe: Table 2 truth, 0.010 mm / 0.003 deg
 noise), error model poe42 (42 parameters), default settings:
 
+0. the default calibration (cross-validated error model, prior and compliance, IGWO + LM) against
+   a plain LM fit (poe42, rigid, no prior: ``method="lm", error_model="poe42", prior=None,
+   compliance=None``) on the embedded data's 110 identification poses, alternated in this
+   process: the median wall time, the least CPU time, and their ratio (the default's cost);
 1. pincal's LM (analytic Jacobian) against scipy.optimize.least_squares(method="lm") with a
    finite-difference Jacobian (jac="2-point", as FIGAROH does) and with pincal's analytic
    Jacobian, on the same weighted residuals from the same start (the nominal model);
@@ -50,6 +54,51 @@ from pincal.measurements.simulation import (
 from pincal.threads import blas_threads
 
 SIZES = (55, 110, 440, 1760)
+
+
+def default_against_plain(repeats: int) -> None:
+    """Section 0: the default calibration and a plain LM fit of the embedded data, alternated."""
+    nominal, data = load_default()
+    ident, valid = data.split(110, seed=0)
+    plain = dict(method="lm", error_model="poe42", prior=None, compliance=None)
+    calibrate(nominal, ident, validation=valid)  # warm caches
+    walls: dict[str, list[float]] = {"default": [], "plain": []}
+    cpus: dict[str, list[float]] = {"default": [], "plain": []}
+    results = {}
+    load = os.getloadavg()[0]
+    for _ in range(max(repeats, 7)):
+        for name, kwargs in (("default", {}), ("plain", plain)):
+            t, c = time.perf_counter(), time.process_time()
+            results[name] = calibrate(nominal, ident, validation=valid, **kwargs)
+            walls[name].append(time.perf_counter() - t)
+            cpus[name].append(time.process_time() - c)
+    rows = []
+    for name in ("plain", "default"):
+        r = results[name]
+        choice = "-" if r.selection is None else r.selection.chosen.name
+        rows.append(
+            [
+                "plain LM (poe42, rigid, no prior)" if name == "plain" else "pincal default (igwo+lm, auto)",
+                f"{np.median(walls[name]) * 1e3:.1f}",
+                f"{min(cpus[name]) * 1e3:.1f}",
+                f"{r.validation_after.acpe_mm:.4f}",
+                choice,
+            ]
+        )
+    ratio_wall = np.median(walls["default"]) / np.median(walls["plain"])
+    ratio_cpu = min(cpus["default"]) / min(cpus["plain"])
+    print(
+        format_table(
+            ["calibration", "median wall [ms]", "least CPU [ms]", "valid ACPE [mm]", "chosen"],
+            rows,
+            title=(
+                f"0. The default against a plain LM fit, embedded SIMULATED data (110 / 50 poses), "
+                f"{len(walls['plain'])} alternated runs, load average {load:.2f} on {os.cpu_count()} cores"
+            ),
+        )
+    )
+    print(f"default / plain: {ratio_wall:.2f}x (median wall), {ratio_cpu:.2f}x (least CPU)")
+    print()
 
 
 def median_time(fn, repeats: int, *args, **kwargs):
@@ -224,6 +273,7 @@ def main() -> None:
     if args.busy:
         busy_benchmark(args.repeats, sizes, check=not args.no_check)
         return
+    default_against_plain(args.repeats)
     nominal = tx60()
     limits = np.radians(TX60_CAMPAIGN_JOINT_RANGE_DEG)
     big = simulate_campaign(

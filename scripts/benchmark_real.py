@@ -176,7 +176,7 @@ def pincal_rows(campaign: Campaign, label: str, **kwargs) -> list[list]:
     t = time.perf_counter()
     result = pincal.calibrate(nominal, campaign.identification, frame=campaign.frame, **kwargs)
     elapsed = time.perf_counter() - t
-    X_nominal = result.problem.tracker(result.nominal_parameters)
+    X_nominal = result.problem.state(result.nominal_parameters).get("tracker")
     rows = [
         _row("nominal (registered)", result.identification_before.acpe_mm, campaign.nominal, X_nominal, campaign, 0.0),
         _row(label, result.identification_after.acpe_mm, result.model, result.tracker, campaign, elapsed),

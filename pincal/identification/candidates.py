@@ -206,7 +206,15 @@ def fit_candidates(
         known.append((q_from, *plain.jacobian(q_from)))
     if sigma is None or any(c.prior is None for c in fitted):
         q0, r_start, J_start = min(known, key=lambda k: float(k[1] @ k[1]))
-        res = levenberg_marquardt(plain.jacobian, plain.residuals, q0, settings, at_start=(r_start, J_start))
+        # From a fit already made (a block tried on it) one Gauss-Newton step may do; from the start, LM.
+        step = (
+            None if not np.any(q0) else gauss_newton_fit(Candidate("", None), plain, plain, q0, r_start, J_start, None)
+        )
+        if step is not None:
+            res = step.lm
+            assert res is not None
+        else:
+            res = levenberg_marquardt(plain.jacobian, plain.residuals, q0, settings, at_start=(r_start, J_start))
         known.append((res.x, res.residuals, res.jacobian))
         if sigma is None:
             sigma = max(residual_sigma(res.cost, problem.n_residuals, plain.n_params), sigma_floor)
@@ -232,24 +240,26 @@ def fit_candidates(
 
 def gauss_newton_fit(
     candidate: Candidate,
-    free: PriorParameters,
+    free: FreeParameters,
     plain: FreeParameters,
     q0: Array,
     r0: Array,
     J0: Array,
-    sigma: float,
+    sigma: float | None,
 ) -> CandidateFit | None:
-    r"""One Gauss-Newton step of the prior's problem from a known linearisation, if the residuals are linear there.
+    r"""One Gauss-Newton step of a candidate's problem from a known linearisation, if the residuals are linear there.
 
-    With the prior weights :math:`W`, the step solves :math:`(J^T J + W^2)\,\delta = -(J^T r + W^2 q_0)`:
-    the exact optimum when the residuals are linear in the parameters. It is kept when the
-    residuals' exact cost at :math:`q_0 + \delta` is within :data:`LINEARITY_TOLERANCE` of the
-    linear model's (one residual evaluation instead of a Levenberg-Marquardt run, which would
-    only confirm it); else None. The fit's Jacobian is the one at :math:`q_0`.
+    With the prior weights :math:`W` (zero without a prior), the step solves
+    :math:`(J^T J + W^2)\,\delta = -(J^T r + W^2 q_0)`: the exact optimum when the residuals
+    are linear in the parameters. It is kept when the residuals' exact cost at
+    :math:`q_0 + \delta` is within :data:`LINEARITY_TOLERANCE` of the linear model's (one
+    residual evaluation instead of a Levenberg-Marquardt run, which would only confirm it);
+    else None. The fit's Jacobian is the one at :math:`q_0`.
     """
     start = time.perf_counter()
     w = np.zeros(free.n_params)
-    w[free.prior_columns] = free.prior_weights
+    if isinstance(free, PriorParameters):
+        w[free.prior_columns] = free.prior_weights
     H = J0.T @ J0
     H[np.diag_indices_from(H)] += w * w
     delta = solve_normal(H, -(J0.T @ r0 + w * w * q0))
@@ -260,7 +270,7 @@ def gauss_newton_fit(
     prior_cost = float(np.sum((w * q1) ** 2))
     if abs(actual - predicted) > LINEARITY_TOLERANCE * max(actual + prior_cost, 1e-300):
         return None
-    r_aug, J_aug = free.augment(q1, r1, J0)
+    r_aug, J_aug = free.augment(q1, r1, J0) if isinstance(free, PriorParameters) else (r1, J0)
     run = LmResult(
         x=q1,
         cost=actual + prior_cost,

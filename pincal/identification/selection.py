@@ -8,10 +8,11 @@ chooses with :func:`choose`:
    nominal model itself) the one-standard-error rule picks the strongest regularisation the
    held-out poses cannot tell from the best;
 2. between the error models' picks the lower cross-validated cost wins;
-3. the compliance block is then tried on that choice (on the best fitted candidate when the
-   choice is the nominal model): it is kept only when it lowers the held-out cost by more
-   than :data:`COMPLIANCE_STANDARD_ERRORS` standard errors. One rule for every candidate: a
-   non-geometric effect must show itself clearly in held-out poses.
+3. the compliance block is then tried on each error model's pick of step 1 (fitted ones:
+   the nominal model aside), and the best of these is kept only when it lowers the held-out
+   cost of the choice of step 2 by more than :data:`COMPLIANCE_STANDARD_ERRORS` standard
+   errors. One rule for every candidate: a non-geometric effect must show itself clearly in
+   held-out poses.
 
 Chosen from measurement (docs/method.md, "A default that generalises"). With the error model
 and the prior fixed by the caller the candidate is scored (the cross-validated error is
@@ -158,15 +159,21 @@ def one_standard_error(scores: Sequence[CandidateScore]) -> CandidateScore:
     return min(eligible, key=lambda s: (s.effective_parameters, s.cost_per_row))
 
 
-def choose(scores: Sequence[CandidateScore], allow_nominal: bool = True) -> CandidateScore:
-    """The rigid choice (steps 1 and 2 of the module docstring) among ``scores`` (compliant ones ignored)."""
+def path_picks(scores: Sequence[CandidateScore], allow_nominal: bool = False) -> list[CandidateScore]:
+    """Each error model's pick along its regularisation path (step 1 of the module docstring)."""
     nominal = [s for s in scores if s.candidate.nominal] if allow_nominal else []
     picks = []
     for key in dict.fromkeys(s.candidate.key for s in scores if not s.candidate.nominal):
         path = [s for s in scores if s.candidate.key == key and not s.candidate.nominal] + nominal
         picks.append(one_standard_error(path))
+    return picks
+
+
+def choose(scores: Sequence[CandidateScore], allow_nominal: bool = True) -> CandidateScore:
+    """The rigid choice (steps 1 and 2 of the module docstring) among ``scores``."""
+    picks = path_picks(scores, allow_nominal)
     if not picks:
-        return nominal[0]
+        return next(s for s in scores if s.candidate.nominal)
     return min(picks, key=lambda s: s.cost_per_row)
 
 
@@ -309,18 +316,22 @@ def choose_model(
     )
     chosen = chosen_score.candidate
     if request.compliance == "auto" and prepared.basis is not None:
+        # The block is tried on every error model's rigid pick; the best is kept only if it pays.
         fitted_scores = [x for x in scores if not x.candidate.nominal]
-        base = chosen if not chosen.nominal else choose(fitted_scores, allow_nominal=False).candidate
-        trial = Candidate(base.error_model, base.prior, compliance=True)
-        warm = fits[base]
-        cp = candidate_problem(prepared, request, base.error_model, True, rows, at=warm.parameters)
-        fitted = fit_candidates(cp, [trial], s.lm, s.residual_sigma_floor, sigma=warm.sigma)
-        fits.update(fitted)
-        trial_score = cross_validate(fitted[trial], held_out, groups, s.lm)
-        scores.append(trial_score)
-        cv_problems = {**cv_problems, trial.key: cp}
-        if compliance_pays(chosen_score, trial_score):
-            chosen, chosen_score = trial, trial_score
+        trials = []
+        for pick in path_picks(fitted_scores if choosing else [chosen_score]):
+            base = pick.candidate
+            trial = Candidate(base.error_model, base.prior, compliance=True)
+            warm = fits[base]
+            cp = candidate_problem(prepared, request, base.error_model, True, rows, at=warm.parameters)
+            fitted = fit_candidates(cp, [trial], s.lm, s.residual_sigma_floor)  # sigma of its own plain fit
+            fits.update(fitted)
+            trials.append(cross_validate(fitted[trial], held_out, groups, s.lm))
+            cv_problems = {**cv_problems, trial.key: cp}
+        scores += trials
+        best_trial = min(trials, key=lambda x: x.cost_per_row)
+        if compliance_pays(chosen_score, best_trial):
+            chosen, chosen_score = best_trial.candidate, best_trial
     selection = Selection(
         scores=tuple(scores),
         chosen=chosen,
