@@ -217,9 +217,7 @@ class IdentificationResult:
                 ],
                 "n_rejected": len(self.rejected),
             },
-            "uncertainty": None
-            if self.uncertainty is None or self.problem is None
-            else self.uncertainty.to_dict(self.problem.param_names),
+            "uncertainty": self._uncertainty_report(),
             "parameters": {
                 "names": list(self.error_model.param_names),
                 "units": list(self.error_model.param_units),
@@ -236,6 +234,23 @@ class IdentificationResult:
             "warnings": [w.to_dict() for w in self.warnings],
             "compliance": _compliance_report(self.model),
         }
+
+    def _uncertainty_report(self) -> dict[str, Any] | None:
+        """The report's ``"uncertainty"``: the parameters' standard deviations, or what a kept nominal model is."""
+        if self.chosen == "nominal":
+            held_out = None if self.selection is None else self.selection.chosen_score.rms_mm
+            return {
+                "kept_nominal": True,
+                "meaning": (
+                    "no kinematic parameter was fitted (the nominal model was kept): there is no parameter "
+                    "uncertainty to propagate; the nominal model's accuracy on held-out configurations is the "
+                    "cross-validated RMS position error"
+                ),
+                "cross_validated_rms_mm": held_out,
+            }
+        if self.uncertainty is None or self.problem is None:
+            return None
+        return self.uncertainty.to_dict(self.problem.param_names)
 
     def table(self) -> str:
         """The paper-style table: ACPE/ACAE of the nominal model and after each stage."""

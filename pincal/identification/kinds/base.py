@@ -166,7 +166,9 @@ class MeasurementKind(ABC):
             InputError: an option this kind does not take.
         """
         taken = cls.options()
-        extra = [name for name, value in options.items() if name not in taken and value not in (None, False)]
+        extra = [
+            name for name, value in options.items() if name not in taken and value is not None and value is not False
+        ]
         if extra:
             raise InputError(f"frame {cls.name!r} takes no {', '.join(extra)} (it takes {', '.join(taken) or 'none'})")
         return cls(measurements, **{name: value for name, value in options.items() if name in taken})
