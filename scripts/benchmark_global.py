@@ -53,9 +53,14 @@ def methods(seed: int):
     default = CalibrationSettings()
     plain = dataclasses.replace(default, seed_with_lm=False)
     wide = dataclasses.replace(default, box=SearchBox(angle_rad=0.05, length_m=0.05))
+    # The seeded pack's earlier settings: 15 stalled iterations, the fitness on every configuration.
+    thorough = dataclasses.replace(
+        default, pack=dataclasses.replace(default.pack, patience=15), seeded_configurations=None
+    )
     return {
         "LM alone": ("lm", default),
         "IGWO+LM (pincal)": ("igwo+lm", default),
+        "IGWO+LM (pincal, patience 15, all rows)": ("igwo+lm", thorough),
         "IGWO+LM (paper, plain)": ("igwo+lm", plain),
         "IGWO+LM (plain, 10x box)": ("igwo+lm", dataclasses.replace(wide, seed_with_lm=False)),
         "GWO+LM (pincal)": ("gwo+lm", default),

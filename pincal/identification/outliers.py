@@ -7,17 +7,14 @@ those rows together; a rejected item drops all of its rows.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pincal.identification.identifiability import FreeParameters
 from pincal.identification.lm import levenberg_marquardt
 from pincal.identification.residuals import CalibrationProblem
+from pincal.identification.settings import CalibrationSettings
 from pincal.kinematics.lie import Array
-
-if TYPE_CHECKING:  # annotations only
-    from pincal.identification.settings import CalibrationSettings
 
 
 @dataclass(frozen=True)

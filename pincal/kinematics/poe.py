@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 import pinocchio as pin
@@ -36,8 +36,26 @@ from pincal.kinematics.products import (
     screw_of,
 )
 
-if TYPE_CHECKING:
-    from pincal.kinematics.compliance import GravityDeflection
+
+class JointDeflection(Protocol):
+    """What a chain needs of a joint deflection model (:class:`~pincal.kinematics.compliance.GravityDeflection`).
+
+    A protocol, so that the chain does not import the compliance module built on it.
+    """
+
+    @property
+    def compliant_joints(self) -> tuple[str, ...]:
+        """Names of the joints that deflect."""
+        ...
+
+    def effective_joints(self, Q: ArrayLike) -> Array:
+        """The joint readings plus their deflections, ``(N, n)`` or ``(n,)``."""
+        ...
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready description (the sidecar's ``"compliance"`` entry)."""
+        ...
+
 
 #: Joint kinds a chain may hold.
 REVOLUTE, PRISMATIC = "revolute", "prismatic"
@@ -107,7 +125,7 @@ class PoeModel:
     local_axes: Array
     joint_frames: Array
     locked_q: Array
-    compliance: GravityDeflection | None = None
+    compliance: JointDeflection | None = None
 
     # ------------------------------------------------------------------ construction
     @classmethod
