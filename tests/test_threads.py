@@ -63,8 +63,8 @@ def test_global_sample_keeps_whole_configurations_and_the_parameters():
 def test_sampled_global_stage_reaches_the_full_fit():
     """With the global stage on 60 of 160 configurations, the result fits as well as on all rows (to 1e-6 mm)."""
     poe, data = load_default()
-    full = calibrate(poe, data, settings=CalibrationSettings(global_configurations=None))
-    sampled = calibrate(poe, data, settings=CalibrationSettings(global_configurations=60))
+    full = calibrate(poe, data, settings=CalibrationSettings(global_configurations=None, seeded_configurations=None))
+    sampled = calibrate(poe, data, settings=CalibrationSettings(global_configurations=60, seeded_configurations=None))
     assert "60 sampled configurations" in sampled.stages[1].note
     assert "sampled" not in full.stages[1].note
     a, b = full.identification_after, sampled.identification_after
