@@ -20,7 +20,7 @@ from pincal.identification.observability import observability_of_jacobian
 from pincal.identification.plausibility import plausibility_diagnostics
 from pincal.identification.preparation import PreparedProblem
 from pincal.identification.residuals import CalibrationProblem, HeldOutRows
-from pincal.identification.result import IdentificationResult
+from pincal.identification.result import IdentificationResult, UrdfModel
 from pincal.identification.selection import ModelChoice
 from pincal.identification.settings import CalibrationRequest
 from pincal.identification.stages import StagedFit
@@ -29,6 +29,7 @@ from pincal.identification.uncertainty import Uncertainty, parameter_uncertainty
 from pincal.kinematics.lie import Array
 from pincal.kinematics.nearest_urdf import nearest_urdf_model
 from pincal.kinematics.poe import PoeModel
+from pincal.measurements.sets import MeasurementSet
 
 
 def align_gauge(problem: CalibrationProblem, p: Array, nominal: PoeModel) -> Array:
@@ -51,6 +52,43 @@ def urdf_kinematics(problem: CalibrationProblem, p: Array) -> Array | None:
     return problem.error_model.parameters_of(urdf_poe)
 
 
+def urdf_model(
+    choice: ModelChoice,
+    nominal: PoeModel,
+    validation: MeasurementSet | None,
+    before: ErrorStats,
+    after: ErrorStats,
+) -> UrdfModel | None:
+    """The URDF-exact model to export (:func:`~pincal.identification.selection.urdf_pick`), in the nominal base.
+
+    Args:
+        choice: the model choice (its ``urdf_fit``).
+        nominal: the nominal model (the gauge).
+        validation: the validation rows, or None.
+        before: the registered nominal model's errors (validation rows, else identification rows).
+        after: the calibrated model's errors on the same rows.
+    """
+    fit = choice.urdf_fit
+    if fit is None:
+        return None
+    problem = fit.problem
+    p = align_gauge(problem, fit.parameters, nominal)
+    ident = error_stats(*problem.errors(p))
+    valid = None if validation is None else error_stats(*problem.held_out(validation).errors(p))
+    mine = valid if valid is not None else ident
+    gained = before.acpe_mm - after.acpe_mm
+    kept = (before.acpe_mm - mine.acpe_mm) / gained if gained > 0 else None
+    return UrdfModel(
+        candidate=fit.candidate.name,
+        model=problem.error_model.poe(problem.kinematic(p)),
+        error_model=problem.error_model,
+        parameters=problem.kinematic(p).copy(),
+        identification=ident,
+        validation=valid,
+        kept_share=kept,
+    )
+
+
 def check_result(
     choice: ModelChoice,
     problem: CalibrationProblem,
@@ -58,6 +96,7 @@ def check_result(
     before: tuple[ErrorStats, ErrorStats | None],
     after: tuple[ErrorStats, ErrorStats | None],
     uncertainty: Uncertainty | None,
+    urdf: UrdfModel | None = None,
 ) -> list[Diagnostic]:
     """What may be wrong with the result (:mod:`pincal.identification.checks`), from the numbers already computed."""
     (ident_before, valid_before), (ident_after, valid_after) = before, after
@@ -68,7 +107,9 @@ def check_result(
         checks.tradeoff(valid_before, valid_after, "validation rows"),
         checks.predicted_accuracy(uncertainty, ident_after, ident_before),
     ]
-    if not choice.candidate.nominal:
+    if urdf is not None:
+        found.append(checks.urdf_refit_keeps_improvement(urdf.kept_share, urdf.candidate))
+    elif not choice.candidate.nominal:
         found.append(
             checks.urdf_keeps_improvement(
                 problem, p_final, ident_before, ident_after, urdf_kinematics(problem, p_final)
@@ -110,9 +151,17 @@ def build_result(
     valid_before = None if validation is None else error_stats(*validation.errors(p_start))
     ident_after = error_stats(*problem.errors(p_final))
     valid_after = None if validation is None else error_stats(*validation.errors(p_final))
+    on_valid = valid_before is not None and valid_after is not None
+    urdf = urdf_model(
+        choice,
+        prepared.nominal,
+        prepared.validation,
+        valid_before if on_valid else ident_before,  # type: ignore[arg-type]
+        valid_after if on_valid else ident_after,  # type: ignore[arg-type]
+    )
     warnings = [*prepared.warnings, *choice.warnings]
     warnings += check_result(
-        choice, problem, p_final, (ident_before, valid_before), (ident_after, valid_after), uncertainty
+        choice, problem, p_final, (ident_before, valid_before), (ident_after, valid_after), uncertainty, urdf
     )
     state = problem.state(p_final)
     tracker = state.get("tracker")
@@ -147,6 +196,7 @@ def build_result(
         warnings=tuple(dict.fromkeys(warnings)),
         selection=choice.selection,
         prior=None if choice.candidate.nominal else choice.candidate.prior,
+        urdf=urdf,
     )
     extra = tuple(w for w in plausibility_diagnostics(result) if w not in result.warnings)
     return dataclasses.replace(result, warnings=result.warnings + extra) if extra else result

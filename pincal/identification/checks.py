@@ -144,6 +144,22 @@ def predicted_accuracy(uncertainty: Any, residual: ErrorStats, nominal: ErrorSta
     )
 
 
+def urdf_refit_keeps_improvement(kept_share: float | None, candidate: str) -> Diagnostic | None:
+    """The URDF-exact refit written to ``calibrated.urdf`` keeps less than half of the calibrated model's gain."""
+    if kept_share is None or kept_share >= 0.5:
+        return None
+    return Diagnostic(
+        code="urdf-loses-improvement",
+        message=(
+            f"calibrated.urdf alone (the best URDF-exact fit, {candidate}) keeps {max(kept_share, 0.0):.0%} of the "
+            "calibrated model's improvement: these data need what a URDF cannot hold (joint gains, pitches or "
+            "compliance)."
+        ),
+        evidence=f"share of the mean position error gained over the nominal model: {kept_share:.3g}",
+        fix="load the URDF with its sidecar (pincal.load_calibrated) wherever the calibrated model is needed",
+    )
+
+
 def urdf_keeps_improvement(
     problem: CalibrationProblem,
     p_final: Array,

@@ -76,6 +76,65 @@ class StageResult:
 
 
 @dataclass(frozen=True, eq=False)
+class UrdfModel:
+    """What a URDF can hold exactly, fitted for export when the calibrated model is not a URDF.
+
+    A poe42 model's joint gains and pitches, and a compliance block, have no place in a URDF. Its
+    nearest URDF drops them and keeps what is left of a fit that used them; a rigid revolute fit
+    is the best a URDF alone can do. The model choice scores every revolute candidate anyway:
+    the one-standard-error pick among them (and the nominal model) is this model, written to
+    ``calibrated.urdf``; the sidecar beside it restores the calibrated model.
+
+    Attributes:
+        candidate: the candidate it is (``"revolute, prior 1 mm / 1 mrad"``, or ``"nominal"``).
+        model: the model (a rigid chain of pure revolute and prismatic joints).
+        error_model: its parameterisation (``revolute``).
+        parameters: its kinematic parameters (names in ``error_model.param_names``).
+        identification: its errors on the identification rows.
+        validation: its errors on the validation rows, or None.
+        kept_share: the share of the calibrated model's improvement over the nominal model it
+            keeps (mean position error, validation rows, else identification rows), or None when
+            there was none to keep.
+    """
+
+    candidate: str
+    model: PoeModel
+    error_model: ErrorModel
+    parameters: Array
+    identification: ErrorStats
+    validation: ErrorStats | None
+    kept_share: float | None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (``report.json`` ``urdf``)."""
+        return {
+            "meaning": (
+                "the URDF-exact model written to calibrated.urdf (the calibrated model is not one: its sidecar "
+                "restores it); the cross-validated choice among the rigid revolute candidates"
+            ),
+            "candidate": self.candidate,
+            "error_model": self.error_model.name,
+            "parameters": {
+                "names": list(self.error_model.param_names),
+                "values": [float(x) for x in self.parameters],
+            },
+            "identification": self.identification.to_dict(),
+            "validation": None if self.validation is None else self.validation.to_dict(),
+            "kept_share": self.kept_share,
+        }
+
+    def summary(self, result_after: ErrorStats, before: ErrorStats, where: str) -> str:
+        """One line: what ``calibrated.urdf`` keeps of the improvement on ``where``."""
+        stats = self.validation if where == "validation" and self.validation is not None else self.identification
+        share = "" if self.kept_share is None else f", {self.kept_share:.0%} of the improvement"
+        return (
+            f"calibrated.urdf alone ({self.candidate}): {where} ACPE {stats.acpe_mm:.4f} mm{share} "
+            f"(calibrated model {result_after.acpe_mm:.4f} mm, nominal {before.acpe_mm:.4f} mm); "
+            "with its sidecar (pincal.load_calibrated) the calibrated model"
+        )
+
+
+@dataclass(frozen=True, eq=False)
 class IdentificationResult:
     """The outcome of :func:`pincal.calibrate`.
 
@@ -113,6 +172,9 @@ class IdentificationResult:
         warnings: what may be wrong with this result (:class:`~pincal.diagnostics.Diagnostic`).
         selection: the cross-validated comparison of error models and priors, or None.
         prior: the prior toward the nominal model of the fit, or None (plain least squares).
+        urdf: the URDF-exact model written to ``calibrated.urdf`` when :attr:`model` is not one
+            (:class:`UrdfModel`), or None (the calibrated model is a URDF, or no revolute
+            candidate was compared).
     """
 
     model: PoeModel
@@ -145,6 +207,7 @@ class IdentificationResult:
     warnings: tuple[Diagnostic, ...] = ()
     selection: Any = None
     prior: Any = None
+    urdf: UrdfModel | None = None
 
     # ------------------------------------------------------------------ layouts
     def paper_table(self) -> Array:
@@ -233,6 +296,7 @@ class IdentificationResult:
             "cross_validation": None if self.selection is None else self.selection.to_dict(),
             "warnings": [w.to_dict() for w in self.warnings],
             "compliance": _compliance_report(self.model),
+            "urdf": None if self.urdf is None else self.urdf.to_dict(),
         }
 
     def _uncertainty_report(self) -> dict[str, Any] | None:
@@ -285,6 +349,11 @@ class IdentificationResult:
             footer += f"\njoint compliance of {', '.join(self.model.compliance.compliant_joints)} ({_URDF_NOTE})"
         if self.selection is not None:
             footer += "\n" + self.cross_validation_text()
+        if self.urdf is not None:
+            where = "validation" if self.validation_after is not None else "identification"
+            after = self.validation_after if self.validation_after is not None else self.identification_after
+            before = self.validation_before if self.validation_before is not None else self.identification_before
+            footer += "\n" + self.urdf.summary(after, before, where)
         text = format_table(headers, rows, title=title) + "\n" + footer
         if self.warnings:
             text += "\n" + format_warnings(self.warnings)

@@ -118,6 +118,8 @@ class ModelChoice:
         selection: the cross-validated comparison, or None (too few configurations).
         fits: every candidate fitted on every identification row (by candidate).
         warnings: what the choice found (no cross-validation possible).
+        urdf_fit: when the chosen model is not a URDF, the fit of the URDF-exact candidate to
+            export (:func:`urdf_pick`) on every identification row, else None.
     """
 
     candidate: Candidate
@@ -126,6 +128,7 @@ class ModelChoice:
     selection: Selection | None
     fits: dict[Candidate, CandidateFit]
     warnings: tuple[Diagnostic, ...] = ()
+    urdf_fit: CandidateFit | None = None
 
 
 def sample_configurations(measurements: MeasurementSet, n: int, seed: int = 0) -> np.ndarray:
@@ -340,15 +343,40 @@ def choose_model(
         sampled_from=None if sample.all() else n_conf,
     )
     key = chosen.key if not chosen.nominal else nominal.error_model
+    urdf = urdf_pick(scores, chosen)
     if sample.all():
         cp = cv_problems[key] if key in cv_problems else problems[chosen.error_model]
-        return ModelChoice(chosen, polished(fits[chosen], s.lm), cp, selection, fits, tuple(warnings))
-    # The comparison ran on a sample: the chosen candidate on every row, from its sample fit.
-    full = candidate_problem(prepared, request, chosen.error_model, chosen.compliance, identification)
-    refit = fit_candidates(
-        full, [chosen], s.lm, s.residual_sigma_floor, sigma=fits[chosen].sigma, start_from=fits[chosen].parameters
-    )
-    return ModelChoice(chosen, polished(refit[chosen], s.lm), full, selection, {**fits, **refit}, tuple(warnings))
+        urdf_fit = None if urdf is None else polished(fits[urdf], s.lm)
+        return ModelChoice(chosen, polished(fits[chosen], s.lm), cp, selection, fits, tuple(warnings), urdf_fit)
+    # The comparison ran on a sample: the chosen candidate (and the URDF's) on every row, from their sample fits.
+    refits = {}
+    for c in [chosen] + ([] if urdf is None else [urdf]):
+        full = candidate_problem(prepared, request, c.error_model, c.compliance, identification)
+        refits[c] = (
+            full,
+            fit_candidates(full, [c], s.lm, s.residual_sigma_floor, sigma=fits[c].sigma, start_from=fits[c].parameters)[
+                c
+            ],
+        )
+    full, fit = refits[chosen]
+    urdf_fit = None if urdf is None else polished(refits[urdf][1], s.lm)
+    everything = {**fits, **{c: f for c, (_, f) in refits.items()}}
+    return ModelChoice(chosen, polished(fit, s.lm), full, selection, everything, tuple(warnings), urdf_fit)
+
+
+def urdf_pick(scores: Sequence[CandidateScore], chosen: Candidate) -> Candidate | None:
+    """The URDF-exact candidate to export when ``chosen`` is not one (None when it is, or none was scored).
+
+    The one-standard-error pick along the rigid revolute path, the nominal model included: the
+    best a URDF alone can hold, by the same rule as the choice itself.
+    """
+    if chosen.urdf_exact:
+        return None
+    path = [s for s in scores if s.candidate.error_model == "revolute" and s.candidate.urdf_exact]
+    path = [s for s in path if not s.candidate.nominal]
+    if not path:
+        return None
+    return one_standard_error(path + [s for s in scores if s.candidate.nominal]).candidate
 
 
 def too_few_for_cv(n_configurations: int) -> Diagnostic:
