@@ -2,7 +2,9 @@
 
 - :class:`BaseFrame` (``frame="base"``): tool points or poses measured in the robot's base frame;
 - :class:`TrackerFrame` (``frame="tracker"``): the same in a tracker's own frame, its placement
-  estimated.
+  estimated;
+- :class:`HandSensor` (``frame="hand"``): fixed targets read by a sensor on the tool, its
+  mounting and the targets estimated.
 
 :func:`make_kind` builds the kind a ``frame`` names; a new kind is a new module here and a line
 in :data:`KINDS`.
@@ -15,15 +17,17 @@ from typing import Any
 from pincal.exceptions import InputError
 from pincal.identification.kinds.base import ChainTerm, KindLayout, Linearisation, MeasurementKind, ResidualBlock
 from pincal.identification.kinds.fixed_frame import BaseFrame, TrackerFrame
+from pincal.identification.kinds.hand import HandSensor
 from pincal.measurements.sets import MeasurementSet
 
 #: The kind of each ``frame``.
-KINDS: dict[str, type[MeasurementKind]] = {"base": BaseFrame, "tracker": TrackerFrame}
+KINDS: dict[str, type[MeasurementKind]] = {"base": BaseFrame, "tracker": TrackerFrame, "hand": HandSensor}
 
 __all__ = [
     "KINDS",
     "BaseFrame",
     "ChainTerm",
+    "HandSensor",
     "KindLayout",
     "Linearisation",
     "MeasurementKind",

@@ -166,7 +166,7 @@ class MeasurementKind(ABC):
             InputError: an option this kind does not take.
         """
         taken = cls.options()
-        extra = [name for name, value in options.items() if name not in taken and value not in (None, False)]
+        extra = [name for name, value in options.items() if name not in taken and not (value is None or value is False)]
         if extra:
             raise InputError(f"frame {cls.name!r} takes no {', '.join(extra)} (it takes {', '.join(taken) or 'none'})")
         return cls(measurements, **{name: value for name, value in options.items() if name in taken})
