@@ -147,6 +147,7 @@ def build_result(
         warnings=tuple(dict.fromkeys(warnings)),
         selection=choice.selection,
         prior=None if choice.candidate.nominal else choice.candidate.prior,
+        kind_state=state,
     )
     extra = tuple(w for w in plausibility_diagnostics(result) if w not in result.warnings)
     return dataclasses.replace(result, warnings=result.warnings + extra) if extra else result

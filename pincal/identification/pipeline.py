@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import time
 
+import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from pincal.identification.build import build_result
@@ -44,6 +45,7 @@ def calibrate(
     frame: str = "base",
     tool_points: ArrayLike | None = None,
     estimate_points: bool | None = None,
+    sensor_pose: ArrayLike | pin.SE3 | None = None,
     outliers: str | None = None,
     compliance: ComplianceSettings | str | None = "auto",
     progress: Progress | None = None,
@@ -52,8 +54,9 @@ def calibrate(
 
     Args:
         poe: the nominal model (e.g. ``PoeModel.from_pinocchio(model, "flange", "shoulder")``).
-        measurements: identification rows, in the model's base frame (``frame="base"``) or in
-            the tracker's own frame (``frame="tracker"``).
+        measurements: identification rows, in the model's base frame (``frame="base"``), in
+            the tracker's own frame (``frame="tracker"``), or fixed targets in the frame of a
+            sensor on the tool (``frame="hand"``).
         method: ``"igwo+lm"`` (default), ``"lm"``, ``"igwo"``, ``"gwo"`` or ``"gwo+lm"``.
         error_model: ``"auto"`` (default: whichever of ``"poe42"`` and ``"revolute"`` predicts
             held-out configurations better, by k-fold cross-validation), ``"poe42"`` (the
@@ -66,10 +69,16 @@ def calibrate(
         settings: pack, search box, LM, weighting, outlier, observability and cross-validation
             settings.
         frame: ``"base"``, or ``"tracker"``: the tracker-to-base transform is unknown and
-            estimated (a closed-form registration first, then jointly with the kinematics).
+            estimated (a closed-form registration first, then jointly with the kinematics), or
+            ``"hand"``: a sensor on the tool reads fixed targets; its mounting and the targets'
+            positions (poses, with orientation readings) in the base frame are estimated
+            (:mod:`pincal.identification.kinds.hand`).
         tool_points: ``(K, 3)`` measured point per target in the tool frame [m] (the start
             value when estimated); default the tool origin.
         estimate_points: estimate the target points; default True for position-only data.
+        sensor_pose: ``frame="hand"``: start value of the tool-from-sensor transform
+            (``pin.SE3`` or 4x4 [m], e.g. from the mount's drawing); default a closed-form
+            estimate from the rows.
         outliers: None, or ``"reject"``: iterative rejection of rows whose weighted residual
             exceeds ``settings.outlier_threshold`` times the median (listed in the result).
         compliance: a block for the joints' deflection under gravity (:mod:`pincal.kinematics.compliance`):
@@ -92,7 +101,13 @@ def calibrate(
     start = time.perf_counter()
     request = CalibrationRequest.of(method, error_model, prior, compliance, frame, outliers, seed, settings)
     prepared = prepare_problem(
-        poe, measurements, validation, request, tool_points=tool_points, estimate_points=estimate_points
+        poe,
+        measurements,
+        validation,
+        request,
+        tool_points=tool_points,
+        estimate_points=estimate_points,
+        sensor_pose=sensor_pose,
     )
     choice = choose_model(prepared, request, progress)
     problem = choice.problem.problem

@@ -9,7 +9,9 @@ reads an :class:`~pincal.identification.IdentificationResult` (nothing else) and
 - ``large-errors``: an identified kinematic error beyond any manufacturing tolerance
   (:data:`MAX_LENGTH_ERROR_M`, :data:`MAX_ANGLE_ERROR_RAD`): units or frame;
 - ``scale-mismatch``: the spread of the measured points differs from the spread the nominal
-  model predicts at the same joints by a factor (1000: metres under ``[mm]``);
+  model predicts at the same joints by a factor (1000: metres under ``[mm]``); only for rows that
+  are tool points in a fixed frame (:func:`reads_tool_points`), not for a sensor on the hand
+  reading fixed targets (their spread is the sensor's field of view);
 - ``other-frame``: base-frame data that a rigid transform brings much closer to the nominal
   model (tracker-frame data without ``--frame tracker``);
 - ``heavy-tails``: rows whose weighted residual is far above the median (suggest ``--outliers reject``);
@@ -124,6 +126,14 @@ def plausibility_diagnostics(result: Any) -> list[Diagnostic]:
 
 
 # ---------------------------------------------------------------------- helpers
+def reads_tool_points(result: Any) -> bool:
+    """The rows are tool points (or poses) measured in a fixed frame, the base's or a tracker's."""
+    from pincal.identification.kinds.fixed_frame import BaseFrame
+
+    kind = getattr(result.problem, "kind", None)
+    return isinstance(kind, BaseFrame) if kind is not None else result.frame in ("base", "tracker")
+
+
 def _n_free(result: Any) -> int:
     if result.free is not None:
         return int(np.count_nonzero(result.free))
@@ -196,7 +206,7 @@ def _large_errors(result: Any) -> list[Diagnostic]:
 
 def _scale_mismatch(result: Any) -> list[Diagnostic]:
     """Measured points spread by a factor more (or less) than the nominal model predicts."""
-    if len(result.identification) < 3:
+    if len(result.identification) < 3 or not reads_tool_points(result):
         return []
     predicted = _spread(_nominal_points(result))
     measured = _spread(result.identification.positions)

@@ -12,12 +12,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from pincal.diagnostics import Diagnostic
 from pincal.exceptions import InputError
 from pincal.identification.identifiability import FreeParameters, observable_parameters
-from pincal.identification.kinds import make_kind
+from pincal.identification.kinds import KINDS, make_kind
 from pincal.identification.lm import LmSettings, levenberg_marquardt
 from pincal.identification.outliers import RejectedRow, reject_outliers
 from pincal.identification.residuals import CalibrationProblem
@@ -142,6 +143,7 @@ def prepare_problem(
     *,
     tool_points: ArrayLike | None = None,
     estimate_points: bool | None = None,
+    sensor_pose: ArrayLike | pin.SE3 | None = None,
 ) -> PreparedProblem:
     """Build the start of a calibration (module docstring).
 
@@ -151,11 +153,16 @@ def prepare_problem(
         validation: validation rows, or None.
         request: the checked arguments.
         tool_points: ``(K, 3)`` measured point per target in the tool frame [m] (start values).
-        estimate_points: estimate the target points (default: for position-only data).
+        estimate_points: estimate the target points (default: for position-only data, in the
+            kinds that take it).
+        sensor_pose: start value of a sensor's mounting on the tool (``frame="hand"``; 4x4 or ``pin.SE3``).
     """
     s = request.settings
-    estimate = (not measurements.has_orientation) if estimate_points is None else bool(estimate_points)
-    kind = make_kind(request.frame, measurements, tool_points=tool_points, estimate_points=estimate).started(poe)
+    estimate = estimate_points
+    if estimate is None and "estimate_points" in KINDS[request.frame].options():
+        estimate = not measurements.has_orientation
+    options = {"tool_points": tool_points, "estimate_points": estimate, "sensor_pose": sensor_pose}
+    kind = make_kind(request.frame, measurements, **options).started(poe)
     basis = compliance_basis(poe, request.compliance, measurements)
     problem = CalibrationProblem(make_error_model(request.error_models[0], poe), kind, s.weighting)
     start = registered_nominal(problem, s.lm)

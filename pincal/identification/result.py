@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -113,6 +113,9 @@ class IdentificationResult:
         warnings: what may be wrong with this result (:class:`~pincal.diagnostics.Diagnostic`).
         selection: the cross-validated comparison of error models and priors, or None.
         prior: the prior toward the nominal model of the fit, or None (plain least squares).
+        kind_state: the measurement kind's fitted quantities by name (``MeasurementKind.state``,
+            SI: a tracker frame, reflector points, a sensor's mounting, fixed targets); empty
+            when unknown.
     """
 
     model: PoeModel
@@ -145,6 +148,7 @@ class IdentificationResult:
     warnings: tuple[Diagnostic, ...] = ()
     selection: Any = None
     prior: Any = None
+    kind_state: dict[str, Any] = field(default_factory=dict)
 
     # ------------------------------------------------------------------ layouts
     def paper_table(self) -> Array:
@@ -207,6 +211,7 @@ class IdentificationResult:
             "stages": [s.to_dict() for s in self.stages],
             "observability": self.observability.to_dict(),
             "frame": self.frame,
+            "kind_state": json_ready(self.kind_state),
             "fixed_parameters": list(self.fixed_parameters),
             "target_labels": list(self.target_labels),
             "target_points_m": None if self.tool_points is None else self.tool_points.tolist(),
@@ -299,6 +304,19 @@ class IdentificationResult:
             if truth is not None:
                 rows.append(["  truth", *(f"{x:+.3e}" for x in np.asarray(truth)[r])])
         return format_table(["", *columns], rows, title="identified errors (paper Table 2 layout)")
+
+
+def json_ready(value: Any) -> Any:
+    """``value`` with numpy arrays and numbers as lists and floats, tuples as lists (for ``report.json``)."""
+    if isinstance(value, dict):
+        return {str(k): json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 _URDF_NOTE = "the URDF cannot hold it: the sidecar keeps it and pincal.load_calibrated restores it"
