@@ -20,9 +20,11 @@ from typing import Any, TextIO
 
 from pincal.cli.common import (
     add_robot_arguments,
+    add_sensor_pose_argument,
     poe_from_arguments,
     port_value,
     seed_value,
+    sensor_pose_from_arguments,
     xacro_arguments,
 )
 from pincal.exceptions import InputError
@@ -131,6 +133,7 @@ def run_and_write(
             validation=validation,
             frame=getattr(args, "frame", "base"),
             tool_points=None if not points else np.array(points, dtype=float) * 1e-3,
+            sensor_pose=sensor_pose_from_arguments(args),
             outliers=getattr(args, "outliers", None),
             prior=getattr(args, "prior", "auto"),
             compliance=compliance_of(args),
@@ -369,9 +372,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--frame",
         default="base",
         choices=FRAMES,
-        help="frame of the measurements: the robot's base frame, or the tracker's own (registration estimated) "
-        "(default: base)",
+        help="frame of the measurements: the robot's base frame, the tracker's own (registration estimated), or "
+        "hand: fixed targets read by a sensor on the tool (its mounting and the targets estimated) (default: base)",
     )
+    add_sensor_pose_argument(cal, "with --frame hand, start value of the mounting (default: estimated from the rows)")
     cal.add_argument(
         "--tool-point",
         nargs=3,

@@ -126,6 +126,46 @@ def describe_workspace(box: tuple[np.ndarray, np.ndarray]) -> str:
     return f"tool origin in the box ({lo})..({hi}) mm (base frame)"
 
 
+def add_sensor_pose_argument(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--sensor-pose X Y Z ROLL PITCH YAW`` or ``X Y Z QX QY QZ QW``: a sensor's mounting on the tool."""
+    parser.add_argument(
+        "--sensor-pose",
+        type=float,
+        nargs="+",
+        metavar="V",
+        help=f"{what}: the sensor frame in the tool frame, X Y Z [mm] then either ROLL PITCH YAW [deg] (URDF rpy: "
+        "about the tool's x, y, z axes in that order) or a unit quaternion QX QY QZ QW "
+        "(docs/guide/tracker-free.md)",
+    )
+
+
+def sensor_pose_from_arguments(args: argparse.Namespace) -> np.ndarray | None:
+    """The tool-from-sensor transform (4x4, SI) that ``--sensor-pose`` gives, or None without it.
+
+    Raises:
+        InputError: not 6 or 7 finite numbers, or a quaternion whose norm is not 1 (within 1e-6).
+    """
+    values = getattr(args, "sensor_pose", None)
+    if values is None:
+        return None
+    v = np.asarray(values, dtype=float)
+    given = " ".join(f"{x:g}" for x in values)
+    if len(v) not in (6, 7) or not np.all(np.isfinite(v)):
+        raise InputError(
+            f"--sensor-pose {given}: expected X Y Z [mm] and ROLL PITCH YAW [deg] (6 numbers) "
+            "or X Y Z [mm] and a quaternion QX QY QZ QW (7 numbers)"
+        )
+    if len(v) == 6:
+        rotation = pin.rpy.rpyToMatrix(*np.radians(v[3:]))
+    else:
+        if abs(np.linalg.norm(v[3:]) - 1.0) > 1e-6:
+            raise InputError(f"--sensor-pose {given}: the quaternion QX QY QZ QW must have norm 1 (within 1e-6)")
+        rotation = pin.Quaternion(v[6], v[3], v[4], v[5]).toRotationMatrix()
+    pose = np.eye(4)
+    pose[:3, :3], pose[:3, 3] = rotation, v[:3] * 1e-3
+    return pose
+
+
 # ---------------------------------------------------------------------- argument types
 def _number(text: str, kind: type, ok: Callable[[float], bool], expected: str) -> Any:
     """``text`` as an ``int`` or ``float`` for which ``ok`` holds, else an argparse error saying what was expected."""

@@ -1,19 +1,31 @@
-"""``pincal simulate``: write a SIMULATED measurement campaign as CSV (its header comment says so)."""
+"""``pincal simulate``: write a SIMULATED measurement campaign as CSV (its header comment says so).
+
+``--frame base`` (default): tool poses or points in the base frame, as a tracker would give them
+after registration; ``--frame hand``: a sensor on the tool reading fixed targets
+(:mod:`pincal.measurements.hand_simulation`).
+"""
 
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 from pincal.cli.calibrate import _info
 from pincal.cli.common import (
     add_robot_arguments,
+    add_sensor_pose_argument,
     add_workspace_arguments,
     describe_workspace,
     poe_from_arguments,
+    positive_value,
     seed_value,
+    sensor_pose_from_arguments,
     workspace_from_arguments,
 )
 from pincal.exceptions import InputError
+
+#: ``--frame hand`` without ``--sensor-pose``: the sensor 100 mm along the tool's z axis.
+DEFAULT_SENSOR_OFFSET_M = 0.1
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -26,9 +38,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         TX60_CAMPAIGN_BOX,
         TX60_CAMPAIGN_JOINT_RANGE_DEG,
         TrackerNoise,
-        random_truth,
         simulate_campaign,
-        table2_truth,
         tool_in_box,
     )
     from pincal.output.folders import check_output_file
@@ -40,20 +50,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         if not getattr(args, option) >= 0:
             raise InputError(f"--{option.replace('_', '-')} {getattr(args, option)}: must be zero or positive")
     poe, label = poe_from_arguments(args)
+    if args.frame == "hand":
+        return _simulate_hand(args, poe, label, out)
+    if args.sensor_pose is not None:
+        raise InputError("--sensor-pose describes a sensor on the hand: add --frame hand")
     given = read_configurations(args.configurations, poe).joints if args.configurations else None
     n_poses = len(given) if given is not None else (args.poses or 160)
     if args.outliers > n_poses:
         raise InputError(f"--outliers {args.outliers}: more than the {n_poses} rows")
     box = workspace_from_arguments(args)
-    truth_name = args.truth or ("table2" if poe.n_joints == 6 else "random")
-    if truth_name == "table2":
-        truth = table2_truth(poe)
-        truth_text = "nominal plus the errors of Qiao et al. (2024) Table 2 (method.md section 12)"
-    else:
-        truth, _ = random_truth(poe, args.seed, angle_rad=args.error_mrad * 1e-3, length_m=args.error_mm * 1e-3)
-        truth_text = (
-            f"nominal plus uniform random errors up to {args.error_mrad:g} mrad and {args.error_mm:g} mm (poe42)"
-        )
+    truth, truth_text = _truth(args, poe, args.truth or ("table2" if poe.n_joints == 6 else "random"))
     is_tx60 = not args.urdf and label == "tx60"
     limits = np.radians(TX60_CAMPAIGN_JOINT_RANGE_DEG)
     if given is not None and box is not None:
@@ -98,13 +104,91 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _truth(args: argparse.Namespace, poe: Any, name: str) -> tuple[Any, str]:
+    """The simulated robot ``--truth`` names, and a line saying what it is."""
+    from pincal.kinematics.poe import PoeModel
+    from pincal.measurements.simulation import perturb_joint_placements, random_truth, table2_truth
+
+    if name == "table2":
+        return table2_truth(poe), "nominal plus the errors of Qiao et al. (2024) Table 2 (method.md section 12)"
+    if name == "placements":
+        bounds = (args.error_mm * 1e-3, args.error_mrad * 1e-3)
+        model = perturb_joint_placements(poe.model, args.seed, *bounds, joints=list(poe.joint_names))
+        truth = PoeModel.from_pinocchio(model, poe.tool_frame, poe.base_frame, poe.locked_q)
+        text = f"each joint placement moved by up to {args.error_mm:g} mm and {args.error_mrad:g} mrad per axis"
+        return truth, f"nominal with {text} (uniform)"
+    truth, _ = random_truth(poe, args.seed, angle_rad=args.error_mrad * 1e-3, length_m=args.error_mm * 1e-3)
+    return truth, f"nominal plus uniform random errors up to {args.error_mrad:g} mrad and {args.error_mm:g} mm (poe42)"
+
+
+def _simulate_hand(args: argparse.Namespace, poe: Any, label: str, out: Any) -> int:
+    """``--frame hand``: a sensor on the tool reading fixed targets, written as a measurement file."""
+    import numpy as np
+    import pinocchio as pin
+
+    from pincal.measurements.hand_simulation import simulate_hand_campaign
+    from pincal.measurements.measurement_files import write_measurements
+    from pincal.measurements.simulation import TrackerNoise
+
+    if args.configurations or args.outliers:
+        raise InputError("--frame hand plans its own poses around the targets: drop --configurations and --outliers")
+    truth, truth_text = _truth(args, poe, args.truth or "placements")
+    mount = sensor_pose_from_arguments(args)
+    if mount is None:
+        mount = np.eye(4)
+        mount[2, 3] = DEFAULT_SENSOR_OFFSET_M
+    campaign = simulate_hand_campaign(
+        poe,
+        truth,
+        mount,
+        n_poses=args.poses or 60,
+        n_targets=args.targets,
+        seed=args.seed,
+        noise=TrackerNoise(args.noise_mm * 1e-3, float(np.radians(args.noise_deg))),
+        orientation=not args.position_only,
+        field_of_view_m=args.field_of_view * 1e-3,
+        tilt_rad=float(np.radians(args.tilt)),
+        workspace=workspace_from_arguments(args),
+        label=f"written by pincal simulate for {label}",
+    )
+    mm = ", ".join(f"{v * 1e3:.6g}" for v in mount[:3, 3])
+    rpy = ", ".join(f"{v:.6g}" for v in np.degrees(pin.rpy.matrixToRpy(mount[:3, :3])))
+    targets = "; ".join(
+        f"{name} at ({', '.join(f'{v * 1e3:.6g}' for v in t[:3, 3])}) mm"
+        for name, t in zip(campaign.measurements.target_labels, campaign.targets, strict=True)
+    )
+    comment = "\n".join(
+        [
+            f"simulated data, not real measurements: {campaign.description.removeprefix('simulated: ')}",
+            f"robot: {label}, chain {poe.base_frame} -> {poe.tool_frame}; rows: each target in the sensor frame",
+            f"truth: {truth_text}",
+            f"sensor in the tool frame (true, used to plan the poses): ({mm}) mm, rpy ({rpy}) deg",
+            f"targets in the base frame {poe.base_frame} (true): {targets}",
+            "columns: joints [deg], the target's position in the sensor frame [mm]"
+            + ("" if args.position_only else ", its orientation quaternion in the sensor frame")
+            + ", target label; calibrate with --frame hand",
+        ]
+    )
+    write_measurements(
+        out,
+        campaign.measurements,
+        joint_unit="deg",
+        length_unit="mm",
+        orientation=None if args.position_only else "quaternion",
+        comment=comment,
+        joint_kinds=poe.joint_kinds,
+    )
+    _info(args, f"wrote {out}: {len(campaign.measurements)} simulated rows ({campaign.description})")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``simulate``."""
     sim = sub.add_parser("simulate", help="write a SIMULATED measurement campaign as CSV")
     add_robot_arguments(sim)
     sim.add_argument("--out", required=True, metavar="D.csv", help="CSV file to write")
     given = sim.add_mutually_exclusive_group()
-    given.add_argument("--poses", type=int, help="random configurations (default: 160)")
+    given.add_argument("--poses", type=int, help="random configurations (default: 160; 60 with --frame hand)")
     given.add_argument(
         "--configurations",
         metavar="C.csv",
@@ -113,13 +197,40 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_workspace_arguments(sim)
     sim.add_argument("--seed", type=seed_value, default=0, help="seed of poses, noise and random errors (default: 0)")
     sim.add_argument(
+        "--frame",
+        choices=("base", "hand"),
+        default="base",
+        help="base: tool poses or points in the base frame; hand: a sensor on the tool reads fixed targets "
+        "(docs/guide/tracker-free.md) (default: base)",
+    )
+    add_sensor_pose_argument(sim, "with --frame hand, the true mounting (default: 0 0 100 mm, no rotation)")
+    sim.add_argument("--targets", type=int, default=1, help="with --frame hand, fixed targets (default: 1)")
+    sim.add_argument(
+        "--field-of-view",
+        type=positive_value,
+        default=20.0,
+        metavar="MM",
+        help="with --frame hand, half-width of the cube about the sensor origin the targets land in [mm] (default: 20)",
+    )
+    sim.add_argument(
+        "--tilt",
+        type=positive_value,
+        default=40.0,
+        metavar="DEG",
+        help="with --frame hand, largest turn of the sensor from each target's reference view [deg] (default: 40)",
+    )
+    sim.add_argument(
         "--truth",
-        choices=("table2", "random"),
-        help="errors of the simulated robot: the paper's Table 2 (6 joints; the default for 6 joints) or random",
+        choices=("table2", "random", "placements"),
+        help="errors of the simulated robot: the paper's Table 2 (6 joints; the default for 6 joints with --frame "
+        "base), random poe42 errors, or joint placements moved by up to --error-mm and --error-mrad per axis "
+        "(the default with --frame hand)",
     )
     sim.add_argument("--error-mm", type=float, default=1.0, help="bound of random length errors [mm] (default: 1)")
     sim.add_argument("--error-mrad", type=float, default=1.0, help="bound of random angle errors [mrad] (default: 1)")
-    sim.add_argument("--noise-mm", type=float, default=0.01, help="tracker noise per axis [mm] (default: 0.01)")
+    sim.add_argument(
+        "--noise-mm", type=float, default=0.01, help="tracker (or sensor) noise per axis [mm] (default: 0.01)"
+    )
     sim.add_argument("--noise-deg", type=float, default=0.003, help="orientation noise per axis [deg] (default: 0.003)")
     sim.add_argument("--position-only", action="store_true", help="positions only (no orientation columns)")
     sim.add_argument("--outliers", type=int, default=0, help="rows given a gross 5 mm error (default: 0)")

@@ -13,6 +13,9 @@ from typing import Any
 from pincal.cli.common import add_xacro_argument, poe_from_arguments, port_value, positive_value, seconds_value
 from pincal.exceptions import InputError
 
+#: The frames whose rows the view draws: tool points or poses measured in a fixed frame.
+DRAWN_FRAMES = ("base", "tracker")
+
 
 def _stop_on_sigterm() -> None:
     """Turn SIGTERM into KeyboardInterrupt, so that ``kill PID`` closes the server cleanly."""
@@ -46,6 +49,13 @@ def scene_of_folder(
     loaded = load_calibration(folder)
     for note in loaded.notes:
         print(note, file=sys.stderr)
+    frame = loaded.report.get("frame", "base")
+    if frame not in DRAWN_FRAMES:
+        raise InputError(
+            f"{loaded.path}: a calibration of frame {frame!r}; the view draws rows measured in the base or a tracker's "
+            "frame only: the folder's plots and report.json (kind_state: the fitted sensor mounting and targets) "
+            "hold this result"
+        )
     root = loaded.path.parent
     if data is not None:
         identification, validation = read_measurements(data, loaded.nominal), None
