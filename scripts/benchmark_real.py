@@ -1,4 +1,4 @@
-"""Real measurements: the ABB IRB 120 laser-tracker set of Wu et al. (2015), in both frames.
+"""Real measurements: the ABB IRB 120 laser-tracker set of Wu et al. (2015), in both frames; the IRB 4600 ball set.
 
 The data are NOT part of pincal (no licence to copy them): the script takes their folder, e.g.
 ``../shared/data/irb120`` (its README gives the source and protocol). 36 configurations x 3
@@ -26,7 +26,18 @@ Rows printed per frame (mean position error [mm], the data's own figure of merit
 - further pincal variants with ``--variants`` (each error model with and without compliance, and
   the compliance block on a guess of the link masses instead of the model-free basis).
 
-Usage: python scripts/benchmark_real.py DATA_DIR [--variants]
+**IRB 4600, a scanner on the flange** (``--irb4600 DIR``, e.g. ``../shared/data/irb4600_ball``;
+its README gives the source and the protocol): 64 configurations in which a scanner on the flange
+reads the centre of one fixed sphere (``frame="hand"``: the mounting and the sphere's centre are
+estimated with the kinematics, started from the mount drawing's values). Five random 42/22 splits
+(``rng = numpy.random.default_rng(0)``, five ``rng.permutation(64)``, calibrate on ``perm[:42]``);
+the figure of merit is the RMS distance of the held-out rows' predicted sphere centres to the
+centre fitted on the calibration rows (``validation.after.rms_mm``). Rows: the nominal kinematics
+(mounting and sphere fitted), plain least squares in pincal (``method="lm"``, no prior, rigid;
+poe42 and revolute), ``pincal.calibrate`` with every default, and the default rigid. The README's
+figures to beat: 1.163 mm nominal, 0.203 mm plain least squares.
+
+Usage: python scripts/benchmark_real.py [IRB120_DIR] [--variants] [--irb4600 IRB4600_DIR]
 """
 
 from __future__ import annotations
@@ -176,7 +187,7 @@ def pincal_rows(campaign: Campaign, label: str, **kwargs) -> list[list]:
     t = time.perf_counter()
     result = pincal.calibrate(nominal, campaign.identification, frame=campaign.frame, **kwargs)
     elapsed = time.perf_counter() - t
-    X_nominal = result.problem.tracker(result.nominal_parameters)
+    X_nominal = result.problem.state(result.nominal_parameters).get("tracker")
     rows = [
         _row("nominal (registered)", result.identification_before.acpe_mm, campaign.nominal, X_nominal, campaign, 0.0),
         _row(label, result.identification_after.acpe_mm, result.model, result.tracker, campaign, elapsed),
@@ -221,11 +232,95 @@ VARIANTS = {
 }
 
 
+# ---------------------------------------------------------------------- IRB 4600, a scanner on the flange
+#: The mount drawing's scanner frame in the flange frame (the data's README): rotated 180 deg about
+#: y, origin 370 mm along the flange's z axis.
+IRB4600_MOUNT = np.array([[-1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, -1.0, 0.370], [0, 0, 0, 1.0]])
+
+IRB4600_FITS = {
+    "plain LM (pincal, poe42, no prior, rigid)": dict(method="lm", error_model="poe42", prior=None, compliance=None),
+    "plain LM (pincal, revolute, no prior, rigid)": dict(
+        method="lm", error_model="revolute", prior=None, compliance=None
+    ),
+    "pincal default": {},
+    "pincal default, rigid": dict(compliance=None),
+}
+
+
+def irb4600_splits(mset: MeasurementSet, k: int = 5) -> list[tuple[MeasurementSet, MeasurementSet]]:
+    """The README's splits: ``rng = default_rng(0)``, ``k`` permutations of the rows; 42 identify, 22 are held out."""
+    rng = np.random.default_rng(0)
+    splits = []
+    for _ in range(k):
+        perm = rng.permutation(len(mset))
+        splits.append((mset.subset(np.sort(perm[:42])), mset.subset(np.sort(perm[42:]))))
+    return splits
+
+
+def irb4600_table(folder: Path) -> str:
+    """The IRB 4600 rows (module docstring): held-out RMS [mm] per split and their mean."""
+    nominal = PoeModel.from_pinocchio(pincal.load_urdf(folder / "irb4600_nominal.urdf"), "flange", "base")
+    data = pincal.read_measurements(folder / "ball_2021-04-26.csv", nominal)
+    splits = irb4600_splits(data)
+    nominal_row = "nominal (mounting and sphere fitted)"
+    held_out: dict[str, list[float]] = {nominal_row: []}
+    fit: dict[str, list[float]] = {nominal_row: []}
+    times: dict[str, float] = {}
+    notes = []
+    for name, kwargs in IRB4600_FITS.items():
+        held_out[name], fit[name], times[name] = [], [], 0.0
+        for s, (ident, held) in enumerate(splits):
+            t = time.perf_counter()
+            result = pincal.calibrate(
+                nominal, ident, frame="hand", sensor_pose=IRB4600_MOUNT, validation=held, **kwargs
+            )
+            times[name] += time.perf_counter() - t
+            assert result.validation_before is not None and result.validation_after is not None
+            held_out[name].append(result.validation_after.rms_mm)
+            fit[name].append(result.identification_after.rms_mm)
+            if len(held_out[nominal_row]) < len(splits):  # the same for every fit (the registered nominal start)
+                held_out[nominal_row].append(result.validation_before.rms_mm)
+                fit[nominal_row].append(result.identification_before.rms_mm)
+            if not kwargs and result.selection is not None:
+                notes.append(f"split {s + 1}: {result.selection.chosen.name}")
+    headers = ["model", *(f"split {s + 1}" for s in range(len(splits))), "mean held-out", "mean fit", "time [s]"]
+    table = [
+        [
+            name,
+            *(f"{v:.3f}" for v in values),
+            f"{np.mean(values):.3f}",
+            f"{np.mean(fit[name]):.3f}",
+            f"{times[name]:.1f}" if name in times else "",
+        ]
+        for name, values in held_out.items()
+    ]
+    title = (
+        f"IRB 4600, a scanner on the flange reads one fixed sphere (REAL data, {len(data)} configurations): "
+        "held-out RMS distance of the predicted sphere centre to the fitted one [mm], 5 random 42/22 splits"
+    )
+    text = format_table(headers, table, title=title)
+    text += "\npincal default chose: " + "; ".join(notes)
+    text += "\nthe data's README: nominal 1.163 mm, plain least squares (scipy, 36 axis coordinates) 0.203 mm"
+    return text
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("data", type=Path, help="the IRB 120 data folder (e.g. ../shared/data/irb120)")
+    parser.add_argument("data", type=Path, nargs="?", help="the IRB 120 data folder (e.g. ../shared/data/irb120)")
     parser.add_argument("--variants", action="store_true", help="also print further pincal variants")
+    parser.add_argument(
+        "--irb4600", type=Path, metavar="DIR", help="the IRB 4600 ball data folder (e.g. ../shared/data/irb4600_ball)"
+    )
     args = parser.parse_args()
+    if args.data is None and args.irb4600 is None:
+        raise SystemExit("give the IRB 120 data folder, --irb4600 DIR, or both")
+    if args.irb4600 is not None:
+        if not (args.irb4600 / "ball_2021-04-26.csv").is_file():
+            raise SystemExit(f"{args.irb4600}: no ball_2021-04-26.csv; give the IRB 4600 ball data folder")
+        print(irb4600_table(args.irb4600))
+        print()
+    if args.data is None:
+        return
     if not (args.data / "calibration.csv").is_file():
         raise SystemExit(f"{args.data}: no calibration.csv; give the IRB 120 data folder")
     headers = ["model", "ident mean [mm]", "test1 mean [mm]", "test2 mean [mm]", "time [s]"]

@@ -44,6 +44,8 @@ class HandVersusTracker:
         nominal_mm: RMS error of the nominal model with the nominal mounting [mm] (rigidly aligned).
         hand_mm: the hand-sensor calibration's [mm].
         tracker_mm: the tracker calibration's [mm].
+        hand_similarity_mm: the hand-sensor calibration's after a similarity fit (a scale error forgiven) [mm].
+        tracker_similarity_mm: the tracker calibration's after a similarity fit [mm].
         hand: the hand-sensor calibration.
         tracker: the tracker calibration.
         campaign: the simulated hand campaign (identification and held-out rows).
@@ -52,6 +54,8 @@ class HandVersusTracker:
     nominal_mm: float
     hand_mm: float
     tracker_mm: float
+    hand_similarity_mm: float
+    tracker_similarity_mm: float
     hand: IdentificationResult
     tracker: IdentificationResult
     campaign: SimulatedHandCampaign
@@ -62,10 +66,22 @@ class HandVersusTracker:
         return self.hand_mm / self.tracker_mm
 
 
-def aligned_rms_mm(points: Array, true_points: Array) -> float:
-    """RMS distance [mm] of ``(N, 3)`` points to the true ones after their best rigid fit (Kabsch)."""
-    X = kabsch(points, true_points)
-    return float(np.sqrt(np.mean(np.sum((lie.act(X, points) - true_points) ** 2, axis=1)))) * 1e3
+def aligned_rms_mm(points: Array, true_points: Array, scale: bool = False) -> float:
+    """RMS distance [mm] of ``(N, 3)`` points to the true ones after their best rigid fit (Kabsch).
+
+    With ``scale``, after the best similarity (rotation, translation and one scale factor; Umeyama,
+    "Least-squares estimation of transformation parameters between two point patterns", IEEE
+    TPAMI 13(4), 1991): what is left once a scale error is forgiven.
+    """
+    A = np.asarray(points, dtype=float)
+    B = np.asarray(true_points, dtype=float)
+    if not scale:
+        return float(np.sqrt(np.mean(np.sum((lie.act(kabsch(A, B), A) - B) ** 2, axis=1)))) * 1e3
+    A, B = A - A.mean(axis=0), B - B.mean(axis=0)
+    U, S, Vt = np.linalg.svd(B.T @ A)
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
+    s = float(np.trace(np.diag(S) @ D) / np.sum(A**2))
+    return float(np.sqrt(np.mean(np.sum((s * A @ (U @ D @ Vt).T - B) ** 2, axis=1)))) * 1e3
 
 
 def tracker_rows(campaign: SimulatedHandCampaign, rows: np.ndarray, noise: TrackerNoise, seed: int) -> MeasurementSet:
@@ -145,6 +161,8 @@ def hand_versus_tracker(
         nominal_mm=aligned_rms_mm((nominal.forward(Q) @ M)[:, :3, 3], true_points),
         hand_mm=aligned_rms_mm(hand_points, true_points),
         tracker_mm=aligned_rms_mm(tracker_points, true_points),
+        hand_similarity_mm=aligned_rms_mm(hand_points, true_points, scale=True),
+        tracker_similarity_mm=aligned_rms_mm(tracker_points, true_points, scale=True),
         hand=hand,
         tracker=tracker,
         campaign=campaign,
