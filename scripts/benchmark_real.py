@@ -34,7 +34,8 @@ estimated with the kinematics, started from the mount drawing's values). Five ra
 the figure of merit is the RMS distance of the held-out rows' predicted sphere centres to the
 centre fitted on the calibration rows (``validation.after.rms_mm``). Rows: the nominal kinematics
 (mounting and sphere fitted), plain least squares in pincal (``method="lm"``, no prior, rigid;
-poe42 and revolute), ``pincal.calibrate`` with every default, and the default rigid. The README's
+poe42 and revolute), ``pincal.calibrate`` with every default, and the default rigid (with
+``--variants`` also the compliance block forced on). The README's
 figures to beat: 1.163 mm nominal, 0.203 mm plain least squares.
 
 Usage: python scripts/benchmark_real.py [IRB120_DIR] [--variants] [--irb4600 IRB4600_DIR]
@@ -245,6 +246,11 @@ IRB4600_FITS = {
     "pincal default": {},
     "pincal default, rigid": dict(compliance=None),
 }
+#: With ``--variants``: the compliance block forced on (the data's URDF has no inertias: the model-free basis).
+IRB4600_VARIANTS = {
+    "pincal default + compliance (forced)": dict(compliance=ComplianceSettings()),
+    "pincal default + compliance q2, q3 (forced)": dict(compliance=ComplianceSettings(joints=("q2", "q3"))),
+}
 
 
 def irb4600_splits(mset: MeasurementSet, k: int = 5) -> list[tuple[MeasurementSet, MeasurementSet]]:
@@ -257,8 +263,8 @@ def irb4600_splits(mset: MeasurementSet, k: int = 5) -> list[tuple[MeasurementSe
     return splits
 
 
-def irb4600_table(folder: Path) -> str:
-    """The IRB 4600 rows (module docstring): held-out RMS [mm] per split and their mean."""
+def irb4600_table(folder: Path, variants: bool = False) -> str:
+    """The IRB 4600 rows (module docstring): held-out RMS [mm] per split and their mean (``variants``: and more)."""
     nominal = PoeModel.from_pinocchio(pincal.load_urdf(folder / "irb4600_nominal.urdf"), "flange", "base")
     data = pincal.read_measurements(folder / "ball_2021-04-26.csv", nominal)
     splits = irb4600_splits(data)
@@ -267,7 +273,7 @@ def irb4600_table(folder: Path) -> str:
     fit: dict[str, list[float]] = {nominal_row: []}
     times: dict[str, float] = {}
     notes = []
-    for name, kwargs in IRB4600_FITS.items():
+    for name, kwargs in {**IRB4600_FITS, **(IRB4600_VARIANTS if variants else {})}.items():
         held_out[name], fit[name], times[name] = [], [], 0.0
         for s, (ident, held) in enumerate(splits):
             t = time.perf_counter()
@@ -317,7 +323,7 @@ def main() -> None:
     if args.irb4600 is not None:
         if not (args.irb4600 / "ball_2021-04-26.csv").is_file():
             raise SystemExit(f"{args.irb4600}: no ball_2021-04-26.csv; give the IRB 4600 ball data folder")
-        print(irb4600_table(args.irb4600))
+        print(irb4600_table(args.irb4600, args.variants))
         print()
     if args.data is None:
         return
