@@ -197,6 +197,7 @@ def build_result(
         selection=choice.selection,
         prior=None if choice.candidate.nominal else choice.candidate.prior,
         urdf=urdf,
+        kind_state=state,
     )
     extra = tuple(w for w in plausibility_diagnostics(result) if w not in result.warnings)
     return dataclasses.replace(result, warnings=result.warnings + extra) if extra else result
