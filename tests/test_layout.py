@@ -13,7 +13,14 @@ PACKAGE = Path(__file__).resolve().parents[1] / "pincal"
 #: identification -> calibrated model -> export / view); the foundation modules (errors,
 #: warnings, atomic files, BLAS threads) come first.
 STAGES = ("foundation", "kinematics", "measurements", "identification", "output", "view", "cli")
-FOUNDATION = {"pincal._version", "pincal.exceptions", "pincal.diagnostics", "pincal.files", "pincal.threads"}
+FOUNDATION = {
+    "pincal._version",
+    "pincal.exceptions",
+    "pincal.diagnostics",
+    "pincal.files",
+    "pincal.json_files",
+    "pincal.threads",
+}
 MAX_LINES = 450  # the "~400": no module much over it
 
 

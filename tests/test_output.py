@@ -219,3 +219,74 @@ def test_rename_no_replace_never_replaces_an_empty_folder(tmp_path):
     assert (tmp_path / "a").is_dir()
     os.rename(tmp_path / "a", tmp_path / "b")  # what the old code did: silently gone
     assert not (tmp_path / "a").exists()
+
+
+# ---------------------------------------------------------------------- killed at any rename
+SWAP = textwrap.dedent(
+    """
+    import importlib, os, sys
+    from pathlib import Path
+    import pincal.output.folders as folders
+
+    out, attr, nth, when, atomic = Path(sys.argv[1]), sys.argv[2], int(sys.argv[3]), sys.argv[4], sys.argv[5]
+    if atomic == "no":
+        folders.exchange = lambda a, b: False  # a system without renameat2(RENAME_EXCHANGE)
+    owner = os if attr == "rename" else folders
+    real, calls = getattr(owner, attr), [0]
+
+    def dying(*args, **kwargs):  # the process dies (as under SIGKILL: no cleanup) at the nth call
+        calls[0] += 1
+        if calls[0] == nth and when == "before":
+            os._exit(9)
+        value = real(*args, **kwargs)
+        if calls[0] == nth:
+            os._exit(9)
+        return value
+
+    setattr(owner, attr, dying)
+    with folders.output_folder(out, force=True) as tmp:
+        (tmp / "report.json").write_text("new")
+    """
+)
+
+
+@pytest.mark.parametrize(
+    ("atomic", "attr", "when"),
+    [
+        ("yes", "exchange", "before"),
+        ("yes", "exchange", "after"),
+        ("no", "rename", "before"),
+        ("no", "rename", "after"),  # the old folder moved aside, the new one not yet in place
+        ("no", "rename_no_replace", "after"),
+    ],
+)
+def test_a_swap_killed_at_any_rename_leaves_the_old_or_the_new_result(atomic, attr, when, tmp_path):
+    """A kill at each rename of the swap: the next run finds the old or new result (never none) and needs --force."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "report.json").write_text("old")
+    run = [sys.executable, "-c", SWAP, str(out), attr, "1", when, atomic]
+    assert subprocess.run(run, timeout=60).returncode == 9
+    with pytest.raises(InputError, match="the output folder exists; use --force"):
+        output.check_output_folder(out)  # puts back a previous result moved aside, then refuses it
+    assert (out / "report.json").read_text() == ("new" if (attr, when) in ATOMIC_DONE else "old")
+    assert leftovers(tmp_path) == []
+    with output.output_folder(out, force=True) as tmp:
+        (tmp / "report.json").write_text("next")
+    assert (out / "report.json").read_text() == "next" and leftovers(tmp_path) == []
+
+
+#: Kills after which the new result was in place.
+ATOMIC_DONE = {("exchange", "after"), ("rename_no_replace", "after")}
+
+
+def test_a_reader_puts_back_a_result_a_killed_run_moved_aside(result_folder, tmp_path):
+    """load_calibration (export, compensate, view) finds the previous result, not "no such report file"."""
+    from pincal.output.result_files import load_calibration
+
+    out = tmp_path / "R"
+    shutil.copytree(result_folder, out)
+    run = [sys.executable, "-c", SWAP, str(out), "rename", "1", "after", "no"]
+    assert subprocess.run(run, timeout=60).returncode == 9
+    assert not out.exists()
+    assert load_calibration(out).report["files"] and (out / "report.json").is_file()

@@ -178,6 +178,7 @@ def write_result_folder(
     with output_folder(out, force, inputs) as tmp:
         report = report_with_source(result, robot_name, urdf)
         report["split"] = split
+        report["inputs"] = [str(Path(item).resolve()) for item in inputs]  # never replaced by --force
         files: dict[str, Any] = {}
         if urdf is not None:  # self-contained: later commands use the copy, and warn if the original changed
             report["robot"].update(copy_nominal_urdf(urdf, tmp))

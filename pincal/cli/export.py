@@ -11,8 +11,8 @@ from pincal.exceptions import InputError
 
 def cmd_export(args: argparse.Namespace) -> int:
     """Write the calibrated URDF of a result folder (and its sidecar)."""
+    from pincal.files import check_output_file
     from pincal.output.export import default_sidecar_path, export_urdf
-    from pincal.output.folders import check_output_file
     from pincal.output.result_files import load_calibration
 
     loaded = load_calibration(args.result_dir)
@@ -31,9 +31,9 @@ def cmd_compensate(args: argparse.Namespace) -> int:
     """Compensate a program's targets with the calibrated model of a result folder; exit 1 if some fail."""
     import numpy as np
 
+    from pincal.files import check_output_file
     from pincal.measurements.configurations import read_targets
     from pincal.output.compensation import STATUSES, CompensationSettings, compensate
-    from pincal.output.folders import check_output_file
     from pincal.output.result_files import load_calibration
 
     out, targets_path = Path(args.out), Path(args.targets)

@@ -19,12 +19,12 @@ from pincal.exceptions import InputError
 
 def cmd_select_poses(args: argparse.Namespace) -> int:
     """Select poses and write them as a configurations CSV (degrees, mm for prismatic joints)."""
+    from pincal.files import check_output_file
     from pincal.identification.pose_selection import select_poses
     from pincal.measurements.configurations import read_configurations, write_configurations
     from pincal.measurements.simulation import configurations_in_box, tool_in_box
-    from pincal.output.folders import check_output_file
 
-    out = check_output_file(args.out, args.force, (args.candidates,) if args.candidates else ())
+    out = check_output_file(args.out, args.force, (args.candidates, args.urdf))
     if args.k < 1:
         raise InputError(f"--k {args.k}: choose at least 1 pose")
     poe, label = poe_from_arguments(args)

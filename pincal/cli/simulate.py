@@ -20,6 +20,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """Write a simulated measurement campaign as CSV (its header comment says it is simulated)."""
     import numpy as np
 
+    from pincal.files import check_output_file
     from pincal.measurements.configurations import read_configurations
     from pincal.measurements.measurement_files import write_measurements
     from pincal.measurements.simulation import (
@@ -31,9 +32,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         table2_truth,
         tool_in_box,
     )
-    from pincal.output.folders import check_output_file
 
-    out = check_output_file(args.out, args.force)
+    out = check_output_file(args.out, args.force, (args.configurations, args.urdf))
     if args.poses is not None and args.poses < 2:
         raise InputError(f"--poses {args.poses}: need at least 2 configurations")
     for option in ("noise_mm", "noise_deg", "error_mm", "error_mrad", "outliers"):

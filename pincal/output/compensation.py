@@ -47,7 +47,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from pincal.exceptions import InputError, ShapeError
-from pincal.files import require_folder, write_files_atomically
+from pincal.files import check_output_file, write_files_atomically
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PRISMATIC
 from pincal.measurements.configurations import Targets, read_targets
@@ -258,10 +258,7 @@ class Compensation:
         """
         if joint_unit not in ANGLE_UNITS or length_unit not in LENGTH_UNITS:
             raise InputError(f"units {joint_unit!r}, {length_unit!r}: expected one of rad, deg and one of m, mm, um")
-        path = Path(path)
-        if path.exists() and not overwrite:
-            raise InputError(f"{path} exists; remove it or allow overwriting (--force)")
-        require_folder(path)
+        path = check_output_file(path, overwrite, option="output")
         units = [length_unit if kind == PRISMATIC else joint_unit for kind in self.joint_kinds]
         scales = np.array([LENGTH_UNITS[u] if u in LENGTH_UNITS else ANGLE_UNITS[u] for u in units])
         labels = [f"q{i + 1}" for i in range(len(units))]

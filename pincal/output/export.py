@@ -34,7 +34,7 @@ import numpy as np
 import pinocchio as pin
 
 from pincal.exceptions import InputError, PincalError
-from pincal.files import require_folder, write_files_atomically
+from pincal.files import check_output_file, resolved, write_files_atomically
 from pincal.identification.metrics import ErrorStats, error_stats
 from pincal.kinematics import lie
 from pincal.kinematics.compliance import with_compliance
@@ -288,15 +288,11 @@ def export_urdf(
 
 
 def _check_outputs(outputs: list[Path], inputs: list[Path], overwrite: bool) -> None:
-    if len({out.resolve() for out in outputs}) < len(outputs):
+    """The guard of every output (:func:`pincal.files.check_output_file`), and two different outputs."""
+    if len({resolved(out, "output") for out in outputs}) < len(outputs):
         raise InputError(f"the outputs {', '.join(map(str, outputs))} must be different files")
     for out in outputs:
-        for source in inputs:
-            if out.resolve() == source.resolve():
-                raise InputError(f"{out}: the output would replace the input {source}; choose another file")
-        if out.exists() and not overwrite:
-            raise InputError(f"{out} exists; remove it or allow overwriting (--force)")
-        require_folder(out)
+        check_output_file(out, overwrite, inputs, option="output")
 
 
 def _same_chain(calibrated: PoeModel, model_in: pin.Model, urdf_in: Path) -> PoeModel:

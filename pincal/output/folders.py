@@ -1,23 +1,29 @@
 """Output folders written whole or not at all, one run at a time, never replacing what was not there.
 
 A command that writes several files (``pincal calibrate``, ``pincal demo``) writes them into a
-temporary folder next to the destination and renames it into place only when every file is
+temporary folder next to the destination and swaps it into place only when every file is
 there: a failure or an interrupt leaves no partial folder. The destination is *reserved* when
 the command starts (:func:`check_output_folder`):
 
 - a lock file ``.<name>.lock`` beside it (``flock``, released by the system if the process
   dies) lets one run at a time write it; a second run stops with an error naming the first;
-- what the destination was is recorded (absent, or a pincal result folder: empty or holding a
-  ``report.json``). The final rename replaces exactly that: a folder that appeared during the
-  run, or a result folder that changed, is never replaced (the rename of a new folder uses
-  ``renameat2(RENAME_NOREPLACE)`` where Linux has it);
+- a previous result that a killed run had moved aside is put back first, then what the
+  destination is gets recorded (absent, or a pincal result folder: empty or holding a
+  ``report.json``), and only then checked (so ``--force`` is still needed to replace it). The
+  final swap replaces exactly that: a folder that appeared during the run, or a result folder
+  that changed, is never replaced;
+- the swap is one atomic ``renameat2(RENAME_EXCHANGE)`` where Linux has it (the destination is
+  the old folder or the new one at every instant, even under SIGKILL); elsewhere two renames,
+  the old folder moved aside into ``.<name>.<pid>.*.old`` until the new one is in place, which
+  the next run (or :func:`~pincal.output.result_files.load_calibration`) puts back if the run
+  died between them (:func:`recover_interrupted_swap`);
 - temporary folders of runs that died (``.<name>.<pid>.*.tmp`` / ``.old`` of a process that is
-  gone) are removed, after putting back a previous result that a killed run had moved aside;
+  gone) are removed;
 - a destination that is the current folder or one of its parents is refused.
 
 An existing folder is replaced only when asked (``force``) and only if it looks like a pincal
 result, so that a mistyped ``--out`` cannot delete unrelated files. Single files written whole
-or not at all: :mod:`pincal.files`; the checks of single output files: :func:`check_output_file`.
+or not at all, and the guard of single output files (:func:`check_output_file`): :mod:`pincal.files`.
 """
 
 from __future__ import annotations
@@ -34,10 +40,28 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pincal.exceptions import InputError
-from pincal.files import check_interrupt, current_umask
+from pincal.files import (
+    RESULT_MARKER,
+    check_interrupt,
+    check_output_file,
+    current_umask,
+    dead_temporary,
+    file_kind,
+    protected_files,
+    resolved,
+    same_file,
+)
 
-#: The file whose presence marks a folder as a pincal result that ``--force`` may replace.
-RESULT_MARKER = "report.json"
+__all__ = [
+    "RESULT_MARKER",
+    "check_output_file",
+    "check_output_folder",
+    "exchange",
+    "output_folder",
+    "recover_interrupted_swap",
+    "release_all",
+    "rename_no_replace",
+]
 
 
 # ---------------------------------------------------------------------- reservations
@@ -70,8 +94,8 @@ def _identity(path: Path) -> tuple | None:
 
 
 def _reserve(path: Path) -> _Reservation:
-    """Take the lock of ``path`` (creating its parent folders), clean stale temporary folders."""
-    root = path.resolve()
+    """Take the lock of ``path`` (creating its parent folders), recover a killed run's swap."""
+    root = resolved(path)
     if root in _RESERVED:
         return _RESERVED[root]
     created: list[Path] = []
@@ -107,7 +131,7 @@ def _reserve(path: Path) -> _Reservation:
         os.close(fd)
     os.ftruncate(fd, 0)
     os.write(fd, f"{os.getpid()}\n".encode("ascii"))
-    _remove_stale_temporaries(root)
+    recover_interrupted_swap(root)
     reservation = _Reservation(root, lock_path, fd, _identity(root), created)
     _RESERVED[root] = reservation
     return reservation
@@ -134,34 +158,24 @@ def release_all() -> None:
         _release(reservation, success=False)
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+def recover_interrupted_swap(path: str | Path) -> list[Path]:
+    """Put back a previous result a killed run had moved aside; remove the temporary folders of dead runs.
 
+    Beside ``path``, ``.<name>.<pid>.*.tmp`` and ``.old`` folders of a process that is gone are
+    removed; an ``.old`` folder still holding the previous result while ``path`` is absent (the
+    run died between its two renames, where no atomic swap exists) is renamed back first.
 
-def _remove_stale_temporaries(root: Path) -> list[Path]:
-    """Remove ``.<name>.<pid>.*.tmp`` / ``.old`` folders beside ``root`` whose process is gone.
-
-    An ``.old`` folder still holding the previous result while ``root`` is absent (the run died
-    between its two renames) is put back first.
+    Returns:
+        The folders removed.
     """
+    root = resolved(path, "folder")
     prefix = f".{root.name}."
     removed = []
     with contextlib.suppress(OSError):
-        for item in root.parent.iterdir():
-            name = item.name
-            if not (name.startswith(prefix) and name.endswith((".tmp", ".old")) and item.is_dir()):
-                continue
-            pid = name[len(prefix) :].split(".", 1)[0]
-            if pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)):
+        for item in sorted(root.parent.iterdir()):
+            if dead_temporary(item.name, prefix, (".tmp", ".old")) and item.is_dir() and not item.is_symlink():
                 previous = item / root.name
-                if name.endswith(".old") and previous.is_dir() and not os.path.lexists(root):
-                    # killed between moving the previous result aside and renaming the new one in
+                if item.name.endswith(".old") and previous.is_dir() and not os.path.lexists(root):
                     with contextlib.suppress(OSError):
                         rename_no_replace(previous, root)
                 shutil.rmtree(item, ignore_errors=True)
@@ -173,90 +187,43 @@ def _remove_stale_temporaries(root: Path) -> list[Path]:
 def check_output_folder(path: str | Path, force: bool = False, inputs: Iterable[str | Path] = ()) -> Path:
     """Check that ``path`` may be written as an output folder and reserve it; return it as a ``Path``.
 
-    The reservation (lock and the record of what ``path`` is now) lasts until
-    :func:`output_folder` renames the result into place, or :func:`release_all`.
+    The reservation (lock, a previous result of a killed run put back, and the record of what
+    ``path`` is now) lasts until :func:`output_folder` renames the result into place, or
+    :func:`release_all`.
 
     Args:
         path: the destination folder.
         force: allow replacing an existing pincal result folder.
-        inputs: files the command reads; none may lie inside ``path`` (replacing the folder
-            would delete them).
+        inputs: files the command reads; none may be ``path`` or lie inside it (replacing the
+            folder would delete them), nor may what a result folder among them names
+            (:func:`pincal.files.protected_files`).
 
     Raises:
-        InputError: the path is a file, exists without ``force``, is a folder that is not a
-            pincal result, holds one of the inputs, holds the current folder, or another run
-            is writing it.
+        InputError: the path is a file (or a device, ...), exists without ``force``, is a folder
+            that is not a pincal result, holds one of the inputs, holds the current folder, or
+            another run is writing it.
     """
     path = Path(path)
-    if path.exists() and not path.is_dir():
+    root = resolved(path)
+    if file_kind(root) not in (None, "folder"):
         raise InputError(f"{path}: exists and is not a folder; choose another --out")
-    root = path.resolve()
     cwd = Path.cwd().resolve()
     if root == cwd or root in cwd.parents:
         raise InputError(f"{path}: is the current folder or holds it; choose another --out")
-    if path.is_dir():
-        if not force:
-            raise InputError(f"{path}: the output folder exists; use --force to replace it")
-        if any(path.iterdir()) and not (path / RESULT_MARKER).is_file():
-            raise InputError(f"{path}: not a pincal result folder (no {RESULT_MARKER}); refusing to replace it")
-    for item in inputs:
-        resolved = Path(item).resolve()
-        if resolved == root or root in resolved.parents:
-            raise InputError(f"{item}: the input lies inside the output folder {path}; choose another --out")
-    _reserve(path)
-    return path
-
-
-def check_output_file(
-    path: str | Path,
-    force: bool = False,
-    inputs: Iterable[str | Path | None] = (),
-    option: str = "--out",
-) -> Path:
-    """Check that the single file ``path`` may be written; return it as a ``Path``.
-
-    Refused even with ``force``: one of the command's ``inputs`` (or a file inside an input
-    folder), a file that a pincal result folder's ``report.json`` names (or the report), a folder.
-
-    Raises:
-        InputError: naming ``option`` and what is wrong.
-    """
-    path = Path(path)
-    resolved = path.resolve()
-    for item in inputs:
-        if item is None:
-            continue
-        given = Path(item).resolve()
-        if resolved == given or given in resolved.parents:
-            raise InputError(f"{option} {path}: would replace the input {item}; choose another file")
-    if path.is_dir():
-        raise InputError(f"{option} {path}: is a folder; give a file name")
-    if path.exists() and not force:
-        raise InputError(f"{option} {path}: exists; use --force to replace it")
-    if os.path.lexists(path) and resolved in _result_files(resolved.parent):
-        raise InputError(f"{option} {path}: is a file of the result folder {resolved.parent}; choose another file")
-    if not path.parent.is_dir():
-        raise InputError(f"{option} {path}: the folder {str(path.parent)!r} does not exist")
-    return path
-
-
-def _result_files(folder: Path) -> set[Path]:
-    """The files a result folder's report names (and the report itself); empty if ``folder`` is no result."""
-    from pincal.files import read_json_file
-
-    marker = folder / RESULT_MARKER
-    if not marker.is_file():
-        return set()
-    names: set[str] = {RESULT_MARKER}
+    for name, given in protected_files(inputs):
+        if same_file(given, root) or root in given.parents:
+            raise InputError(f"{name}: the input lies inside the output folder {path}; choose another --out")
+    reservation = _reserve(path)
     try:
-        files = read_json_file(marker, "report").get("files") or {}
-    except (InputError, AttributeError):
-        files = {}
-    for value in files.values() if isinstance(files, dict) else ():
-        for name in value if isinstance(value, list) else [value]:
-            if isinstance(name, str):
-                names.add(name)
-    return {(folder / name).resolve() for name in names}
+        if root.is_dir():
+            if not force:
+                raise InputError(f"{path}: the output folder exists; use --force to replace it")
+            if any(root.iterdir()) and not (root / RESULT_MARKER).is_file():
+                raise InputError(f"{path}: not a pincal result folder (no {RESULT_MARKER}); refusing to replace it")
+    except BaseException:
+        _release(reservation, success=False)
+        raise
+    return path
 
 
 # ---------------------------------------------------------------------- renames
@@ -274,22 +241,38 @@ def _renameat2() -> ctypes.CDLL | None:
     return _libc if isinstance(_libc, ctypes.CDLL) else None
 
 
+_RENAME_NOREPLACE, _RENAME_EXCHANGE = 1, 2
+
+
+def _renameat2_flags(src: str | Path, dst: str | Path, flags: int) -> bool:
+    """``renameat2(src, dst, flags)``; False where the system or file system lacks it, ``OSError`` on failure."""
+    lib = _renameat2()
+    if lib is None:
+        return False
+    at_fdcwd = -100
+    if lib.renameat2(at_fdcwd, os.fsencode(src), at_fdcwd, os.fsencode(dst), flags) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL):  # EINVAL: the file system lacks the flag
+        return False
+    raise OSError(err, os.strerror(err), str(dst))
+
+
 def rename_no_replace(src: str | Path, dst: str | Path) -> None:
     """Rename ``src`` to ``dst``; ``FileExistsError`` if ``dst`` exists (atomic on Linux: ``RENAME_NOREPLACE``).
 
     A plain ``rename`` silently replaces an empty folder at ``dst``; this never does.
     """
-    lib = _renameat2()
-    if lib is not None:
-        at_fdcwd, rename_noreplace = -100, 1
-        if lib.renameat2(at_fdcwd, os.fsencode(src), at_fdcwd, os.fsencode(dst), rename_noreplace) == 0:
-            return
-        err = ctypes.get_errno()
-        if err not in (errno.ENOSYS, errno.EINVAL):  # EINVAL: the file system lacks the flag
-            raise OSError(err, os.strerror(err), str(dst))
+    if _renameat2_flags(src, dst, _RENAME_NOREPLACE):
+        return
     if os.path.lexists(dst):
         raise FileExistsError(errno.EEXIST, os.strerror(errno.EEXIST), str(dst))
     os.rename(src, dst)
+
+
+def exchange(a: str | Path, b: str | Path) -> bool:
+    """Swap ``a`` and ``b`` in one atomic step (``renameat2(RENAME_EXCHANGE)``); False where that does not exist."""
+    return _renameat2_flags(a, b, _RENAME_EXCHANGE)
 
 
 def _same_folder(a: tuple | None, b: tuple | None) -> bool:
@@ -302,7 +285,8 @@ def output_folder(path: str | Path, force: bool = False, inputs: Iterable[str | 
 
     The temporary folder is created next to ``path`` (same file system, so the final rename
     is atomic). On success, if ``path`` was a result folder when it was reserved and is still
-    that folder, it is moved aside, the new folder renamed into place, and the old one deleted;
+    that folder, the two are swapped (:func:`exchange`; else the old one is moved aside and the
+    new one renamed into place) and the old one deleted;
     if ``path`` was absent, the new folder is renamed into place only if nothing appeared there.
     On any error (or Ctrl-C) the temporary folder is deleted and ``path`` is left as it was.
 
@@ -318,7 +302,7 @@ def output_folder(path: str | Path, force: bool = False, inputs: Iterable[str | 
         InputError: as :func:`check_output_folder`, or ``path`` changed during the run.
     """
     path = Path(path)
-    if path.resolve() not in _RESERVED:
+    if resolved(path) not in _RESERVED:
         check_output_folder(path, force, inputs)
     reservation = _reserve(path)
     root = reservation.root
@@ -366,6 +350,12 @@ def _put_in_place(tmp: Path, path: Path, reservation: _Reservation, prefix: str)
         return
     if _identity(root) != before:
         raise changed
+    if exchange(tmp, root):  # one step: root is the old folder or the new one at every instant
+        if not _same_folder(_identity(tmp), before):  # not the folder we checked: swap back
+            exchange(tmp, root)
+            raise changed
+        shutil.rmtree(tmp, ignore_errors=True)  # the previous result
+        return
     old = Path(tempfile.mkdtemp(prefix=prefix, suffix=".old", dir=root.parent))
     aside = old / root.name
     try:
@@ -380,7 +370,7 @@ def _put_in_place(tmp: Path, path: Path, reservation: _Reservation, prefix: str)
             raise InputError(f"{path}: changed during the run; what was there is now {aside}") from None
         old.rmdir()
         raise changed
-    try:
+    try:  # a kill here leaves the previous result in `old`: the next run puts it back
         rename_no_replace(tmp, root)
     except BaseException:
         rename_no_replace(aside, root)  # put the previous folder back

@@ -26,6 +26,7 @@ from pincal.kinematics.error_model import ERROR_MODELS, ErrorModel, make_error_m
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
 from pincal.kinematics.robots import load_robot, load_urdf
+from pincal.output.folders import recover_interrupted_swap
 
 __all__ = [
     "NOMINAL_URDF",
@@ -111,10 +112,14 @@ class LoadedCalibration:
 def load_calibration(path: str | Path) -> LoadedCalibration:
     """Rebuild the nominal and calibrated models from a ``report.json`` (or the folder holding it).
 
+    A previous result that a killed run had moved aside is put back first
+    (:func:`pincal.output.folders.recover_interrupted_swap`).
+
     Raises:
         InputError: the file is missing, not JSON, or lacks what the rebuild needs (named).
     """
     path = Path(path)
+    recover_interrupted_swap(path.parent if path.name == REPORT_FILE else path)  # a killed run's swap
     if path.is_dir():
         path = path / REPORT_FILE
     if not path.is_file():

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from pincal.exceptions import InputError
-from pincal.files import read_json_file
+from pincal.files import complete_interrupted_writes, read_json_file
 from pincal.identification.metrics import ErrorStats
 from pincal.kinematics.compliance import GravityDeflection, with_compliance
 from pincal.kinematics.nearest_urdf import JointResidue, apply_residues
@@ -199,12 +199,17 @@ def load_calibrated(
         The exact calibrated model (its ``model`` is the URDF's Pinocchio model), with its
         ``compliance`` when the sidecar has one.
 
+    An export killed between the renames of the URDF and the sidecar is completed first
+    (:func:`pincal.files.complete_interrupted_writes`), so the pair read is the old one or the new one.
+
     Raises:
         InputError: a missing file, a sidecar that is not pincal's or belongs to another URDF
             (its recorded URDF twists differ by more than 1e-9), frames that contradict the sidecar.
     """
     urdf = Path(urdf)
     path = Path(sidecar) if sidecar is not None else default_sidecar_path(urdf)
+    for written in (urdf, path):  # a pair whose export was killed between its renames: finish it first
+        complete_interrupted_writes(written)
     if sidecar is None and not path.is_file():
         if tool_frame is None:
             raise InputError(f"{urdf}: no sidecar {path.name} beside it; give tool_frame to load the URDF alone")
