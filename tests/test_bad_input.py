@@ -131,11 +131,9 @@ def test_disk_full_while_writing_is_one_line_and_no_folder(campaign, tmp_path, c
 def test_bad_option_values_exit_2(campaign, tmp_path, capfd, argv, text):
     """Negative seeds, durations that are negative/NaN/inf, ports beyond 65535: exit 2 naming the option."""
     subst = {"D": str(campaign), "O": str(tmp_path / "out"), "R": str(campaign.parent / "R")}
-    with pytest.raises(SystemExit) as info:  # argparse's own exit for a bad option value
-        main([subst.get(a, a) for a in argv])
-    assert info.value.code == 2
+    assert main([subst.get(a, a) for a in argv]) == 2  # argparse's error, as one line
     err = capfd.readouterr().err
-    assert text in err and "Traceback" not in err, err
+    assert text in err and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
 
 
 def test_a_urdf_with_a_dtd_entity_is_one_line_with_the_reason(campaign, tmp_path, capfd):

@@ -173,7 +173,7 @@ def test_bad_data_exits_2_naming_file_line_and_column(campaign, tmp_path, capsys
         (["calibrate", "--data", "CAMPAIGN", "--split", "400", "--out", "OUT"], "n_identification = 400"),
         (["simulate", "ur5", "--poses", "1", "--out", "NEW"], "--poses 1: need at least 2 configurations"),
         (["simulate", "--out", "CAMPAIGN"], "exists; use --force"),
-        (["simulate", "--noise-mm", "-1", "--out", "NEW"], "--noise-mm -1"),
+        (["simulate", "--noise-mm", "-1", "--out", "NEW"], "argument --noise-mm: -1: expected a number from 0"),
         (["view"], "give a result folder, or a robot and --data"),
         (["view", "/nonexistent-folder"], "is not a result folder"),
     ],

@@ -19,6 +19,7 @@ FOUNDATION = {
     "pincal.diagnostics",
     "pincal.files",
     "pincal.json_files",
+    "pincal.limits",
     "pincal.threads",
 }
 MAX_LINES = 450  # the "~400": no module much over it

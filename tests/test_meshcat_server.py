@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import http.client
+import logging
+import os
 import socket
 import time
+from pathlib import Path
 
 import pytest
 
@@ -85,3 +89,44 @@ def test_invalid_ports_are_refused(port):
     """A port outside 1..65535 (or not an integer) is refused, not bound as some other port."""
     with pytest.raises(InputError, match="a web port is an integer from 1 to 65535"):
         MeshcatServer(port=port)
+
+
+def test_paths_outside_the_static_folder_are_refused_without_a_log_line(server, capfd, caplog):
+    """`/static/../` and its encodings get 403 and log nothing (tornado printed a line per request)."""
+    host = f"127.0.0.1:{server.port}"
+    with caplog.at_level(logging.DEBUG, logger="tornado"):
+        for path in ("/static/../../etc/passwd", "/static/..%2f..%2fetc/passwd", "/static/%2e%2e/x"):
+            assert status(server.port, path, host) == 403
+        assert status(server.port, "/static/main.min.js", host) == 200
+        time.sleep(0.2)
+    assert capfd.readouterr().err == "" and not [r for r in caplog.records if r.levelno >= logging.WARNING]
+
+
+def listening_tcp_inodes() -> set[int]:
+    """Inodes of this process's TCP sockets in the LISTEN state (Linux /proc)."""
+    mine = set()
+    for fd in Path("/proc/self/fd").iterdir():
+        with contextlib.suppress(OSError):
+            target = os.readlink(fd)
+            if target.startswith("socket:["):
+                mine.add(int(target[8:-1]))
+    listening = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with contextlib.suppress(OSError):
+            for line in Path(table).read_text().splitlines()[1:]:
+                fields = line.split()
+                if fields[3] == "0A":  # LISTEN
+                    listening.add(int(fields[9]))
+    return mine & listening
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="needs Linux /proc")
+def test_the_zeromq_socket_takes_no_commands_from_other_processes():
+    """The view opens one TCP port (the web page); its ZeroMQ socket is inproc://, unreachable from outside."""
+    before = listening_tcp_inodes()
+    with MeshcatServer() as running:
+        opened = listening_tcp_inodes() - before
+        assert running.zmq_url.startswith("inproc://") and len(opened) == 1
+        geometry = import_meshcat().geometry
+        running.visualizer()["box"].set_object(geometry.Box([0.1, 0.1, 0.1]))  # this process still draws
+        assert "meshcat/box" in running.scene_objects()

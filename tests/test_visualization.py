@@ -92,9 +92,9 @@ def test_scene_of_tracker_rows_is_expressed_in_the_base_frame(demo):
 
 
 def test_server_listens_on_localhost_only():
-    """Both the web and the ZeroMQ sockets are bound to 127.0.0.1; another address is refused."""
+    """The web socket is bound to 127.0.0.1 (another address is refused); ZeroMQ is in the process only."""
     with MeshcatServer() as server:
-        assert server.zmq_url.startswith("tcp://127.0.0.1:")
+        assert server.zmq_url.startswith("inproc://")
         assert server.url.startswith(f"http://127.0.0.1:{server.port}/")
         with socket.create_connection(("127.0.0.1", server.port), timeout=5):
             pass

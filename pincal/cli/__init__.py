@@ -15,7 +15,7 @@ import signal
 import sys
 import threading
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, NoReturn
 
 from pincal._version import __version__
 from pincal.exceptions import PincalError
@@ -26,9 +26,17 @@ Command = Callable[[argparse.Namespace], int]
 COMMAND_MODULES = ("calibrate", "simulate", "view", "info", "export", "select_poses")
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse's parser whose errors are one line (no usage block), exit 2, like every other bad input."""
+
+    def error(self, message: str) -> NoReturn:
+        """Print ``PROG: error: MESSAGE (see PROG --help)`` on stderr and exit 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="pincal",
         description="Kinematic calibration of serial robots for Pinocchio (POE model, IGWO + LM).",
     )
@@ -40,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``pincal`` command; returns the exit code.
+    """Entry point of the ``pincal`` command; returns the exit code (a bad option: 2 and one line, never SystemExit).
 
     Ctrl-C anywhere (even in a dependency that catches it) exits 130 with one line and leaves
     no partial or replaced output: the SIGINT handler sets :data:`pincal.files.INTERRUPTED`,
@@ -54,7 +62,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = "COMMAND"
     try:
         parser = build_parser()
-        args = parser.parse_args(argv)
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as exc:  # a bad option (one line, see OneLineParser), --help, --version
+            return 0 if exc.code is None else exc.code if isinstance(exc.code, int) else 2
         command = args.command or command
         func: Command | None = getattr(args, "func", None)
         if func is None:

@@ -20,14 +20,18 @@ from typing import Any, TextIO
 
 from pincal.cli.common import (
     add_robot_arguments,
+    bounded_value,
     poe_from_arguments,
     port_value,
     seed_value,
 )
 from pincal.exceptions import InputError
+from pincal.kinematics.compliance import MAX_PAYLOAD_COM_M, MAX_PAYLOAD_KG
 from pincal.output.result_files import CALIBRATED_URDF, IDENTIFICATION_CSV, VALIDATION_CSV
 
 DEFAULT_DEMO_FOLDER = "pincal-demo"
+#: A reflector farther than this from the tool frame [mm] is a unit or frame mistake (``--tool-point``).
+MAX_TOOL_POINT_MM = 1e4
 GLOBAL_STAGES = ("igwo", "gwo")
 
 
@@ -250,22 +254,28 @@ def compliance_of(args: argparse.Namespace) -> Any:
             raise InputError("--payload-kg and --payload-com describe the compliance block: add --compliance")
         return "auto" if value == "auto" else None
     joints = None if value == "on" else tuple(j.strip() for j in value.split(",") if j.strip())
+    if joints == ():
+        raise InputError(f"--compliance {value!r}: no joint named; give joint names (J2,J3), auto, none or no value")
     com_m = (0.0, 0.0, 0.0) if com is None else (float(com[0]) * 1e-3, float(com[1]) * 1e-3, float(com[2]) * 1e-3)
     return ComplianceSettings(joints=joints, payload_kg=payload or 0.0, payload_com_m=com_m)
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Calibrate a robot from a measurement file and write the result folder."""
+    from pincal.limits import CHAIN_JOINTS, ROWS
     from pincal.measurements.measurement_files import read_measurements
 
     if args.validation and args.split is not None:
         raise InputError("give --validation or --split, not both")
     poe, label = poe_from_arguments(args)
+    CHAIN_JOINTS.check(poe.n_joints, f"the chain {poe.base_frame} -> {poe.tool_frame}")
     check = not args.no_limit_check
     data = read_measurements(args.data, poe, check_limits=check)
     inputs: list[str | Path] = [args.data]
+    ROWS.check(len(data), args.data)
     if args.validation:
         identification, validation = data, read_measurements(args.validation, poe, check_limits=check)
+        ROWS.check(len(data) + len(validation), f"{args.data} and {args.validation}")
         inputs.append(args.validation)
     elif args.split is not None:
         identification, validation = data.split(args.split, seed=args.seed)
@@ -308,16 +318,22 @@ def _add_method_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _prior_argument(text: str) -> Any:
     """``--prior``: ``auto``, ``none``, or ``MM,MRAD``."""
-    from pincal.identification.prior import Prior
+    from pincal.identification.prior import ANGLE_RANGE_RAD, LENGTH_RANGE_M, Prior
 
     if text in ("auto", "none"):
         return None if text == "none" else "auto"
     try:
         length_mm, angle_mrad = (float(v) for v in text.split(","))
-        return Prior(angle_rad=angle_mrad * 1e-3, length_m=length_mm * 1e-3)
-    except (ValueError, InputError):
+    except ValueError:
         raise argparse.ArgumentTypeError(
             f"{text!r}: expected auto, none, or two positive numbers 'MM,MRAD' (e.g. 1,1)"
+        ) from None
+    try:
+        return Prior(angle_rad=angle_mrad * 1e-3, length_m=length_mm * 1e-3)
+    except InputError:
+        (a, b), (c, d) = LENGTH_RANGE_M, ANGLE_RANGE_RAD
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: the scales must lie from {a * 1e3:g} to {b * 1e3:g} mm and from {c * 1e3:g} to {d * 1e3:g} mrad"
         ) from None
 
 
@@ -355,7 +371,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     cal.add_argument(
         "--tool-point",
         nargs=3,
-        type=float,
+        type=bounded_value(-MAX_TOOL_POINT_MM, MAX_TOOL_POINT_MM, "mm"),
         action="append",
         metavar=("X", "Y", "Z"),
         help="start value of a reflector's point in the tool frame [mm], once per reflector in the order of their "
@@ -382,11 +398,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         "poses better), none (a rigid robot), the listed joints, or (no value) every joint whose torque varies "
         "(docs/guide/compliance.md; default: auto)",
     )
-    cal.add_argument("--payload-kg", type=float, help="payload mass [kg] for --compliance (default: none)")
+    cal.add_argument(
+        "--payload-kg",
+        type=bounded_value(0.0, MAX_PAYLOAD_KG, "kg"),
+        help="payload mass [kg] for --compliance (default: none)",
+    )
     cal.add_argument(
         "--payload-com",
         nargs=3,
-        type=float,
+        type=bounded_value(-MAX_PAYLOAD_COM_M * 1e3, MAX_PAYLOAD_COM_M * 1e3, "mm"),
         metavar=("X", "Y", "Z"),
         help="the payload's centre of mass in the tool frame [mm] (default: the tool origin)",
     )

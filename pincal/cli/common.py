@@ -132,3 +132,13 @@ def seconds_value(text: str) -> float:
 def positive_value(text: str) -> float:
     """A finite positive number (``--factor``)."""
     return _number(text, float, lambda v: 0 < v < 1e12, "expected a finite positive number")
+
+
+def bounded_value(low: float, high: float, unit: str) -> Callable[[str], float]:
+    """An argument type: a number from ``low`` to ``high`` in ``unit`` (NaN and infinities refused)."""
+
+    def parse(text: str) -> float:
+        return _number(text, float, lambda v: low <= v <= high, f"expected a number from {low:g} to {high:g} {unit}")
+
+    parse.__name__ = f"number [{unit}]"  # argparse's name of the type in its own errors
+    return parse

@@ -21,6 +21,7 @@ def cmd_select_poses(args: argparse.Namespace) -> int:
     """Select poses and write them as a configurations CSV (degrees, mm for prismatic joints)."""
     from pincal.files import check_output_file
     from pincal.identification.pose_selection import select_poses
+    from pincal.limits import CANDIDATES, CHAIN_JOINTS
     from pincal.measurements.configurations import read_configurations, write_configurations
     from pincal.measurements.simulation import configurations_in_box, tool_in_box
 
@@ -28,11 +29,13 @@ def cmd_select_poses(args: argparse.Namespace) -> int:
     if args.k < 1:
         raise InputError(f"--k {args.k}: choose at least 1 pose")
     poe, label = poe_from_arguments(args)
+    CHAIN_JOINTS.check(poe.n_joints, f"the chain {poe.base_frame} -> {poe.tool_frame}")
     box = workspace_from_arguments(args)
     where = "" if box is None else f", {describe_workspace(box)}"
     if args.candidates:
         given = read_configurations(args.candidates, poe)
         assert given.joints is not None
+        CANDIDATES.check(len(given.joints), args.candidates)
         numbers = np.arange(len(given.joints)) if given.candidates is None else given.candidates
         keep = np.ones(len(given.joints), dtype=bool) if box is None else tool_in_box(poe, given.joints, box)
         if not keep.any():
@@ -42,6 +45,7 @@ def cmd_select_poses(args: argparse.Namespace) -> int:
     else:
         if args.n_candidates < 1:
             raise InputError(f"--n-candidates {args.n_candidates}: need at least 1")
+        CANDIDATES.check(args.n_candidates, "--n-candidates")
         rng = np.random.default_rng(args.seed)
         candidates = configurations_in_box(poe, args.n_candidates, rng, box)
         numbers = np.arange(len(candidates))

@@ -8,6 +8,7 @@ from pincal.cli.calibrate import _info
 from pincal.cli.common import (
     add_robot_arguments,
     add_workspace_arguments,
+    bounded_value,
     describe_workspace,
     poe_from_arguments,
     seed_value,
@@ -36,9 +37,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     out = check_output_file(args.out, args.force, (args.configurations, args.urdf))
     if args.poses is not None and args.poses < 2:
         raise InputError(f"--poses {args.poses}: need at least 2 configurations")
-    for option in ("noise_mm", "noise_deg", "error_mm", "error_mrad", "outliers"):
-        if not getattr(args, option) >= 0:
-            raise InputError(f"--{option.replace('_', '-')} {getattr(args, option)}: must be zero or positive")
+    if args.outliers < 0:
+        raise InputError(f"--outliers {args.outliers}: must be zero or positive")
     poe, label = poe_from_arguments(args)
     given = read_configurations(args.configurations, poe).joints if args.configurations else None
     n_poses = len(given) if given is not None else (args.poses or 160)
@@ -117,10 +117,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         choices=("table2", "random"),
         help="errors of the simulated robot: the paper's Table 2 (6 joints; the default for 6 joints) or random",
     )
-    sim.add_argument("--error-mm", type=float, default=1.0, help="bound of random length errors [mm] (default: 1)")
-    sim.add_argument("--error-mrad", type=float, default=1.0, help="bound of random angle errors [mrad] (default: 1)")
-    sim.add_argument("--noise-mm", type=float, default=0.01, help="tracker noise per axis [mm] (default: 0.01)")
-    sim.add_argument("--noise-deg", type=float, default=0.003, help="orientation noise per axis [deg] (default: 0.003)")
+    mm, mrad, deg = bounded_value(0, 1e3, "mm"), bounded_value(0, 1e3, "mrad"), bounded_value(0, 180, "deg")
+    sim.add_argument("--error-mm", type=mm, default=1.0, help="bound of random length errors [mm] (default: 1)")
+    sim.add_argument("--error-mrad", type=mrad, default=1.0, help="bound of random angle errors [mrad] (default: 1)")
+    sim.add_argument("--noise-mm", type=mm, default=0.01, help="tracker noise per axis [mm] (default: 0.01)")
+    sim.add_argument("--noise-deg", type=deg, default=0.003, help="orientation noise per axis [deg] (default: 0.003)")
     sim.add_argument("--position-only", action="store_true", help="positions only (no orientation columns)")
     sim.add_argument("--outliers", type=int, default=0, help="rows given a gross 5 mm error (default: 0)")
     sim.add_argument("--force", action="store_true", help="replace an existing file")

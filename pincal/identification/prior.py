@@ -17,6 +17,7 @@ the tracker frame are where they are.
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,24 +28,33 @@ from pincal.identification.identifiability import FreeParameters
 from pincal.identification.residuals import CalibrationProblem
 from pincal.kinematics.lie import Array
 
+#: The range of a prior's scales: from 1 nm to 1 km for lengths [m], from 1 nrad to 10 rad for
+#: angles [rad]. Below it the prior rows dwarf the data by 1e9 and more (the least-squares solve
+#: fails); above it the prior does nothing.
+LENGTH_RANGE_M = (1e-9, 1e3)
+ANGLE_RANGE_RAD = (1e-9, 10.0)
+
 
 @dataclass(frozen=True)
 class Prior:
     """Standard deviations of the kinematic errors a priori.
 
     Attributes:
-        angle_rad: prior standard deviation of every angular parameter [rad].
-        length_m: prior standard deviation of every length parameter [m].
+        angle_rad: prior standard deviation of every angular parameter [rad], within
+            :data:`ANGLE_RANGE_RAD` (1e-9 to 10 rad).
+        length_m: prior standard deviation of every length parameter [m], within
+            :data:`LENGTH_RANGE_M` (1e-9 to 1e3 m).
     """
 
     angle_rad: float
     length_m: float
 
     def __post_init__(self) -> None:
-        for name in ("angle_rad", "length_m"):
+        for name, (lo, hi), unit in (("angle_rad", ANGLE_RANGE_RAD, "rad"), ("length_m", LENGTH_RANGE_M, "m")):
             value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise InputError(f"prior {name} must be finite and positive, got {value!r}")
+            inside = isinstance(value, numbers.Real) and lo * (1 - 1e-12) <= value <= hi * (1 + 1e-12)
+            if isinstance(value, bool) or not inside:
+                raise InputError(f"prior {name} {value!r}: expected a number from {lo:g} to {hi:g} {unit}")
 
     def describe(self) -> str:
         """One line with units."""

@@ -40,6 +40,7 @@ calibrated one: a geometric error of a few mm changes a torque by ~1e-3 of itsel
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -57,6 +58,10 @@ from pincal.kinematics.poe import REVOLUTE, PoeModel
 #: Compliance bases (:class:`ComplianceBasis`); ``"auto"`` picks ``"torque"`` when the chain's
 #: links carry mass in the URDF (or a payload is given), ``"regressor"`` otherwise.
 BASES = ("auto", "torque", "regressor")
+#: A payload heavier than this [kg] or with its centre of mass farther than this from the tool
+#: frame [m] is refused: no robot carries it, and the torques would overflow.
+MAX_PAYLOAD_KG = 1e4
+MAX_PAYLOAD_COM_M = 10.0
 
 #: Torque basis: a joint's gravity torque "varies over the data" when its standard deviation
 #: exceeds this share of the largest one (joint 1 of an upright arm carries none, ~1e-15 N m; a
@@ -94,13 +99,22 @@ class ComplianceSettings:
     def __post_init__(self) -> None:
         if self.basis not in BASES:
             raise InputError(f"unknown compliance basis {self.basis!r}; choose one of {', '.join(BASES)}")
-        if not (np.isfinite(self.payload_kg) and self.payload_kg >= 0):
-            raise InputError(f"payload_kg must be finite and >= 0, got {self.payload_kg!r}")
-        com = np.asarray(self.payload_com_m, dtype=float)
-        if com.shape != (3,) or not np.all(np.isfinite(com)):
-            raise InputError(f"payload_com_m: expected 3 finite numbers [m], got {self.payload_com_m!r}")
+        mass = self.payload_kg
+        if isinstance(mass, bool) or not (isinstance(mass, numbers.Real) and 0 <= mass <= MAX_PAYLOAD_KG):
+            raise InputError(f"payload_kg {self.payload_kg!r}: expected a mass from 0 to {MAX_PAYLOAD_KG:g} kg")
+        try:
+            com = np.asarray(self.payload_com_m, dtype=float)
+        except (TypeError, ValueError):
+            com = np.full(1, np.nan)
+        if com.shape != (3,) or not np.all(np.abs(com) <= MAX_PAYLOAD_COM_M):  # NaN fails too
+            raise InputError(
+                f"payload_com_m {self.payload_com_m!r}: expected 3 numbers within {MAX_PAYLOAD_COM_M:g} m of the tool"
+            )
         if self.joints is not None:
-            object.__setattr__(self, "joints", tuple(self.joints))
+            joints = (self.joints,) if isinstance(self.joints, str) else tuple(self.joints)
+            if not joints or not all(isinstance(j, str) and j.strip() for j in joints):
+                raise InputError(f"compliance joints {self.joints!r}: expected joint names (None: every joint)")
+            object.__setattr__(self, "joints", joints)
 
 
 # ---------------------------------------------------------------------- torques
@@ -302,6 +316,11 @@ class ComplianceBasis:
     """
 
     def __init__(self, nominal: PoeModel, settings: ComplianceSettings, Q: ArrayLike) -> None:
+        if not isinstance(settings, ComplianceSettings):  # e.g. calibrate(..., compliance=True)
+            raise InputError(
+                f"compliance {settings!r} ({type(settings).__name__}): expected 'auto', None (a rigid robot) or a "
+                "ComplianceSettings (e.g. ComplianceSettings() for every joint whose torque varies)"
+            )
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         self.nominal = nominal
         self.settings = settings

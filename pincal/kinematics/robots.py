@@ -15,6 +15,7 @@ from pathlib import Path
 import pinocchio as pin
 
 from pincal.exceptions import InputError, RobotNotFound
+from pincal.kinematics.urdf_checks import check_urdf_model, check_urdf_text
 
 
 @dataclass(frozen=True)
@@ -107,20 +108,23 @@ def load_urdf(path: str | Path) -> pin.Model:
     """Build a fixed-base ``pin.Model`` from a URDF file.
 
     Raises:
-        InputError: the file is missing or Pinocchio cannot parse it (the message names the file).
+        InputError: the file is missing, Pinocchio cannot parse it, or it fails a check of
+            :mod:`pincal.kinematics.urdf_checks` (the message names the file).
     """
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such URDF file")
+    check_urdf_text(path)  # sizes and entities first: Pinocchio's parser crashes on very long chains
     with _captured_stderr() as said:
         try:
-            return pin.buildModelFromUrdf(str(path))
+            model = pin.buildModelFromUrdf(str(path))
         except (RuntimeError, ValueError) as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             reason = "; ".join(said())
             raise InputError(
                 f"{path}: not a URDF Pinocchio can read ({first}{': ' if reason else ''}{reason})"
             ) from exc
+    return check_urdf_model(model, path)
 
 
 def error_reason(exc: BaseException) -> str:

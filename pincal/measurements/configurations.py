@@ -185,8 +185,10 @@ def _read(path: str | os.PathLike[str], poe: PoeModel, poses_allowed: bool) -> T
         for (header, kind, slot, scale), cell in zip(columns, cells, strict=True):
             value = _parse_number(cell.strip(), where, line_no, header)
             if kind == "candidate":
-                if not value.is_integer() or value < 0:
-                    raise DataError(where, f"{cell.strip()!r}: expected an integer index >= 0", line_no, header)
+                if not value.is_integer() or not 0 <= value < 2**53:  # exact in a float, fits an int64
+                    raise DataError(
+                        where, f"{cell.strip()!r}: expected an integer index from 0 to 2**53 - 1", line_no, header
+                    )
                 candidates[r] = int(value)
                 continue
             values[r, slot] = value * scale

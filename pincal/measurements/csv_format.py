@@ -20,9 +20,11 @@ from numpy.typing import ArrayLike
 from pincal.exceptions import InputError
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
+from pincal.limits import CSV_BYTES
 
-#: CSV files larger than this are refused before reading [bytes] (a campaign is a few MB).
-MAX_CSV_BYTES = 500_000_000
+#: CSV files larger than this are refused before reading [bytes] (a campaign is a few MB; the
+#: default of :data:`pincal.limits.CSV_BYTES`, which ``PINCAL_MAX_CSV_BYTES`` changes).
+MAX_CSV_BYTES = CSV_BYTES.default
 
 #: Size of one unit of each accepted column unit, in SI (rad, m).
 ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180.0}
@@ -207,6 +209,5 @@ def _read_regular_file(path: Path) -> bytes:
     if path.exists() and not path.is_dir():
         if not path.is_file():
             raise DataError(str(path), "is not a regular file (a pipe or a device?); expected a CSV file")
-        if path.stat().st_size > MAX_CSV_BYTES:
-            raise DataError(str(path), f"{path.stat().st_size} bytes, more than the {MAX_CSV_BYTES} a CSV may have")
+        CSV_BYTES.check(path.stat().st_size, str(path))
     return path.read_bytes()

@@ -114,6 +114,8 @@ def random_truth(
     Returns:
         The truth model and its parameter vector in that error model.
     """
+    if not (0 <= angle_rad <= 10 and 0 <= length_m <= 1e3):  # NaN fails too
+        raise InputError(f"random errors up to {angle_rad!r} rad and {length_m!r} m: expected 0..10 rad and 0..1000 m")
     rng = np.random.default_rng(rng)
     em = make_error_model(error_model, nominal)
     bounds = np.array([angle_rad if u == "rad" else length_m for u in em.param_units])

@@ -41,6 +41,7 @@ from pincal.kinematics.compliance import with_compliance
 from pincal.kinematics.nearest_urdf import JointResidue, apply_residues, nearest_urdf_model
 from pincal.kinematics.poe import PoeModel
 from pincal.kinematics.robots import load_urdf
+from pincal.kinematics.urdf_checks import quiet_yourdfpy
 from pincal.output.sidecar import (
     ROUND_TRIP_TOL,
     SIDECAR_FORMAT,
@@ -345,16 +346,18 @@ def _urdf_structure(path: Path) -> _UrdfStructure:
 def _yourdfpy_load(path: Path) -> Any:
     import yourdfpy
 
-    try:
-        return yourdfpy.URDF.load(
-            str(path),
-            build_scene_graph=False,
-            build_collision_scene_graph=False,
-            load_meshes=False,
-            load_collision_meshes=False,
-        )
-    except Exception as exc:  # yourdfpy raises whatever its parser meets
-        raise InputError(f"{path}: yourdfpy cannot read it ({type(exc).__name__}: {exc})") from exc
+    with quiet_yourdfpy() as said:  # its log lines go into the error, not onto stderr
+        try:
+            return yourdfpy.URDF.load(
+                str(path),
+                build_scene_graph=False,
+                build_collision_scene_graph=False,
+                load_meshes=False,
+                load_collision_meshes=False,
+            )
+        except Exception as exc:  # yourdfpy raises whatever its parser meets
+            reason = "; ".join([f"{type(exc).__name__}: {exc}", *said[:1]])
+            raise InputError(f"{path}: yourdfpy cannot read it ({reason})") from exc
 
 
 def _new_origins(target: PoeModel, model_in: pin.Model, urdf: _UrdfStructure) -> dict[str, pin.SE3]:

@@ -20,6 +20,7 @@ import numpy as np
 
 from pincal.exceptions import InputError
 from pincal.files import read_json_file, write_json_atomic, write_text_atomic
+from pincal.identification.prior import ANGLE_RANGE_RAD, LENGTH_RANGE_M
 from pincal.identification.result import IdentificationResult
 from pincal.kinematics.compliance import GravityDeflection, with_compliance
 from pincal.kinematics.error_model import ERROR_MODELS, ErrorModel, make_error_model
@@ -158,6 +159,14 @@ def load_calibration(path: str | Path) -> LoadedCalibration:
     em = make_error_model(em_name, nominal)
     if values.shape != (em.n_params,):
         raise InputError(f"{path}: {values.size} parameters, the {em_name} model of this robot has {em.n_params}")
+    bound = np.where(np.array(em.param_units) == "rad", ANGLE_RANGE_RAD[1], LENGTH_RANGE_M[1])
+    far = np.flatnonzero(~(np.abs(values) <= bound))
+    if far.size:  # no calibration gives these: the calibrated model's numbers would overflow
+        k = int(far[0])
+        raise InputError(
+            f"{path}: parameters.values[{k}] = {values[k]:g} ({em.param_names[k]}): beyond the "
+            f"{bound[k]:g} {em.param_units[k]} any calibration gives"
+        )
     if robot.get("joint_names", list(nominal.joint_names)) != list(nominal.joint_names):
         raise InputError(f"{path}: the report's joints {robot.get('joint_names')} are not the robot's")
     calibrated = em.poe(values)

@@ -1,11 +1,14 @@
 """A meshcat server bound to 127.0.0.1 only, with pincal's page around meshcat's viewer.
 
-meshcat's own bridge (``meshcat.servers.zmqserver.ZMQWebSocketBridge``) binds its ZeroMQ
-socket to the host it is given but opens its web port with ``app.listen(port)``, which listens
-on every interface. :class:`MeshcatServer` runs the same bridge in a background thread with both
-sockets on the loopback address and free ports, serves only requests whose ``Host`` header is
+meshcat's own bridge (``meshcat.servers.zmqserver.ZMQWebSocketBridge``) takes scene commands on a
+ZeroMQ TCP socket, which any local process can connect to, and opens its web port with
+``app.listen(port)``, which listens on every interface. :class:`MeshcatServer` runs the same
+bridge in a background thread with its ZeroMQ socket *in the process* (``inproc://``: no other
+process can send it scene commands, pincal's own :class:`meshcat.Visualizer` shares its ZeroMQ
+context) and its web port on the loopback address, serves only requests whose ``Host`` header is
 ``127.0.0.1``, ``localhost`` or ``[::1]`` with its port (a web page elsewhere cannot reach it by
-DNS rebinding), stays quiet when a client leaves early, and adds the page ``/pincal/``:
+DNS rebinding), stays quiet when a client leaves early or asks for a path outside the static
+folder (a 403 without a log line), and adds the page ``/pincal/``:
 meshcat's viewer with a title, a legend, a caption and stepping controls (:mod:`pincal.view.page`
 builds it). The page loads three.js from
 meshcat's bundled ``main.min.js``, so it works without internet.
@@ -18,6 +21,7 @@ import contextlib
 import io
 import logging
 import threading
+import uuid
 from typing import Any
 
 from pincal.exceptions import InputError
@@ -28,8 +32,9 @@ class MeshcatServer:
     """meshcat's web/ZeroMQ bridge on 127.0.0.1 only, run in a background thread.
 
     ``with MeshcatServer() as server:`` starts it; :attr:`url` is the page to open. The web
-    port is ``port`` (default: a free one); the ZeroMQ port is always a free one. Both sockets
-    are bound to the loopback address, so the view is not reachable from other machines.
+    port is ``port`` (default: a free one), bound to the loopback address, so the view is not
+    reachable from other machines; the ZeroMQ socket is an ``inproc://`` one, reachable from
+    this process only (:meth:`visualizer` gives a client).
 
     Args:
         port: web port, or None for a free one.
@@ -108,7 +113,7 @@ class MeshcatServer:
 
     @property
     def zmq_url(self) -> str:
-        """The ZeroMQ address that :class:`meshcat.Visualizer` clients connect to."""
+        """The ZeroMQ address (``inproc://...``) that :class:`meshcat.Visualizer` clients of this process connect to."""
         return str(self._require().zmq_url)
 
     def visualizer(self) -> Any:
@@ -219,6 +224,11 @@ def _local_bridge(server: MeshcatServer, port: int) -> Any:
                 self.set_status(403)
                 self.finish("pincal view: this server answers only to 127.0.0.1, localhost and [::1]\n")
 
+        def log_exception(self, typ: Any, value: BaseException | None, tb: Any) -> None:
+            """No log line for a refusal (403 ``/static/../``, 404, 400): the client has its status; others as usual."""
+            if not isinstance(value, tornado.web.HTTPError):
+                super().log_exception(typ, value, tb)
+
     def local(route: tuple) -> tuple:
         """A route whose handler also checks the Host header."""
         pattern, handler, *rest = route
@@ -251,6 +261,8 @@ def _local_bridge(server: MeshcatServer, port: int) -> Any:
             self.bridge.websocket_pool.discard(self)
 
     class LocalBridge(zmqserver.ZMQWebSocketBridge):
+        context = import_meshcat().visualizer.ViewerWindow.context  # inproc:// needs the clients' context
+
         def make_app(self) -> Any:
             static = {"path": zmqserver.VIEWER_ROOT, "default_filename": zmqserver.VIEWER_HTML}
             app = tornado.web.Application(
@@ -287,7 +299,8 @@ def _local_bridge(server: MeshcatServer, port: int) -> Any:
             return socket, stream, socket.getsockopt(zmq.LAST_ENDPOINT).decode()
 
     _quiet_disconnects()
-    bridge = LocalBridge(zmq_url=f"tcp://{MeshcatServer.HOST}:*", host=MeshcatServer.HOST, port=port)
+    zmq_url = f"inproc://pincal-view-{uuid.uuid4().hex}"  # in this process only: no other can send commands
+    bridge = LocalBridge(zmq_url=zmq_url, host=MeshcatServer.HOST, port=port)
     bridge.fileserver_port = bridge.bound_port
     bridge.web_url = f"http://{MeshcatServer.HOST}:{bridge.bound_port}/static/"
     return bridge
