@@ -52,7 +52,7 @@ class Prior:
     def __post_init__(self) -> None:
         for name, (lo, hi), unit in (("angle_rad", ANGLE_RANGE_RAD, "rad"), ("length_m", LENGTH_RANGE_M, "m")):
             value = getattr(self, name)
-            inside = isinstance(value, numbers.Real) and lo * (1 - 1e-12) <= value <= hi * (1 + 1e-12)
+            inside = isinstance(value, numbers.Real) and lo * (1 - 1e-12) <= float(value) <= hi * (1 + 1e-12)
             if isinstance(value, bool) or not inside:
                 raise InputError(f"prior {name} {value!r}: expected a number from {lo:g} to {hi:g} {unit}")
 
