@@ -232,3 +232,15 @@ def test_an_export_killed_between_urdf_and_sidecar_loads_as_the_new_pair(folder,
     assert out.read_bytes() != old
     model = pincal.load_calibrated(out)  # the sidecar of the new URDF, not a refusal
     assert model.n_joints == 6 and not list(tmp_path.glob(".*"))
+
+
+def test_compensate_never_replaces_the_nominal_urdf_of_a_named_robot(folder, tmp_path, capfd, monkeypatch):
+    """A report naming a robot ('tx60') protects that robot's URDF file from compensate's --out --force."""
+    import pincal.kinematics.robots
+
+    urdf = tmp_path / "tx60.urdf"  # stands for the packaged file, which a failing test must not touch
+    shutil.copyfile(URDF, urdf)
+    monkeypatch.setattr(pincal.kinematics.robots, "robot_urdf_path", lambda name: urdf)
+    before = urdf.read_bytes()
+    exits_2_in_one_line(commands(folder, urdf)["compensate"], capfd, "would replace the input")
+    assert urdf.read_bytes() == before

@@ -42,7 +42,7 @@ def cmd_compensate(args: argparse.Namespace) -> int:
         raise InputError(f"--max-joint-change {args.max_joint_change}: expected a positive angle [deg]")
     loaded = load_calibration(args.result_dir)
     print_notes(loaded)
-    check_output_file(out, args.force, (targets_path, loaded.path))
+    check_output_file(out, args.force, (targets_path, loaded.path, loaded.urdf))  # the nominal URDF too
     targets = read_targets(targets_path, loaded.nominal)
     settings = CompensationSettings(max_joint_change_rad=float(np.radians(args.max_joint_change)))
     result = compensate(loaded, targets.values, settings=settings)

@@ -22,6 +22,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
     from pincal.files import check_output_file
+    from pincal.limits import ROWS
     from pincal.measurements.configurations import read_configurations
     from pincal.measurements.measurement_files import write_measurements
     from pincal.measurements.simulation import (
@@ -37,6 +38,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     out = check_output_file(args.out, args.force, (args.configurations, args.urdf))
     if args.poses is not None and args.poses < 2:
         raise InputError(f"--poses {args.poses}: need at least 2 configurations")
+    ROWS.check(args.poses or 0, "--poses")  # no more rows than a calibration takes
     if args.outliers < 0:
         raise InputError(f"--outliers {args.outliers}: must be zero or positive")
     poe, label = poe_from_arguments(args)

@@ -64,6 +64,9 @@ def _resolve_frame(model: pin.Model, name: str, role: str) -> int:
         from pincal.kinematics.robots import frames_tool_first  # the likely tool frames lead the list
 
         raise FrameNotFound(name, frames_tool_first(model), role=role)
+    kinds = [str(frame.type).rsplit(".", 1)[-1] for frame in model.frames if frame.name == name]
+    if len(kinds) > 1:  # e.g. a fixed joint and its link of one name: Pinocchio refuses to choose
+        raise ChainError(f"{role} {name!r} names {len(kinds)} frames ({', '.join(kinds)}); rename one in the URDF")
     return model.getFrameId(name)
 
 

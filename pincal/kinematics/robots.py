@@ -124,6 +124,8 @@ def load_urdf(path: str | Path) -> pin.Model:
             raise InputError(
                 f"{path}: not a URDF Pinocchio can read ({first}{': ' if reason else ''}{reason})"
             ) from exc
+        if said():  # urdfdom skipped a malformed element and went on; yourdfpy and ROS tools would refuse it
+            raise InputError(f"{path}: not a URDF Pinocchio can read in full (urdfdom skipped: {'; '.join(said())})")
     return check_urdf_model(model, path)
 
 

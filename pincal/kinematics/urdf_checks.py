@@ -2,6 +2,7 @@
 
 Before the parse (:func:`check_urdf_text`, on the file's text):
 
+- UTF-8 text (Pinocchio keeps other bytes in its names, which Python cannot decode);
 - its size and number of ``<joint`` elements (:data:`pincal.limits.URDF_BYTES`,
   :data:`pincal.limits.URDF_JOINTS`): Pinocchio's recursive parser overflows its stack and
   crashes (SIGSEGV, no message) near 4000 joints;
@@ -10,7 +11,8 @@ Before the parse (:func:`check_urdf_text`, on the file's text):
   robots (a joint named ``&j;`` in one, ``joint_1`` in the other).
 
 After the parse (:func:`check_urdf_model`): every joint and frame placement finite and within
-:data:`MAX_ORIGIN_M`, every joint's lower limit at or below its upper limit, every link mass
+:data:`MAX_ORIGIN_M`, every joint's lower limit at or below its upper limit and both within
+:data:`MAX_JOINT_LIMIT`, every link mass
 from 0 to :data:`MAX_LINK_MASS_KG`, so that no number downstream overflows.
 
 :func:`quiet_yourdfpy` keeps yourdfpy's log lines ("Entity ... not defined", "Using different
@@ -36,6 +38,8 @@ from pincal.limits import URDF_BYTES, URDF_JOINTS
 MAX_ORIGIN_M = 1e6
 #: Link masses above this are refused [kg] (the heaviest industrial arms weigh a few tonnes).
 MAX_LINK_MASS_KG = 1e5
+#: Joint limits beyond this are refused [rad or m] (multi-turn joints reach tens of radians).
+MAX_JOINT_LIMIT = 1e4
 
 _COMMENT = re.compile(r"<!--.*?-->", re.S)
 _JOINT = re.compile(r"<joint\b")
@@ -49,7 +53,11 @@ def check_urdf_text(path: Path) -> None:
         InputError: naming the file (and the line of an entity) and what to change.
     """
     URDF_BYTES.check(path.stat().st_size, str(path))
-    text = _COMMENT.sub(lambda m: "\n" * m.group().count("\n"), path.read_bytes().decode("utf-8", "replace"))
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:  # Pinocchio would keep the bytes in its names, which Python cannot read
+        raise InputError(f"{path}: not a URDF Pinocchio can read (not UTF-8 at byte {exc.start})") from None
+    text = _COMMENT.sub(lambda m: "\n" * m.group().count("\n"), text)
     URDF_JOINTS.check(len(_JOINT.findall(text)), str(path))
     entity = _ENTITY.search(text)
     if entity is not None:
@@ -78,11 +86,13 @@ def check_urdf_model(model: pin.Model, path: Path) -> pin.Model:
         joint = model.joints[j]
         if joint.nq == 1 and joint.nv == 1:  # revolute, prismatic (continuous joints have no limits)
             lower, upper = float(model.lowerPositionLimit[joint.idx_q]), float(model.upperPositionLimit[joint.idx_q])
-            if np.isnan(lower) or np.isnan(upper) or lower > upper:
-                raise InputError(
-                    f"{path}: joint {model.names[j]!r}: lower limit {lower:g} above the upper limit {upper:g} "
-                    "(URDF <limit lower upper>, rad or m)"
+            if not (-MAX_JOINT_LIMIT <= lower <= upper <= MAX_JOINT_LIMIT):  # NaN fails too
+                what = (
+                    f"lower limit {lower:g} above the upper limit {upper:g}"
+                    if lower > upper
+                    else f"limits [{lower:g}, {upper:g}] not within +-{MAX_JOINT_LIMIT:g}"
                 )
+                raise InputError(f"{path}: joint {model.names[j]!r}: {what} (URDF <limit lower upper>, rad or m)")
     for frame in model.frames:
         _check_placement(frame.placement, path, f"frame {frame.name!r}")
     return model
