@@ -176,6 +176,27 @@ def test_hostile_urdfs_are_one_line_before_any_work(command, edit, expected, fol
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.urdf"]
 
 
+@pytest.mark.parametrize(
+    ("old", "new", "expected"),
+    [
+        ('<mass value="1"/>', '<mass value="abc"/>', "not a URDF Pinocchio can read in full (urdfdom skipped: "),
+        ('lower="-2"', 'lower="-1e308"', "joint 'j1': limits [-1e+308, 2] not within +-10000"),
+        ('name="tool_joint"', 'name="tool"', "tool frame 'tool' names 2 frames (FIXED_JOINT, BODY)"),
+        ('name="l3"', 'name="l\xff"', "not a URDF Pinocchio can read (not UTF-8 at byte"),
+    ],
+    ids=["half-parsed", "limit-1e308", "shared-frame-name", "not-utf8"],
+)
+def test_urdfs_the_fuzz_found_are_one_line(old, new, expected, tmp_path, capfd):
+    """What the URDF fuzz found: half-parsed elements, limits of 1e308, a joint and a link of one name, bad UTF-8."""
+    urdf = tmp_path / "r.urdf"
+    text = chain_urdf(6).encode("latin-1")
+    assert old.encode("latin-1") in text
+    urdf.write_bytes(text.replace(old.encode("latin-1"), new.encode("latin-1"), 1))
+    argv = ["simulate", "--urdf", str(urdf), "--tool-frame", "tool", "--out", str(tmp_path / "s.csv"), "--quiet"]
+    exits_2_in_one_line(argv, capfd, expected)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.urdf"]
+
+
 # ---------------------------------------------------------------------- item 7: sizes
 def test_a_urdf_of_4001_joints_is_refused_before_pinocchio_crashes(tmp_path, capfd):
     """Pinocchio's URDF parser segfaults near 4000 joints: exit 2 naming the limit and its variable, not exit 139."""
