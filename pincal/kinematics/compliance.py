@@ -102,14 +102,10 @@ class ComplianceSettings:
         mass = self.payload_kg
         if isinstance(mass, bool) or not (isinstance(mass, numbers.Real) and 0 <= mass <= MAX_PAYLOAD_KG):
             raise InputError(f"payload_kg {self.payload_kg!r}: expected a mass from 0 to {MAX_PAYLOAD_KG:g} kg")
-        try:
-            com = np.asarray(self.payload_com_m, dtype=float)
-        except (TypeError, ValueError):
-            com = np.full(1, np.nan)
-        if com.shape != (3,) or not np.all(np.abs(com) <= MAX_PAYLOAD_COM_M):  # NaN fails too
-            raise InputError(
-                f"payload_com_m {self.payload_com_m!r}: expected 3 numbers within {MAX_PAYLOAD_COM_M:g} m of the tool"
-            )
+        com = np.asarray(self.payload_com_m, dtype=object).ravel()
+        real = [isinstance(c, numbers.Real) and not isinstance(c, bool) and abs(c) <= MAX_PAYLOAD_COM_M for c in com]
+        if com.shape != (3,) or not all(real):  # NaN fails too
+            raise InputError(f"payload_com_m {self.payload_com_m!r}: expected 3 numbers within {MAX_PAYLOAD_COM_M:g} m")
         if self.joints is not None:
             joints = (self.joints,) if isinstance(self.joints, str) else tuple(self.joints)
             if not joints or not all(isinstance(j, str) and j.strip() for j in joints):
