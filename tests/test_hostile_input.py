@@ -227,7 +227,8 @@ def test_every_size_is_checked_before_the_work_and_names_its_variable(variable, 
     exits_2_in_one_line(argv, capfd, expected, f"set the environment variable {variable}")
     assert sorted(tmp_path.iterdir()) == []
     monkeypatch.setenv(variable, "100000000")
-    assert main([*argv, "--method", "lm", "--quiet"] if argv[0] == "calibrate" else argv) == 0
+    fast = ["--method", "lm", "--error-model", "poe42", "--prior", "none", "--compliance", "none", "--quiet"]
+    assert main([*argv, *fast] if argv[0] == "calibrate" else argv) == 0
 
 
 def test_limits_document_themselves_and_refuse_bad_variables(monkeypatch):
@@ -255,7 +256,8 @@ def test_yourdfpy_log_lines_stay_off_stderr(tmp_path, caplog):
 def test_a_payload_at_its_limits_gives_no_runtime_warning(folder, tmp_path):
     """The heaviest, farthest payload accepted (1e4 kg, 10 m) calibrates without a RuntimeWarning (overflows before)."""
     argv = ["calibrate", "--data", str(folder / "d.csv"), "--out", str(tmp_path / "X"), "--method", "lm", "--quiet",
-            "--compliance", "--payload-kg", "10000", "--payload-com", "10000", "-10000", "10000"]  # fmt: skip
+            "--error-model", "poe42", "--prior", "none", "--compliance", "--payload-kg", "10000",
+            "--payload-com", "10000", "-10000", "10000"]  # fmt: skip
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
         assert main(argv) == 0
