@@ -11,8 +11,8 @@ from pincal.exceptions import InputError
 
 def cmd_export(args: argparse.Namespace) -> int:
     """Write the calibrated URDF of a result folder (and its sidecar), the UR calibration file or a DH table."""
+    from pincal.files import check_output_file
     from pincal.output.export import default_sidecar_path, export_urdf
-    from pincal.output.folders import check_output_file
     from pincal.output.result_files import load_calibration
 
     if args.format != "urdf":
@@ -67,9 +67,9 @@ def cmd_compensate(args: argparse.Namespace) -> int:
     """Compensate a program's targets with the calibrated model of a result folder; exit 1 if some fail."""
     import numpy as np
 
+    from pincal.files import check_output_file
     from pincal.measurements.configurations import read_targets
     from pincal.output.compensation import STATUSES, CompensationSettings, compensate
-    from pincal.output.folders import check_output_file
     from pincal.output.result_files import load_calibration
 
     out, targets_path = Path(args.out), Path(args.targets)
@@ -78,7 +78,7 @@ def cmd_compensate(args: argparse.Namespace) -> int:
         raise InputError(f"--max-joint-change {args.max_joint_change}: expected a positive angle [deg]")
     loaded = load_calibration(args.result_dir)
     print_notes(loaded)
-    check_output_file(out, args.force, (targets_path, loaded.path))
+    check_output_file(out, args.force, (targets_path, loaded.path, loaded.urdf))  # the nominal URDF too
     targets = read_targets(targets_path, loaded.nominal)
     settings = CompensationSettings(max_joint_change_rad=float(np.radians(args.max_joint_change)))
     result = compensate(loaded, targets.values, settings=settings)

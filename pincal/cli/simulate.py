@@ -15,6 +15,7 @@ from pincal.cli.common import (
     add_robot_arguments,
     add_sensor_pose_argument,
     add_workspace_arguments,
+    bounded_value,
     describe_workspace,
     poe_from_arguments,
     positive_value,
@@ -32,6 +33,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """Write a simulated measurement campaign as CSV (its header comment says it is simulated)."""
     import numpy as np
 
+    from pincal.files import check_output_file
+    from pincal.limits import ROWS
     from pincal.measurements.configurations import read_configurations
     from pincal.measurements.measurement_files import write_measurements
     from pincal.measurements.simulation import (
@@ -41,14 +44,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         simulate_campaign,
         tool_in_box,
     )
-    from pincal.output.folders import check_output_file
 
-    out = check_output_file(args.out, args.force)
+    out = check_output_file(args.out, args.force, (args.configurations, args.urdf))
     if args.poses is not None and args.poses < 2:
         raise InputError(f"--poses {args.poses}: need at least 2 configurations")
-    for option in ("noise_mm", "noise_deg", "error_mm", "error_mrad", "outliers"):
-        if not getattr(args, option) >= 0:
-            raise InputError(f"--{option.replace('_', '-')} {getattr(args, option)}: must be zero or positive")
+    ROWS.check(args.poses or 0, "--poses")  # no more rows than a calibration takes
+    if args.outliers < 0:
+        raise InputError(f"--outliers {args.outliers}: must be zero or positive")
     poe, label = poe_from_arguments(args)
     if args.frame == "hand":
         return _simulate_hand(args, poe, label, out)
@@ -226,12 +228,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "base), random poe42 errors, or joint placements moved by up to --error-mm and --error-mrad per axis "
         "(the default with --frame hand)",
     )
-    sim.add_argument("--error-mm", type=float, default=1.0, help="bound of random length errors [mm] (default: 1)")
-    sim.add_argument("--error-mrad", type=float, default=1.0, help="bound of random angle errors [mrad] (default: 1)")
+    mm, mrad, deg = bounded_value(0, 1e3, "mm"), bounded_value(0, 1e3, "mrad"), bounded_value(0, 180, "deg")
+    sim.add_argument("--error-mm", type=mm, default=1.0, help="bound of random length errors [mm] (default: 1)")
+    sim.add_argument("--error-mrad", type=mrad, default=1.0, help="bound of random angle errors [mrad] (default: 1)")
     sim.add_argument(
-        "--noise-mm", type=float, default=0.01, help="tracker (or sensor) noise per axis [mm] (default: 0.01)"
+        "--noise-mm", type=mm, default=0.01, help="tracker (or sensor) noise per axis [mm] (default: 0.01)"
     )
-    sim.add_argument("--noise-deg", type=float, default=0.003, help="orientation noise per axis [deg] (default: 0.003)")
+    sim.add_argument("--noise-deg", type=deg, default=0.003, help="orientation noise per axis [deg] (default: 0.003)")
     sim.add_argument("--position-only", action="store_true", help="positions only (no orientation columns)")
     sim.add_argument("--outliers", type=int, default=0, help="rows given a gross 5 mm error (default: 0)")
     sim.add_argument("--force", action="store_true", help="replace an existing file")

@@ -15,6 +15,7 @@ from pathlib import Path
 import pinocchio as pin
 
 from pincal.exceptions import InputError, RobotNotFound
+from pincal.kinematics.urdf_checks import check_urdf_model, check_urdf_text
 
 
 @dataclass(frozen=True)
@@ -115,8 +116,8 @@ def load_urdf(path: str | Path, xacro_args: Mapping[str, str] | None = None) -> 
             for a xacro file.
 
     Raises:
-        InputError: the file is missing, xacro cannot expand it, or Pinocchio cannot parse it
-            (the message names the file).
+        InputError: the file is missing, xacro cannot expand it, Pinocchio cannot parse it, or it
+            fails a check of :mod:`pincal.kinematics.urdf_checks` (the message names the file).
     """
     from pincal.kinematics.xacro_files import expand_xacro, is_xacro
 
@@ -128,9 +129,10 @@ def load_urdf(path: str | Path, xacro_args: Mapping[str, str] | None = None) -> 
         raise InputError(f"{path}: xacro arguments apply to a .xacro file, and this is a URDF")
     elif not path.is_file():
         raise InputError(f"{path}: no such URDF file")
+    check_urdf_text(path, xml)  # sizes and entities first: Pinocchio's parser crashes on very long chains
     with _captured_stderr() as said:
         try:
-            return pin.buildModelFromUrdf(str(path)) if xml is None else pin.buildModelFromXML(xml)
+            model = pin.buildModelFromUrdf(str(path)) if xml is None else pin.buildModelFromXML(xml)
         except (RuntimeError, ValueError) as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             reason = "; ".join(said())
@@ -138,6 +140,9 @@ def load_urdf(path: str | Path, xacro_args: Mapping[str, str] | None = None) -> 
             raise InputError(
                 f"{path}: not {what} Pinocchio can read ({first}{': ' if reason else ''}{reason})"
             ) from exc
+        if said():  # urdfdom skipped a malformed element and went on; yourdfpy and ROS tools would refuse it
+            raise InputError(f"{path}: not a URDF Pinocchio can read in full (urdfdom skipped: {'; '.join(said())})")
+    return check_urdf_model(model, path)
 
 
 def error_reason(exc: BaseException) -> str:

@@ -34,13 +34,14 @@ import numpy as np
 import pinocchio as pin
 
 from pincal.exceptions import InputError, PincalError
-from pincal.files import require_folder, write_files_atomically
+from pincal.files import check_output_file, resolved, write_files_atomically
 from pincal.identification.metrics import ErrorStats, error_stats
 from pincal.kinematics import lie
 from pincal.kinematics.compliance import with_compliance
 from pincal.kinematics.nearest_urdf import JointResidue, apply_residues, nearest_urdf_model
 from pincal.kinematics.poe import PoeModel
 from pincal.kinematics.robots import load_urdf
+from pincal.kinematics.urdf_checks import quiet_yourdfpy
 from pincal.output.sidecar import (
     ROUND_TRIP_TOL,
     SIDECAR_FORMAT,
@@ -288,15 +289,11 @@ def export_urdf(
 
 
 def _check_outputs(outputs: list[Path], inputs: list[Path], overwrite: bool) -> None:
-    if len({out.resolve() for out in outputs}) < len(outputs):
+    """The guard of every output (:func:`pincal.files.check_output_file`), and two different outputs."""
+    if len({resolved(out, "output") for out in outputs}) < len(outputs):
         raise InputError(f"the outputs {', '.join(map(str, outputs))} must be different files")
     for out in outputs:
-        for source in inputs:
-            if out.resolve() == source.resolve():
-                raise InputError(f"{out}: the output would replace the input {source}; choose another file")
-        if out.exists() and not overwrite:
-            raise InputError(f"{out} exists; remove it or allow overwriting (--force)")
-        require_folder(out)
+        check_output_file(out, overwrite, inputs, option="output")
 
 
 def _same_chain(calibrated: PoeModel, model_in: pin.Model, urdf_in: Path) -> PoeModel:
@@ -349,16 +346,18 @@ def _urdf_structure(path: Path) -> _UrdfStructure:
 def _yourdfpy_load(path: Path) -> Any:
     import yourdfpy
 
-    try:
-        return yourdfpy.URDF.load(
-            str(path),
-            build_scene_graph=False,
-            build_collision_scene_graph=False,
-            load_meshes=False,
-            load_collision_meshes=False,
-        )
-    except Exception as exc:  # yourdfpy raises whatever its parser meets
-        raise InputError(f"{path}: yourdfpy cannot read it ({type(exc).__name__}: {exc})") from exc
+    with quiet_yourdfpy() as said:  # its log lines go into the error, not onto stderr
+        try:
+            return yourdfpy.URDF.load(
+                str(path),
+                build_scene_graph=False,
+                build_collision_scene_graph=False,
+                load_meshes=False,
+                load_collision_meshes=False,
+            )
+        except Exception as exc:  # yourdfpy raises whatever its parser meets
+            reason = "; ".join([f"{type(exc).__name__}: {exc}", *said[:1]])
+            raise InputError(f"{path}: yourdfpy cannot read it ({reason})") from exc
 
 
 def _new_origins(target: PoeModel, model_in: pin.Model, urdf: _UrdfStructure) -> dict[str, pin.SE3]:

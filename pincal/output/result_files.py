@@ -21,12 +21,14 @@ import numpy as np
 
 from pincal.exceptions import InputError
 from pincal.files import read_json_file, write_json_atomic, write_text_atomic
+from pincal.identification.prior import ANGLE_RANGE_RAD, LENGTH_RANGE_M
 from pincal.identification.result import IdentificationResult
 from pincal.kinematics.compliance import GravityDeflection, with_compliance
 from pincal.kinematics.error_model import ERROR_MODELS, ErrorModel, make_error_model
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
 from pincal.kinematics.robots import load_robot, load_urdf
+from pincal.output.folders import recover_interrupted_swap
 
 __all__ = [
     "NOMINAL_URDF",
@@ -115,10 +117,14 @@ class LoadedCalibration:
 def load_calibration(path: str | Path) -> LoadedCalibration:
     """Rebuild the nominal and calibrated models from a ``report.json`` (or the folder holding it).
 
+    A previous result that a killed run had moved aside is put back first
+    (:func:`pincal.output.folders.recover_interrupted_swap`).
+
     Raises:
         InputError: the file is missing, not JSON, or lacks what the rebuild needs (named).
     """
     path = Path(path)
+    recover_interrupted_swap(path.parent if path.name == REPORT_FILE else path)  # a killed run's swap
     if path.is_dir():
         path = path / REPORT_FILE
     if not path.is_file():
@@ -157,6 +163,14 @@ def load_calibration(path: str | Path) -> LoadedCalibration:
     em = make_error_model(em_name, nominal)
     if values.shape != (em.n_params,):
         raise InputError(f"{path}: {values.size} parameters, the {em_name} model of this robot has {em.n_params}")
+    bound = np.where(np.array(em.param_units) == "rad", ANGLE_RANGE_RAD[1], LENGTH_RANGE_M[1])
+    far = np.flatnonzero(~(np.abs(values) <= bound))
+    if far.size:  # no calibration gives these: the calibrated model's numbers would overflow
+        k = int(far[0])
+        raise InputError(
+            f"{path}: parameters.values[{k}] = {values[k]:g} ({em.param_names[k]}): beyond the "
+            f"{bound[k]:g} {em.param_units[k]} any calibration gives"
+        )
     if robot.get("joint_names", list(nominal.joint_names)) != list(nominal.joint_names):
         raise InputError(f"{path}: the report's joints {robot.get('joint_names')} are not the robot's")
     calibrated = em.poe(values)
