@@ -113,7 +113,7 @@ def test_settings_refuse_values_outside_their_documented_range():
             ComplianceSettings(**bad)
     poe = pincal.PoeModel.from_pinocchio(pincal.load_robot("tx60"), "flange", "shoulder")
     data = pincal.measurements.simulation.simulate_campaign(poe, poe, n_poses=20, seed=1).measurements
-    with pytest.raises(InputError, match="compliance True \\(bool\\): expected 'auto', None"):
+    with pytest.raises(InputError, match="compliance: expected 'auto', None \\(rigid\\) or a ComplianceSettings, got bool"):
         pincal.calibrate(poe, data, method="lm", compliance=True)
 
 
