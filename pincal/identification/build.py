@@ -14,6 +14,7 @@ import dataclasses
 import numpy as np
 
 from pincal.diagnostics import Diagnostic
+from pincal.exceptions import InputError
 from pincal.identification import checks
 from pincal.identification.metrics import ErrorStats, error_stats
 from pincal.identification.observability import observability_of_jacobian
@@ -30,6 +31,9 @@ from pincal.kinematics.lie import Array
 from pincal.kinematics.nearest_urdf import nearest_urdf_model
 from pincal.kinematics.poe import PoeModel
 from pincal.measurements.sets import MeasurementSet
+
+#: A kinematic error beyond this [m or rad] is no calibration (a report refuses it too).
+MAX_KINEMATIC_ERROR = 10.0
 
 
 def align_gauge(problem: CalibrationProblem, p: Array, nominal: PoeModel) -> Array:
@@ -146,6 +150,11 @@ def build_result(
             free, staged.q, s.uncertainty_samples, rng=request.seed, jacobian=at_solution
         )
     p_final = align_gauge(problem, staged.parameters, prepared.nominal)
+    if not np.all(np.isfinite(p_final)) or not np.all(np.abs(problem.kinematic(p_final)) <= MAX_KINEMATIC_ERROR):
+        raise InputError(
+            f"{prepared.identification.source}: the fit ran off (kinematic errors not finite or beyond "
+            f"{MAX_KINEMATIC_ERROR:g} m / rad): check the data's units and frame, or give a prior"
+        )
     p_start = cp.start
     ident_before = error_stats(*problem.errors(p_start))
     valid_before = None if validation is None else error_stats(*validation.errors(p_start))

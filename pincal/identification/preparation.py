@@ -27,6 +27,7 @@ from pincal.kinematics.compliance import ComplianceBasis, ComplianceSettings
 from pincal.kinematics.error_model import make_error_model
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
+from pincal.limits import CHAIN_JOINTS, ROWS
 from pincal.measurements.sets import MeasurementSet
 
 
@@ -137,6 +138,23 @@ def _shared_rows(a: MeasurementSet, b: MeasurementSet) -> int:
     return sum(np.round(np.r_[q, y], 12).tobytes() in keys for q, y in zip(b.joints, b.positions, strict=True))
 
 
+def check_inputs(poe: PoeModel, measurements: MeasurementSet, validation: MeasurementSet | None) -> None:
+    """What :func:`pincal.calibrate` is given, checked before any work: types and sizes (:mod:`pincal.limits`).
+
+    Raises:
+        InputError: a model or a set of another type, or a chain or row count above its limit.
+    """
+    if not isinstance(poe, PoeModel):
+        raise InputError(f"poe: expected a PoeModel (PoeModel.from_pinocchio(model, tool)), got {type(poe).__name__}")
+    for name, mset in (("measurements", measurements), ("validation", validation)):
+        if mset is None and name == "validation":
+            continue
+        if not isinstance(mset, MeasurementSet):
+            raise InputError(f"{name}: expected a MeasurementSet, got {type(mset).__name__}")
+    CHAIN_JOINTS.check(poe.n_joints, f"the chain {poe.base_frame} -> {poe.tool_frame}")
+    ROWS.check(len(measurements) + (0 if validation is None else len(validation)), measurements.source)
+
+
 def prepare_problem(
     poe: PoeModel,
     measurements: MeasurementSet,
@@ -160,6 +178,7 @@ def prepare_problem(
         sensor_pose: start value of a sensor's mounting on the tool (``frame="hand"``; 4x4 or ``pin.SE3``).
     """
     s = request.settings
+    check_inputs(poe, measurements, validation)
     estimate = estimate_points
     if estimate is None and "estimate_points" in KINDS[request.frame].options():
         estimate = not measurements.has_orientation

@@ -210,8 +210,8 @@ class CalibrationRequest:
                 f"compliance: expected 'auto', None (rigid) or a ComplianceSettings, got {type(compliance).__name__} "
                 f"{compliance!r}"
             )
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise InputError(f"seed: expected a non-negative integer, got {seed!r}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**63:
+            raise InputError(f"seed: expected an integer from 0 to 2**63 - 1, got {seed!r}")
         s = settings or CalibrationSettings()
         if not isinstance(s, CalibrationSettings):
             raise InputError(f"settings: expected CalibrationSettings, got {type(s).__name__}")

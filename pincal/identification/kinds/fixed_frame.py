@@ -36,6 +36,9 @@ from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
 from pincal.measurements.sets import MeasurementSet
 
+#: A reflector's (or a probe's) point lies within this distance of the tool frame [m].
+MAX_TOOL_POINT_M = 10.0
+
 _POSITION = (False, False, False)
 _POSE = (False, False, False, True, True, True)
 
@@ -77,6 +80,11 @@ class BaseFrame(MeasurementKind):
             raise InputError(
                 f"tool_points: expected ({n_targets}, 3) points [m], one per reflector "
                 f"{', '.join(self.target_labels)}, got shape {points.shape}"
+            )
+        if not np.all(np.abs(points) <= MAX_TOOL_POINT_M):  # NaN fails too
+            raise InputError(
+                f"tool_points: expected finite points within {MAX_TOOL_POINT_M:g} m of the tool frame, "
+                f"got {points.tolist()}"
             )
         self.tool_points = points
         self._points_given = tool_points is not None
