@@ -331,6 +331,19 @@ def test_large_joint_changes_near_a_wrist_singularity_are_not_ok(tmp_path, capsy
     )
 
 
+def test_summary_explains_the_singularity_count_not_the_last_one():
+    """The "(a joint change above 5 deg)" note follows the "near a singularity" count, whatever follows it."""
+    result = tx60_result()
+    Q = program(4, seed=11)
+    Q[1, 4] = 1e-3  # near the wrist singularity, as above
+    T = result.nominal.forward(Q)
+    T[3, :3, 3] = [0.0, 0.0, 3.0]  # out of reach
+    comp = compensate(result, T, initial=Q)
+    assert comp.status == ["ok", "near a singularity", "ok", "not reached"]
+    first = comp.summary().splitlines()[0]
+    assert first == "4 targets: 2 ok, 1 near a singularity (a joint change above 5 deg), 1 not reached"
+
+
 def test_summary_counts_add_up_and_plurals_agree():
     """Every target has one status; the summary's counts sum to the targets, '1 target' singular."""
     result = tx60_result()

@@ -193,10 +193,12 @@ class Compensation:
         """
         N = len(self)
         status = self.status
-        counts = [f"{status.count(name)} {name}" for name in reversed(STATUSES) if name == "ok" or name in status]
         limit = self._change_limit_text()
-        if STATUSES[2] in status and limit:
-            counts[-1] += f" (a joint change above {limit})"
+        counts = []
+        for name in reversed(STATUSES):
+            if name == "ok" or name in status:
+                why = f" (a joint change above {limit})" if name == STATUSES[2] and limit else ""
+                counts.append(f"{status.count(name)} {name}{why}")
         dp, dphi = self.predicted_position_error_m * 1e3, np.degrees(self.predicted_angle_error_rad)
         ok = self.ok
         lines = [
