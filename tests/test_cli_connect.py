@@ -85,8 +85,42 @@ def test_configurations_file_round_trip_and_errors(tmp_path):
         read_configurations(tmp_path / "bad.csv", poe)
     (tmp_path / "poses.csv").write_text("x,y,z,qx,qy,qz,qw\n0,0,0.5,0,0,0,1\n")
     assert read_targets(tmp_path / "poses.csv", poe).poses is not None
-    with pytest.raises(DataError, match="unknown column"):
+    with pytest.raises(DataError, match="columns x, y, z, qx, qy, qz, qw: expected joint columns"):
         read_configurations(tmp_path / "poses.csv", poe)  # configurations are joints, not poses
+    (tmp_path / "typo.csv").write_text("q1,q2,q3,q4,q5,q6,convergd\n0,0,0,0,0,0,1\n")
+    with pytest.raises(DataError, match="column 'convergd': unknown column"):
+        read_configurations(tmp_path / "typo.csv", poe)  # what pincal does not write is still an error
+
+
+def test_every_pincal_file_with_joints_feeds_back(tmp_path, capsys):
+    """Measurement files and compensate's output feed back as configurations; the columns read past are named."""
+    poe = tx60()
+    full, points = tmp_path / "full.csv", tmp_path / "points.csv"
+    assert main(["simulate", "--poses", "12", "--out", str(full), "--quiet"]) == 0
+    assert main(["simulate", "--poses", "12", "--position-only", "--out", str(points), "--quiet"]) == 0
+    measured = read_measurements(full, poe)
+    got = read_configurations(full, poe)
+    np.testing.assert_allclose(got.joints, measured.joints, atol=1e-13)
+    assert got.ignored == ("x[mm]", "y[mm]", "z[mm]", "qx", "qy", "qz", "qw") and got.poses is None
+    assert read_configurations(points, poe).ignored == ("x[mm]", "y[mm]", "z[mm]")
+    as_targets = read_targets(points, poe)  # no full pose: the joints are the targets
+    assert as_targets.poses is None and as_targets.ignored == ("x[mm]", "y[mm]", "z[mm]")
+    # compensate's output holds the commands, and its per-target results are read past
+    result = tmp_path / "r"
+    assert main(["calibrate", "--data", str(full), "--method", "lm", "--error-model", "revolute", "--prior", "none",
+                 "--compliance", "none", "--out", str(result), "--quiet"]) == 0  # fmt: skip
+    commands = tmp_path / "c.csv"
+    assert main(["compensate", str(result), "--targets", str(full), "--out", str(commands)]) in (0, 1)
+    again = read_configurations(commands, poe)
+    written = np.radians([[float(c) for c in line.split(",")[:6]] for line in commands.read_text().splitlines()[4:]])
+    np.testing.assert_allclose(again.joints, written, atol=1e-13)
+    assert again.ignored[0] == "converged" and again.ignored[-1] == "status" and len(again.ignored) == 7
+    capsys.readouterr()
+    assert main(["simulate", "--configurations", str(commands), "--out", str(tmp_path / "s.csv")]) == 0
+    assert f"{commands}: columns not used here: converged, outside_limits" in capsys.readouterr().err
+    assert main(["select-poses", "--candidates", str(commands), "--k", "3", "--out", str(tmp_path / "k.csv")]) == 0
+    assert main(["compensate", str(result), "--targets", str(commands), "--out", str(tmp_path / "c2.csv")]) in (0, 1)
+    assert "columns not used here: converged" in capsys.readouterr().err
 
 
 # ---------------------------------------------------------------------- 7. workspace

@@ -118,6 +118,36 @@ def test_pose_targets_with_and_without_initial_joints():
     assert dp.max() <= MICRO and dphi.max() <= MICRO
 
 
+def test_poses_the_robot_reached_are_reached_from_its_joints():
+    """Poses the truth robot reached, started at its joints, are all ok at those joints; default starts flip some."""
+    result = tx60_result()
+    truth = default_campaign(result.nominal).truth
+    Q = result.nominal.random_configurations(40, rng=31)
+    Q = Q[np.linalg.svd(tool_jacobian(truth, Q), compute_uv=False)[:, -1] > 0.02][:30]  # away from singularities
+    reached = truth.forward(Q)
+    started = compensate(result, reached, initial=Q)
+    assert started.ok.all()
+    assert np.degrees(np.abs(started.joints - Q)).max() < 0.05  # the calibrated model is ~0.02 mm from the truth
+    free = compensate(result, reached)
+    assert np.degrees(np.abs(free.joints - Q)).max(axis=1).max() > 10  # another branch: elbow or wrist flipped
+
+
+def test_a_start_that_fails_falls_back_to_the_default_starts():
+    """A start whose solution lies outside the limits (joint 6 one turn away) is replaced by a default start's."""
+    result = tx60_result()
+    Q = program(6, seed=32)
+    Q[:, 5] = np.radians([120, -130, 140, -150, 160, -170])  # the flange's turn: any value is reachable
+    T = result.nominal.forward(Q)
+    turned = Q.copy()
+    turned[:, 5] += np.where(Q[:, 5] > 0, 2 * np.pi, -2 * np.pi)  # same pose, outside the +-270 deg limit
+    assert np.all(np.abs(turned[:, 5]) > np.radians(270))
+    comp = compensate(result, T, initial=turned)
+    assert comp.ok.all() and comp.program_converged.all()
+    assert np.all(np.abs(comp.program[:, 5]) <= np.radians(270))
+    dp, dphi = pose_gaps(result.model.forward(comp.joints), T)
+    assert dp.max() <= MICRO and dphi.max() <= MICRO
+
+
 def test_redundant_panda_is_compensated():
     """A 7-DoF Panda calibrated on a simulated truth: compensated joints reach the targets, the truth follows."""
     nominal = cached_poe("panda")
@@ -189,14 +219,22 @@ def test_targets_csv_joints_and_poses(tmp_path):
         write_targets(tmp_path / "p.csv", header, [[repr(float(x)) for x in r] for r in cells]), nominal
     )
     np.testing.assert_allclose(poses.poses, T, atol=1e-14)
+    rotvec = np.hstack([T[:, :3, 3] * 1e3, np.degrees(lie.log3(T[:, :3, :3]))])
+    header = ["x[mm]", "y[mm]", "z[mm]", "rx[deg]", "ry[deg]", "rz[deg]", "weight"]
+    rows = [[repr(float(x)) for x in r] + ["1"] for r in rotvec]
+    by_vector = read_targets(write_targets(tmp_path / "r.csv", header, rows), nominal)
+    np.testing.assert_allclose(by_vector.poses, T, atol=1e-13)
+    assert by_vector.ignored == ("weight",) and by_vector.start is None
 
 
 @pytest.mark.parametrize(
     ("header", "row", "message"),
     [
         (["q1", "q2", "q3", "q4", "q5", "speed"], [0] * 6, "line 2, column 'speed': unknown column"),
-        (["q1", "q2", "q3", "q4", "q5", "q6", "x"], [0] * 7, "expected either all joint columns"),
-        (["q1", "q2", "q3", "q4", "q5"], [0] * 5, "expected either all joint columns"),
+        (["q1", "q2", "q3", "q4", "q5", "q6", "x", "qx"], [0] * 8, "give all of qx, qy, qz, qw or none"),
+        (["q1", "q2", "q3", "q4", "q5"], [0] * 5, "q5: expected all 6 joint columns"),
+        (["x", "y", "z"], [0] * 3, "columns x, y, z: expected joint columns q1"),
+        (["x", "y", "z", "qw", "rx", "ry", "rz"], [0] * 7, "both a quaternion and a rotation vector"),
         (
             ["q1[deg]", "q2", "q3", "q4", "q5", "q6"],
             ["abc", 0, 0, 0, 0, 0],
@@ -274,6 +312,40 @@ def test_cli_compensate_joints_and_poses(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "bad.csv, line 2" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_cli_compensate_starts_pose_targets_at_the_files_joints_or_start(tmp_path, capsys):
+    """A pose file's joint columns or --start start the IK; both at once or --start with joint targets exit 2."""
+    result = tx60_result()
+    save_report(result, tmp_path / "report.json", robot_name="tx60")
+    truth = default_campaign(result.nominal).truth
+    Q = result.nominal.random_configurations(40, rng=31)
+    Q = Q[np.linalg.svd(tool_jacobian(truth, Q), compute_uv=False)[:, -1] > 0.02][:8]
+    T = truth.forward(Q)
+    header = [f"q{i}[deg]" for i in range(1, 7)] + ["x[mm]", "y[mm]", "z[mm]", "qx", "qy", "qz", "qw"]
+    cells = np.hstack([np.degrees(Q), T[:, :3, 3] * 1e3, matrix_to_quaternion(T[:, :3, :3])])
+    measured = write_targets(tmp_path / "measured.csv", header, [[repr(float(x)) for x in r] for r in cells])
+    out = tmp_path / "c.csv"
+    assert main(["compensate", str(tmp_path), "--targets", str(measured), "--out", str(out)]) == 0
+    assert "8 targets: 8 ok\n" in capsys.readouterr().out
+    assert "inverse kinematics from the file's joints" in out.read_text()
+    commands = np.radians([[float(c) for c in line.split(",")[:6]] for line in out.read_text().splitlines()[4:]])
+    assert np.degrees(np.abs(commands - Q)).max() < 0.05
+    one = write_targets(tmp_path / "one.csv", header[6:], [[repr(float(x)) for x in cells[0, 6:]]])
+    start = ",".join(repr(float(x)) for x in np.degrees(Q[0]))
+    assert (
+        main(["compensate", str(tmp_path), "--targets", str(one), "--out", str(out), "--force", "--start", start]) == 0
+    )
+    first = np.radians([float(c) for c in out.read_text().splitlines()[4].split(",")[:6]])
+    np.testing.assert_allclose(first, commands[0], atol=1e-9)
+    for targets, value, message in (
+        (measured, start, "has start joints of its own"),
+        (write_targets(tmp_path / "q.csv", header[:6], np.degrees(Q)), start, "--start is for pose targets"),
+        (one, "1,2,3", "expected 6 comma-separated values"),
+    ):
+        argv = ["compensate", str(tmp_path), "--targets", str(targets), "--out", str(out), "--force", "--start", value]
+        assert main(argv) == 2
+        assert message in capsys.readouterr().err
 
 
 def test_targets_near_singularities_are_reported():

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+import sys
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from pincal.exceptions import InputError
-from pincal.kinematics.poe import PoeModel
+from pincal.kinematics.poe import PRISMATIC, PoeModel
 from pincal.kinematics.robots import RobotFrames, default_frames, likely_tool_frames, load_robot, load_urdf
 
 
@@ -54,6 +55,25 @@ def poe_from_arguments(args: argparse.Namespace) -> tuple[PoeModel, str]:
         )
     base = args.base_frame or (frames.base if frames and not args.tool_frame else None)
     return PoeModel.from_pinocchio(model, tool, base), label
+
+
+def note_ignored_columns(path: object, ignored: Sequence[str], quiet: bool = False) -> None:
+    """Say on stderr which columns of a configurations or targets file were read past (none: nothing)."""
+    if ignored and not quiet:
+        print(f"{path}: columns not used here: {', '.join(ignored)}", file=sys.stderr)
+
+
+def joints_value(text: str, poe: PoeModel, option: str) -> np.ndarray:
+    """``Q1,...,QN`` of an option: one value per chain joint, deg (mm for prismatic joints) -> ``(n,)`` [rad or m]."""
+    units = ["mm" if kind == PRISMATIC else "deg" for kind in poe.joint_kinds]
+    expected = f"{poe.n_joints} comma-separated values, one per joint ({', '.join(units)})"
+    try:
+        values = np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        raise InputError(f"{option} {text}: expected {expected}") from None
+    if values.shape != (poe.n_joints,) or not np.all(np.isfinite(values)):
+        raise InputError(f"{option} {text}: expected {expected}")
+    return np.where([kind == PRISMATIC for kind in poe.joint_kinds], values * 1e-3, np.radians(values))
 
 
 def add_workspace_arguments(parser: argparse.ArgumentParser) -> None:

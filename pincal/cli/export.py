@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from pincal.cli.common import joints_value, note_ignored_columns
 from pincal.exceptions import InputError
 
 
@@ -44,9 +45,19 @@ def cmd_compensate(args: argparse.Namespace) -> int:
     print_notes(loaded)
     check_output_file(out, args.force, (targets_path, loaded.path))
     targets = read_targets(targets_path, loaded.nominal)
+    note_ignored_columns(targets_path, targets.ignored)
+    start, kind = targets.start, "nominal-model joint values" if targets.joints is not None else "tool poses"
+    if args.start is not None:
+        if targets.joints is not None:
+            raise InputError("--start is for pose targets; joint targets are their own start")
+        if start is not None:
+            raise InputError(f"--start: {targets_path} has start joints of its own (its joint columns); give one")
+        start = joints_value(args.start, loaded.nominal, "--start")
+        kind += ", inverse kinematics from --start"
+    elif start is not None:
+        kind += ", inverse kinematics from the file's joints"
     settings = CompensationSettings(max_joint_change_rad=float(np.radians(args.max_joint_change)))
-    result = compensate(loaded, targets.values, settings=settings)
-    kind = "nominal-model joint values" if targets.joints is not None else "tool poses"
+    result = compensate(loaded, targets.values, initial=start, settings=settings)
     comment = (
         f"pincal compensate: joint commands for which the calibrated model of {loaded.path} reaches the targets\n"
         f"targets: {targets_path} ({len(result)} {kind}), one row per target row, in order\n"
@@ -95,9 +106,18 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--targets",
         required=True,
         help="CSV of targets: a configurations file (joint columns q1..qn of the nominal program, e.g. "
-        "q1[deg]; select-poses writes one) or pose columns x,y,z,qx,qy,qz,qw (e.g. x[mm])",
+        "q1[deg]; select-poses writes one) or pose columns x,y,z,qx,qy,qz,qw (e.g. x[mm]); a file with both, such "
+        "as a measurement file, has pose targets whose inverse kinematics starts at its joints",
     )
     comp.add_argument("--out", required=True, help="CSV of compensated joint values to write")
+    comp.add_argument(
+        "--start",
+        metavar="Q1,...,QN",
+        help="for pose targets: the joints [deg; mm for prismatic joints] where the inverse kinematics starts, "
+        "e.g. near where the robot stood (it picks the branch: elbow up or down); where it fails, the default "
+        "starts are tried (default: a targets file's own joint columns when it has them beside a pose, else the "
+        "middle of the joint ranges, then random starts)",
+    )
     comp.add_argument(
         "--joint-unit", choices=("deg", "rad"), default="deg", help="unit of the output joints (default: deg)"
     )

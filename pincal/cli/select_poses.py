@@ -10,6 +10,7 @@ from pincal.cli.common import (
     add_robot_arguments,
     add_workspace_arguments,
     describe_workspace,
+    note_ignored_columns,
     poe_from_arguments,
     seed_value,
     workspace_from_arguments,
@@ -32,6 +33,7 @@ def cmd_select_poses(args: argparse.Namespace) -> int:
     where = "" if box is None else f", {describe_workspace(box)}"
     if args.candidates:
         given = read_configurations(args.candidates, poe)
+        note_ignored_columns(args.candidates, given.ignored)
         assert given.joints is not None
         numbers = np.arange(len(given.joints)) if given.candidates is None else given.candidates
         keep = np.ones(len(given.joints), dtype=bool) if box is None else tool_in_box(poe, given.joints, box)

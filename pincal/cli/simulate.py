@@ -9,6 +9,7 @@ from pincal.cli.common import (
     add_robot_arguments,
     add_workspace_arguments,
     describe_workspace,
+    note_ignored_columns,
     poe_from_arguments,
     seed_value,
     workspace_from_arguments,
@@ -40,7 +41,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         if not getattr(args, option) >= 0:
             raise InputError(f"--{option.replace('_', '-')} {getattr(args, option)}: must be zero or positive")
     poe, label = poe_from_arguments(args)
-    given = read_configurations(args.configurations, poe).joints if args.configurations else None
+    given = None
+    if args.configurations:
+        configurations = read_configurations(args.configurations, poe)
+        note_ignored_columns(args.configurations, configurations.ignored, args.quiet)
+        given = configurations.joints
     n_poses = len(given) if given is not None else (args.poses or 160)
     if args.outliers > n_poses:
         raise InputError(f"--outliers {args.outliers}: more than the {n_poses} rows")

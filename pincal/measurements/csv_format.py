@@ -48,9 +48,6 @@ _QUATERNION = ("qx", "qy", "qz", "qw")
 _ROTVEC = ("rx", "ry", "rz")
 
 
-_POSE = _POSITION + _QUATERNION  # the pose columns of a targets file
-
-
 _COLUMN = re.compile(r"(?P<name>[^\[\]]*?)\s*(?:\[\s*(?P<unit>[^\[\]]*?)\s*\])?")
 
 

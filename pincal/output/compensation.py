@@ -92,9 +92,9 @@ class CompensationSettings:
         max_iterations: iterations per solve (each a batch over the targets still open).
         damping: initial :math:`\mu = \lambda^2` relative to the largest diagonal entry of
             :math:`J J^T`; it adapts per target (:func:`solve_ik`).
-        n_seeds: starting configurations of the nominal inverse kinematics when neither
-            joint targets nor ``initial`` are given: the middle of the joint ranges, then
-            random configurations inside the limits.
+        n_seeds: starting configurations of the nominal inverse kinematics of pose targets
+            without ``initial`` (or where ``initial`` fails): the middle of the joint ranges,
+            then random configurations inside the limits.
         seed: seed of those random configurations.
         max_joint_change_rad: a compensated revolute joint may differ from the program by
             this much [rad] (default 5 deg); beyond it the target is not ``ok`` ("near a
@@ -326,10 +326,12 @@ def compensate(
             joint values of a program computed on the nominal model, whose nominal tool poses
             become the targets and which are the uncompensated joints.
         initial: for pose targets, the starting joints of the nominal inverse kinematics,
-            ``(n,)`` for all targets or ``(N, n)``, e.g. the program's own joints (they pick
-            the arm's branch: elbow up or down). Without it: several starts, the middle of
-            the joint ranges first, then random ones (:class:`CompensationSettings`); the
-            first start that converges inside the limits wins. Not allowed with joint targets.
+            ``(n,)`` for all targets or ``(N, n)``, e.g. the joints the robot stood at when it
+            reached the pose, or the program's own joints (they pick the arm's branch: elbow
+            up or down). Where a target's start does not converge inside the limits, and for
+            every target without ``initial``, the default starts are tried: the middle of the
+            joint ranges first, then random ones (:class:`CompensationSettings`); the first
+            start that converges inside the limits wins. Not allowed with joint targets.
         settings: tolerances and solver settings.
 
     Returns:

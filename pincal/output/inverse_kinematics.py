@@ -130,25 +130,54 @@ def _limit_excess(poe: PoeModel, Q: Array) -> Array:
 def _nominal_ik(
     nominal: PoeModel, targets: Array, initial: ArrayLike | None, settings: CompensationSettings
 ) -> tuple[Array, np.ndarray]:
-    """Nominal joints for each target: from ``initial`` or multi-start; revolute joints wrapped nearest the seed."""
+    """Nominal joints for each target, and whether the solve converged.
+
+    From ``initial`` (``(n,)`` or ``(N, n)``) when given; for the targets where it does not
+    converge inside the limits, and for all without ``initial``, from :func:`_default_starts`.
+    """
     N, n = len(targets), nominal.n_joints
+    defaults = _default_starts(nominal, settings)
+    if initial is None:
+        Q, converged, _ = _best_start(nominal, targets, np.broadcast_to(defaults, (N, *defaults.shape)), settings)
+        return Q, converged
+    given = np.broadcast_to(np.asarray(initial, dtype=float), (N, n))[:, None, :]
+    Q, converged, rank = _best_start(nominal, targets, given, settings)
+    retry = np.flatnonzero(rank > 0)
+    if retry.size:
+        shape = (len(retry), *defaults.shape)
+        Q_retry, converged_retry, rank_retry = _best_start(
+            nominal, targets[retry], np.broadcast_to(defaults, shape), settings
+        )
+        better = rank_retry < rank[retry]
+        Q[retry[better]], converged[retry[better]] = Q_retry[better], converged_retry[better]
+    return Q, converged
+
+
+def _default_starts(nominal: PoeModel, settings: CompensationSettings) -> Array:
+    """``(S, n)`` starts of the inverse kinematics: the middle of the joint ranges, then random ones inside them."""
+    lo = np.where(np.isfinite(nominal.lower), nominal.lower, -np.pi)
+    hi = np.where(np.isfinite(nominal.upper), nominal.upper, np.pi)
+    rng = np.random.default_rng(settings.seed)
+    draws = rng.uniform(lo, hi, size=(max(settings.n_seeds, 1) - 1, nominal.n_joints))
+    return np.vstack([(lo + hi) / 2, draws])
+
+
+def _best_start(
+    nominal: PoeModel, targets: Array, seeds: Array, settings: CompensationSettings
+) -> tuple[Array, np.ndarray, np.ndarray]:
+    """Solve each target from each of its ``(N, S, n)`` seeds; keep one solution per target.
+
+    Revolute joints are wrapped nearest the seed. Per target the first seed whose solve
+    converged inside the limits wins (rank 0), else the first that converged (rank 1), else the
+    one that came closest (rank 2). Returns the joints ``(N, n)``, converged ``(N,)``, rank ``(N,)``.
+    """
+    N, S, n = seeds.shape
     revolute = np.array([kind != PRISMATIC for kind in nominal.joint_kinds])
-    if initial is not None:
-        seeds = np.broadcast_to(np.asarray(initial, dtype=float), (N, n))[:, None, :]
-    else:
-        lo = np.where(np.isfinite(nominal.lower), nominal.lower, -np.pi)
-        hi = np.where(np.isfinite(nominal.upper), nominal.upper, np.pi)
-        rng = np.random.default_rng(settings.seed)
-        draws = rng.uniform(lo, hi, size=(max(settings.n_seeds, 1) - 1, n))
-        seeds = np.broadcast_to(np.vstack([(lo + hi) / 2, draws]), (N, len(draws) + 1, n))
-    S = seeds.shape[1]
-    sol = solve_ik(nominal, np.repeat(targets, S, axis=0), seeds.reshape(N * S, n), settings)
     flat_seeds = seeds.reshape(N * S, n)
+    sol = solve_ik(nominal, np.repeat(targets, S, axis=0), flat_seeds, settings)
     Q = np.where(revolute, sol.joints - 2 * np.pi * np.round((sol.joints - flat_seeds) / (2 * np.pi)), sol.joints)
     inside = ~np.any(_limit_excess(nominal, Q) > 0, axis=1)
-    # Per target: the first start that converged inside the limits, else the first that
-    # converged, else the one that came closest.
     rank = np.where(sol.converged & inside, 0, np.where(sol.converged, 1, 2))
     order = np.where(sol.converged, np.tile(np.arange(S), N), sol.position_error_m + sol.angle_error_rad)
     pick = np.lexsort((order, rank, np.repeat(np.arange(N), S))).reshape(N, S)[:, 0]
-    return Q[pick], sol.converged[pick]
+    return Q[pick], sol.converged[pick], rank[pick]
