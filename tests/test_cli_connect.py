@@ -16,6 +16,7 @@ from pincal.measurements import MeasurementSet
 from pincal.measurements.configurations import read_configurations, read_targets, write_configurations
 from pincal.measurements.datasets import tx60
 from pincal.measurements.measurement_files import DataError, read_measurements
+from pincal.measurements.simulation import floor_box
 
 
 # ---------------------------------------------------------------------- 1. frames
@@ -124,16 +125,17 @@ def test_every_pincal_file_with_joints_feeds_back(tmp_path, capsys):
 
 
 # ---------------------------------------------------------------------- 7. workspace
-def test_z_min_and_box_keep_the_tool_above_the_floor(tmp_path):
+def test_z_min_and_box_keep_the_tool_above_the_floor(tmp_path, capsys):
     """Simulate and select-poses on a UR10 with --z-min keep every tool origin above it; --box bounds all axes."""
     ur10 = pincal.PoeModel.from_pinocchio(load_robot("ur10"), "tool0")
     data = tmp_path / "d.csv"
     assert main(["simulate", "ur10", "--poses", "50", "--z-min", "-100", "--out", str(data), "--quiet"]) == 0
     z = read_measurements(data, ur10).positions[:, 2]
-    assert z.min() >= -0.1 and "tool in the box" in data.read_text()
+    assert z.min() >= -0.1 and "tool origin z >= -0.1 m" in data.read_text()
     free = tmp_path / "free.csv"
-    assert main(["simulate", "ur10", "--poses", "50", "--out", str(free), "--quiet"]) == 0
-    assert read_measurements(free, ur10).positions[:, 2].min() < -0.1  # without it the floor is crossed
+    assert main(["simulate", "ur10", "--poses", "50", "--z-min", "none", "--out", str(free)]) == 0
+    assert read_measurements(free, ur10).positions[:, 2].min() < -0.1  # without a floor it is crossed
+    assert "random poses anywhere inside the joint limits" in capsys.readouterr().err
     out = tmp_path / "sel.csv"
     box = ["--box", "-800", "-800", "0", "800", "800", "1200"]
     assert main(["select-poses", "ur10", "--k", "20", "--n-candidates", "300", *box, "--out", str(out)]) == 0
@@ -143,6 +145,25 @@ def test_z_min_and_box_keep_the_tool_above_the_floor(tmp_path):
     bad = ["simulate", "--configurations", str(out), "--z-min", "5000", "--out", str(tmp_path / "x.csv")]
     assert main(["simulate", "ur10", *bad[1:]]) == 2
     assert main(["select-poses", "--k", "3", "--box", "0", "0", "0", "0", "1", "1", "--out", str(tmp_path / "y")]) == 2
+
+
+def test_random_poses_stay_above_the_robots_floor_by_default(tmp_path, capsys):
+    """Without --z-min or --box, random poses keep the tool above the root frame's xy plane, and say so."""
+    ur5 = pincal.PoeModel.from_pinocchio(load_robot("ur5"), "tool0")
+    out = tmp_path / "sel.csv"
+    assert main(["select-poses", "ur5", "--k", "8", "--n-candidates", "60", "--out", str(out)]) == 0
+    assert "tool origin z >= 0 mm (base frame), above the robot's floor" in capsys.readouterr().out
+    assert ur5.forward(read_configurations(out, ur5).joints)[:, 2, 3].min() >= 0
+    data = tmp_path / "d.csv"
+    assert main(["simulate", "ur5", "--poses", "20", "--out", str(data)]) == 0
+    assert "--z-min none for no limit" in capsys.readouterr().err
+    assert read_measurements(data, ur5).positions[:, 2].min() >= 0 and "tool origin z >= 0 m" in data.read_text()
+    tx60_floor = floor_box(tx60())  # base frame: the shoulder, 375 mm above base_link's floor
+    assert tx60_floor is not None and tx60_floor[0][2] == pytest.approx(-0.375, abs=1e-9)
+    model = load_robot("tx60")
+    placement = pin.SE3(pin.rpy.rpyToMatrix(np.pi / 2, 0, 0), np.zeros(3))
+    model.addFrame(pin.Frame("tilted", 0, 0, placement, pin.FrameType.OP_FRAME))
+    assert floor_box(pincal.PoeModel.from_pinocchio(model, "flange", "tilted")) is None  # no floor height there
 
 
 # ---------------------------------------------------------------------- 4, 6, 8

@@ -80,9 +80,10 @@ def add_workspace_arguments(parser: argparse.ArgumentParser) -> None:
     """``--z-min`` and ``--box``: where the tool origin may go, in the base frame [mm]."""
     parser.add_argument(
         "--z-min",
-        type=float,
-        metavar="MM",
-        help="lowest tool-origin height in the base frame [mm], e.g. the floor or table (default: no limit)",
+        type=_height_value,
+        metavar="MM|none",
+        help="lowest tool-origin height in the base frame [mm], e.g. the floor or table; 'none': no limit "
+        "(default for random poses, without --box: the robot's floor, the xy plane of its root frame)",
     )
     parser.add_argument(
         "--box",
@@ -93,9 +94,16 @@ def add_workspace_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _height_value(text: str) -> float:
+    """A ``--z-min``: a finite height [mm], or ``none`` (no limit: minus infinity)."""
+    if text.strip().lower() == "none":
+        return -np.inf
+    return _number(text, float, np.isfinite, "expected a finite height [mm] or 'none'")
+
+
 def workspace_from_arguments(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray] | None:
-    """The ``(lower, upper)`` box [m] that ``--box`` and ``--z-min`` give, or None when neither is."""
-    if args.box is None and args.z_min is None:
+    """The ``(lower, upper)`` box [m] that ``--box`` and ``--z-min`` give, or None when neither is (or ``none``)."""
+    if args.box is None and (args.z_min is None or args.z_min == -np.inf):
         return None
     lower, upper = np.full(3, -np.inf), np.full(3, np.inf)
     if args.box is not None:
@@ -104,19 +112,39 @@ def workspace_from_arguments(args: argparse.Namespace) -> tuple[np.ndarray, np.n
         if not np.all(np.isfinite(corners)) or np.any(lower >= upper):
             raise InputError(f"--box {' '.join(f'{v:g}' for v in args.box)}: expected X0 Y0 Z0 below X1 Y1 Z1 [mm]")
     if args.z_min is not None:
-        if not np.isfinite(args.z_min):
-            raise InputError(f"--z-min {args.z_min}: expected a finite height [mm]")
         lower[2] = max(lower[2], args.z_min * 1e-3)
         if lower[2] >= upper[2]:
             raise InputError(f"--z-min {args.z_min:g} mm: at or above the top of --box ({upper[2] * 1e3:g} mm)")
     return lower, upper
 
 
+def random_workspace(args: argparse.Namespace, poe: PoeModel) -> tuple[tuple[np.ndarray, np.ndarray] | None, str]:
+    """The workspace of random poses: ``--box``/``--z-min``, else the robot's floor; and a line saying which.
+
+    Without either option the tool origin stays above the robot's floor
+    (:func:`pincal.measurements.simulation.floor_box`), and the line says so and how to change it.
+    """
+    from pincal.measurements.simulation import floor_box
+
+    given = workspace_from_arguments(args)
+    if given is not None or args.box is not None or args.z_min is not None:
+        return given, "" if given is None else describe_workspace(given)
+    floor = floor_box(poe)
+    if floor is None:
+        return None, (
+            f"no default floor: the base frame {poe.base_frame!r} is tilted from the root frame (give --z-min or --box)"
+        )
+    return floor, (
+        f"{describe_workspace(floor)}, above the robot's floor (the xy plane of its root frame; "
+        "the default: --z-min MM or --box to change it, --z-min none for no limit)"
+    )
+
+
 def describe_workspace(box: tuple[np.ndarray, np.ndarray]) -> str:
     """``tool origin z >= -300 mm`` or the box's corners, in mm (base frame)."""
     lower, upper = box
     if np.all(np.isinf(lower[:2])) and np.all(np.isinf(upper)):
-        return f"tool origin z >= {lower[2] * 1e3:g} mm (base frame)"
+        return f"tool origin z >= {lower[2] * 1e3 + 0.0:g} mm (base frame)"
     lo = ", ".join(f"{v * 1e3:g}" for v in lower)
     hi = ", ".join(f"{v * 1e3:g}" for v in upper)
     return f"tool origin in the box ({lo})..({hi}) mm (base frame)"

@@ -12,6 +12,7 @@ from pincal.cli.common import (
     describe_workspace,
     note_ignored_columns,
     poe_from_arguments,
+    random_workspace,
     seed_value,
     workspace_from_arguments,
 )
@@ -45,9 +46,12 @@ def cmd_select_poses(args: argparse.Namespace) -> int:
         if args.n_candidates < 1:
             raise InputError(f"--n-candidates {args.n_candidates}: need at least 1")
         rng = np.random.default_rng(args.seed)
+        box, where = random_workspace(args, poe)
+        print(f"random candidates: {where}" if where else "random candidates anywhere inside the joint limits")
         candidates = configurations_in_box(poe, args.n_candidates, rng, box)
         numbers = np.arange(len(candidates))
-        source = f"{args.n_candidates} random configurations inside the joint limits{where} (seed {args.seed})"
+        inside = f", {describe_workspace(box)}" if box is not None else ""
+        source = f"{args.n_candidates} random configurations inside the joint limits{inside} (seed {args.seed})"
     if args.k > len(candidates):
         raise InputError(f"--k {args.k}: more than the {len(candidates)} candidates")
     selection = select_poses(

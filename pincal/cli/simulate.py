@@ -11,6 +11,7 @@ from pincal.cli.common import (
     describe_workspace,
     note_ignored_columns,
     poe_from_arguments,
+    random_workspace,
     seed_value,
     workspace_from_arguments,
 )
@@ -61,6 +62,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         )
     is_tx60 = not args.urdf and label == "tx60"
     limits = np.radians(TX60_CAMPAIGN_JOINT_RANGE_DEG)
+    workspace = box
+    if given is None and is_tx60 and args.box is None and args.z_min is None:
+        workspace = TX60_CAMPAIGN_BOX  # the embedded data's: `pincal simulate --out x.csv` reproduces it
+    elif given is None:
+        workspace, where = random_workspace(args, poe)
+        _info(args, f"random poses: {where}" if where else "random poses anywhere inside the joint limits")
     if given is not None and box is not None:
         outside = ~tool_in_box(poe, given, box)
         if outside.any():
@@ -74,7 +81,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         n_poses=n_poses,
         seed=args.seed,
         noise=TrackerNoise(args.noise_mm * 1e-3, float(np.radians(args.noise_deg))),
-        workspace=box if box is not None else (TX60_CAMPAIGN_BOX if is_tx60 else None),
+        workspace=workspace,
         joint_bounds=(-limits, limits) if is_tx60 else None,
         orientation=not args.position_only,
         n_outliers=args.outliers,

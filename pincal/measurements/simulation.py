@@ -166,6 +166,31 @@ def configurations_in_box(
     return np.vstack(found)[:n]
 
 
+def floor_box(poe: PoeModel) -> tuple[Array, Array] | None:
+    """Where the tool origin may go above the robot's floor, as a box in the base frame {S} [m].
+
+    The floor is the xy plane of the model's root frame (the frame the URDF's root link, the
+    robot's foot, stands on): the box is ``z >= -h`` in {S}, ``h`` the height of {S} above that
+    plane (0 when {S} is the root frame, 0.375 m for the TX60's shoulder), unbounded otherwise.
+    None when {S}'s z axis is not the root frame's (a tilted base frame, where a floor is not a
+    height in {S}).
+    """
+    data = poe.model.createData()
+    pin.framesForwardKinematics(poe.model, data, poe.locked_q)
+    base = data.oMf[poe.model.getFrameId(poe.base_frame)]
+    if abs(base.rotation[2, 2] - 1.0) > 1e-9:
+        return None
+    return np.array([-np.inf, -np.inf, 0.0 - base.translation[2]]), np.full(3, np.inf)
+
+
+def describe_box(box: tuple[ArrayLike, ArrayLike]) -> str:
+    """``tool origin z >= -0.3 m`` (a floor only) or the box's corners [m], base frame."""
+    lower, upper = (np.asarray(c, dtype=float) for c in box)
+    if np.all(np.isinf(lower[:2])) and np.all(np.isinf(upper)):
+        return f"tool origin z >= {lower[2] + 0.0:.4g} m"
+    return f"tool in the box {np.round(lower, 3).tolist()}..{np.round(upper, 3).tolist()} m"
+
+
 def tool_in_box(poe: PoeModel, Q: ArrayLike, box: tuple[ArrayLike, ArrayLike]) -> np.ndarray:
     """``(N,)`` which configurations put the tool origin inside ``box`` (lower, upper corners [m], base frame)."""
     lower, upper = (np.asarray(c, dtype=float) for c in box)
@@ -263,8 +288,7 @@ def simulate_campaign(
     if joint_bounds is not None:
         parts.append("joints drawn in restricted ranges")
     if workspace is not None:
-        lo, hi = (np.asarray(c, dtype=float) for c in workspace)
-        parts.append(f"tool in the box {np.round(lo, 3).tolist()}..{np.round(hi, 3).tolist()} m")
+        parts.append(describe_box(workspace))
     if n_outliers:
         parts.append(f"{n_outliers} outliers of {outlier_m * 1e3:g} mm")
     if compliance_rad_per_nm is not None:
