@@ -72,6 +72,25 @@ def yourdfpy_tool_poses(urdf: Path, poe: pincal.PoeModel, Q: np.ndarray) -> np.n
     return out
 
 
+@pytest.mark.parametrize("robot", ["tx60", "panda", "ur5"])
+def test_urdf_structure_is_the_one_yourdfpy_reads(robot):
+    """The export's own URDF reading (lxml) gives yourdfpy's parent links, types, child joints and mesh names."""
+    import yourdfpy
+
+    from pincal.output.export import _urdf_structure
+
+    path = pincal.robot_urdf_path(robot)
+    theirs = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False)
+    ours = _urdf_structure(path)
+    assert ours.parent_link == {j.name: j.parent for j in theirs.robot.joints}
+    assert ours.joint_type == {j.name: j.type for j in theirs.robot.joints}
+    assert ours.joint_of_child == {j.child: j.name for j in theirs.robot.joints}
+    shapes = [s for link in theirs.robot.links for s in link.visuals + link.collisions]
+    meshes = [s.geometry.mesh.filename for s in shapes if s.geometry is not None and s.geometry.mesh is not None]
+    assert ours.mesh_paths == tuple(dict.fromkeys(meshes))
+    assert len(ours.parent_link) >= 6
+
+
 # ---------------------------------------------------------------------- Pinocchio model
 @pytest.mark.parametrize("error_model", ["poe42", "revolute"])
 def test_to_pinocchio_reproduces_calibrated_models(error_model):
@@ -261,7 +280,7 @@ def test_bad_exports_are_refused_and_leave_no_file(tmp_path, monkeypatch):
     def broken(path):
         raise InputError(f"{path}: simulated failure")
 
-    monkeypatch.setattr("pincal.output.export._yourdfpy_load", broken)
+    monkeypatch.setattr("pincal.output.export._load_checked", lambda *args: broken(args[0]))
     with pytest.raises(InputError, match="simulated failure"):
         export_urdf(result, source, tmp_path / "y.urdf")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.urdf"]

@@ -8,9 +8,11 @@ frame is the one nearest the original (:meth:`PoeModel.calibrated_joint_frames`:
 rotation that carries the old axis onto the new one, the old origin projected onto the new
 axis line), so visuals and inertias stay where they were.
 
-yourdfpy reads the structure (which link each joint hangs from) and checks that the output
-parses. Its writer is not used: it re-serialises every origin through Euler angles, drops
-comments and rewrites ``package://`` mesh paths to absolute ones.
+lxml reads the structure (which link each joint hangs from, the mesh file names). yourdfpy's
+writer is not used: it re-serialises every origin through Euler angles, drops comments and
+rewrites ``package://`` mesh paths to absolute ones; nor is its reader (importing it, with
+trimesh and networkx, takes a second): the written files are checked by reloading them in
+Pinocchio, whose URDF reader is the one that built the calibrated model.
 
 The parts of the export live in their own modules: :mod:`pincal.output.urdf_text` edits the URDF's
 text and formats its numbers (``rpy_from_matrix``, ``matrix_from_rpy``);
@@ -206,8 +208,8 @@ def export_urdf(
     computed through Pinocchio's frame placements, so that fixed joints and links between chain
     joints keep theirs. Numbers are written at full round-trip precision (``repr``); angles as
     URDF roll-pitch-yaw (:func:`rpy_from_matrix`). Both files are first written to temporary
-    files, reloaded in Pinocchio and checked against the model (within :data:`ROUND_TRIP_TOL`),
-    parsed by yourdfpy, then renamed into place; the input is never modified.
+    files, reloaded in Pinocchio (the URDF with its sidecar) and checked against the model
+    (within :data:`ROUND_TRIP_TOL`), then renamed into place; the input is never modified.
 
     Args:
         result: an ``IdentificationResult``, a ``LoadedCalibration`` or a calibrated ``PoeModel``.
@@ -265,7 +267,6 @@ def export_urdf(
         position, angle = deviation.max_mm * 1e-3, math.radians(deviation.max_deg or 0.0)
         if max(position, angle) > ROUND_TRIP_TOL:
             raise ExportError(f"the written URDF misses the model by {position:.3g} m, {angle:.3g} rad; please report")
-        _yourdfpy_load(staged[urdf_out])
         reload = 0.0 if calibrated.compliance is None else model_deviation(calibrated, restored, n_samples, seed).max_mm
         return position, angle, reload * 1e-3
 
@@ -321,7 +322,7 @@ def _same_chain(calibrated: PoeModel, model_in: pin.Model, urdf_in: Path) -> Poe
 
 @dataclass(frozen=True)
 class _UrdfStructure:
-    """Parent link and type of each URDF joint, and the joint each link hangs from (from yourdfpy)."""
+    """Parent link and type of each URDF joint, and the joint each link hangs from."""
 
     parent_link: dict[str, str]
     joint_type: dict[str, str]
@@ -335,30 +336,31 @@ class _UrdfStructure:
 
 
 def _urdf_structure(path: Path) -> _UrdfStructure:
-    robot = _yourdfpy_load(path).robot
-    shapes = [s for link in robot.links for s in link.visuals + link.collisions]
-    meshes = [s.geometry.mesh.filename for s in shapes if s.geometry is not None and s.geometry.mesh is not None]
-    return _UrdfStructure(
-        parent_link={j.name: j.parent for j in robot.joints},
-        joint_type={j.name: j.type for j in robot.joints},
-        joint_of_child={j.child: j.name for j in robot.joints},
-        mesh_paths=tuple(dict.fromkeys(meshes)),
-    )
-
-
-def _yourdfpy_load(path: Path) -> Any:
-    import yourdfpy
+    """The joints' parent and child links and types, and the mesh file names (per link: visuals, collisions)."""
+    from lxml import etree
 
     try:
-        return yourdfpy.URDF.load(
-            str(path),
-            build_scene_graph=False,
-            build_collision_scene_graph=False,
-            load_meshes=False,
-            load_collision_meshes=False,
-        )
-    except Exception as exc:  # yourdfpy raises whatever its parser meets
-        raise InputError(f"{path}: yourdfpy cannot read it ({type(exc).__name__}: {exc})") from exc
+        robot = etree.fromstring(path.read_bytes(), etree.XMLParser(resolve_entities=False, no_network=True))
+    except (OSError, etree.XMLSyntaxError) as exc:
+        raise InputError(f"{path}: not a readable XML file ({exc})") from exc
+    joints = robot.findall("joint")
+
+    def link(joint: Any, tag: str) -> str:
+        element = joint.find(tag)
+        return "" if element is None else str(element.get("link", ""))
+
+    meshes = [
+        mesh.get("filename", "")
+        for link in robot.findall("link")
+        for shape in link.findall("visual") + link.findall("collision")
+        for mesh in shape.findall("geometry/mesh")
+    ]
+    return _UrdfStructure(
+        parent_link={j.get("name", ""): link(j, "parent") for j in joints},
+        joint_type={j.get("name", ""): j.get("type", "") for j in joints},
+        joint_of_child={link(j, "child"): j.get("name", "") for j in joints},
+        mesh_paths=tuple(dict.fromkeys(meshes)),
+    )
 
 
 def _new_origins(target: PoeModel, model_in: pin.Model, urdf: _UrdfStructure) -> dict[str, pin.SE3]:
