@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from matplotlib.patches import StepPatch
 
 import pincal.view.plots as plots
 from pincal.identification import calibrate
@@ -32,22 +33,34 @@ def figures(monkeypatch):
     save = plots.save_figure
 
     def keep(fig, path):
+        written = save(fig, path)  # drawn once: the tick labels are those of the file
+        shown = [ax for ax in fig.axes if ax.axison]
         captured.append(
             {
                 "suptitle": fig._suptitle.get_text() if fig._suptitle is not None else "",
-                "titles": [ax.get_title() for ax in fig.axes],
-                "ylabels": [ax.get_ylabel() for ax in fig.axes],
-                "xlabels": [ax.get_xlabel() for ax in fig.axes],
-                "yscales": [ax.get_yscale() for ax in fig.axes],
-                "xscales": [ax.get_xscale() for ax in fig.axes],
-                "texts": [t.get_text() for ax in fig.axes for t in ax.texts],
-                "axis_legends": [ax.get_legend() is not None for ax in fig.axes],
+                "titles": [ax.get_title() for ax in shown],
+                "ylabels": [ax.get_ylabel() for ax in shown],
+                "xlabels": [ax.get_xlabel() for ax in shown],
+                "yscales": [ax.get_yscale() for ax in shown],
+                "xscales": [ax.get_xscale() for ax in shown],
+                "texts": [t.get_text() for ax in shown for t in ax.texts]
+                + [t.get_text() for t in fig.texts if t is not fig._suptitle],
+                "axis_legends": [ax.get_legend() is not None for ax in shown],
+                "legend_labels": [t.get_text() for legend in fig.legends for t in legend.get_texts()],
                 "figure_legends": len(fig.legends),
-                "bars": [[(c.get_label(), len(c)) for c in ax.containers] for ax in fig.axes],
-                "collections": [len(ax.collections) for ax in fig.axes],
+                "bars": [[(c.get_label(), len(c)) for c in ax.containers] for ax in shown],
+                "stairs": [[len(s.get_data().values) for s in ax.patches if isinstance(s, StepPatch)] for ax in shown],
+                "collections": [len(ax.collections) for ax in shown],
+                "ticks": [
+                    [t.get_text() for t in axis.get_majorticklabels() if t.get_visible()]
+                    for ax in shown
+                    for axis in (ax.xaxis, ax.yaxis)
+                    if axis.get_tick_params()["labelbottom" if axis is ax.xaxis else "labelleft"]
+                ],
+                "layout_engine": fig.get_layout_engine(),
             }
         )
-        return save(fig, path)
+        return written
 
     monkeypatch.setattr(plots, "save_figure", keep)
     return captured
@@ -73,6 +86,18 @@ def test_write_result_plots_writes_every_figure(results, tmp_path, figures):
         assert "equivalent" not in " ".join(fig["ylabels"] + fig["xlabels"] + fig["titles"] + fig["texts"])
 
 
+def test_figures_lay_out_without_measuring_and_label_every_tick_once(results, tmp_path, figures):
+    """No layout engine, no math text; on every axis the tick labels are distinct plain numbers."""
+    plots.write_result_plots(results["igwo+lm"], tmp_path)
+    plots.write_result_plots(results["lm"], tmp_path)
+    assert len(figures) == 10
+    for fig in figures:
+        assert fig["layout_engine"] is None
+        for labels in fig["ticks"]:
+            assert len(labels) >= 2 and len(set(labels)) == len(labels), labels
+            assert all(float(label.replace("\N{MINUS SIGN}", "-")) is not None for label in labels)  # no "$10^{-2}$"
+
+
 def test_pose_errors_read_on_log_axes_with_their_means(results, tmp_path, figures):
     """Both models on log axes, each model's mean drawn and written, the legend outside the axes."""
     result = results["igwo+lm"]
@@ -85,6 +110,9 @@ def test_pose_errors_read_on_log_axes_with_their_means(results, tmp_path, figure
     assert len(means) == 4 and any(t.endswith(" mm") for t in means) and any(t.endswith(" deg") for t in means)
     before, after = plots._before_after(result, result.validation)
     assert f"mean {before[0].mean():.3g} mm" in means and f"mean {after[0].mean():.3g} mm" in means
+    assert fig["xlabels"][-1] == "row of the validation set (1 to 50, in file order)"  # not the file's rows
+    assert result.chosen == "lm-probe"  # the demo's pack keeps the probe: the legend names it
+    assert "calibrated model (igwo+lm: its lm-probe estimate)" in fig["legend_labels"]
 
 
 def test_histograms_bin_each_model_on_its_own_range(results, tmp_path, figures):
@@ -95,11 +123,13 @@ def test_histograms_bin_each_model_on_its_own_range(results, tmp_path, figures):
     assert fig["xscales"] == ["log", "log"]
     assert fig["xlabels"] == ["position error [mm], log scale", "attitude error [deg], log scale"]
     assert fig["figure_legends"] == 1 and not any(fig["axis_legends"])
-    for containers in fig["bars"]:
-        assert [n for _, n in containers] == [15, 15]
-    _, after = plots._before_after(result, result.validation)
+    assert fig["stairs"] == [[15, 15], [15, 15]]  # one step patch of 15 bins per model and panel
+    before, after = plots._before_after(result, result.validation)
     counts, _ = np.histogram(after[0], bins=np.geomspace(after[0].min() / 1.05, after[0].max() * 1.05, 16))
     assert np.count_nonzero(counts) >= 8
+    # the means are in the titles, above the bars, not written over them
+    assert fig["texts"] == []
+    assert fig["titles"][0] == f"means (dashed): nominal {before[0].mean():.3g} mm, calibrated {after[0].mean():.3g} mm"
 
 
 def test_workspace_figure_plots_both_models_against_distance(results, tmp_path, figures):
@@ -112,27 +142,29 @@ def test_workspace_figure_plots_both_models_against_distance(results, tmp_path, 
 
 
 def test_convergence_states_its_units_and_what_the_global_stage_found(results, tmp_path, figures):
-    """LM cost per step on a log axis; the global stage's gain over its start, or a note that it found none."""
+    """LM cost per step (log over a decade, else its excess in %); the global stage's gain, or a line saying none."""
     result = results["igwo+lm"]
     plots.plot_stage_convergence(result, tmp_path / "a.png")
-    plots.plot_stage_convergence(results["lm"], tmp_path / "b.png")
+    from_nominal = [dataclasses.replace(s, history=np.array([40.0, 2.0, 0.03, 0.029])) for s in results["lm"].stages]
+    plots.plot_stage_convergence(dataclasses.replace(results["lm"], stages=tuple(from_nominal)), tmp_path / "b.png")
     improving = [
         dataclasses.replace(s, history=np.array([2.0, 1.5, 1.2, 1.2])) if s.history_kind == "fitness" else s
         for s in result.stages
     ]
     plots.plot_stage_convergence(dataclasses.replace(result, stages=tuple(improving)), tmp_path / "c.png")
-    two, one, gained = figures
+    seeded, one, gained = figures
     flat = np.ptp(next(s.history for s in result.stages if s.history_kind == "fitness")) == 0
-    if flat:  # the demo's pack, seeded by the LM probe, finds nothing better
-        assert any("found no improvement over its start" in t for t in two["texts"])
-    assert two["ylabels"][1] == "sum of squared residuals, log scale" and two["yscales"][1] == "log"
-    assert "cost in mm², with 1 rad of attitude error counted as 10 mm" in two["titles"][1]
-    assert one["ylabels"] == ["sum of squared residuals, log scale"] and one["xlabels"] == [
-        "accepted Levenberg-Marquardt step"
-    ]
+    assert flat  # the demo's pack, seeded by the LM probe, finds nothing better: a line, not a panel
+    assert len(seeded["titles"]) == 1 and any("igwo: no improvement over its start" in t for t in seeded["texts"])
+    lowest = min(min(s.history) for s in result.stages if s.history_kind == "cost")
+    assert seeded["yscales"] == ["linear"] and seeded["ylabels"] == [f"cost above the lowest ({lowest:.6g}) [%]"]
+    assert "cost in mm², with 1 rad of attitude error counted as 10 mm" in seeded["titles"][0]
+    assert one["ylabels"] == ["sum of squared residuals, log scale"] and one["yscales"] == ["log"]
+    assert one["xlabels"] == ["accepted Levenberg-Marquardt step"] and one["texts"] == []  # no global stage
     assert gained["ylabels"][0].startswith("improvement of the best eq. 13 fitness")
     assert "fitness in mm, with 1 rad of attitude error counted as 10 mm" in gained["titles"][0]
-    assert "Convergence of igwo+lm" in two["suptitle"] and "(SIMULATED data)" in two["suptitle"]
+    assert len(gained["titles"]) == 2 and not any("no improvement" in t for t in gained["texts"])
+    assert "Convergence of igwo+lm" in seeded["suptitle"] and "(SIMULATED data)" in seeded["suptitle"]
 
 
 def test_without_validation_only_identification_plots(results, tmp_path):

@@ -21,6 +21,8 @@ SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
         ("reproduce_paper.py", ["--out", "{tmp}"], "IGWO+LM validation ACPE / noise floor"),
         ("make_default_data.py", ["{tmp}/again.csv"], "simulated"),
         ("benchmark_compliance.py", ["--seeds", "1"], "SIMULATED: mean validation ACPE"),
+        ("benchmark_demo.py", ["--runs", "1"], "pincal demo wall time"),
+        ("make_doc_images.py", ["--out", "{tmp}/p.png"], "SIMULATED data"),
     ],
 )
 def test_script_runs(script, args, expect, tmp_path):

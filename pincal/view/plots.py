@@ -3,50 +3,60 @@
 Every axis says its unit in words; errors are on log axes, where a calibrated model 40 times
 better than the nominal one still reads; legends sit outside the data; every figure whose data
 are simulated says so in its title.
+
+The figures lay themselves out without measuring their text (:mod:`pincal.view.figures`: a
+fixed grid of axes with margins in inches, plain tick labels, no layout engine), so drawing one
+is a single pass of the Agg renderer.
 """
 
 from __future__ import annotations
 
 import math
+import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.ticker import MaxNLocator
 
-matplotlib.use("Agg")  # files only, no screen
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.axes import Axes  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.ticker import MaxNLocator  # noqa: E402
-
-from pincal.files import replaced_on_success  # noqa: E402
-from pincal.identification.metrics import per_pose_errors  # noqa: E402
-from pincal.identification.result import IdentificationResult, StageResult  # noqa: E402
-from pincal.measurements.sets import MeasurementSet  # noqa: E402
+from pincal.identification.metrics import per_pose_errors
+from pincal.identification.result import IdentificationResult, StageResult
+from pincal.measurements.sets import MeasurementSet
+from pincal.view.figures import (
+    FixedLayout,
+    axes_title,
+    legend_below,
+    linear_ticks,
+    log_ticks,
+    place_labels,
+    save_figure,
+    value_scale,
+)
 
 NOMINAL_COLOUR = "#d95f02"
 CALIBRATED_COLOUR = "#1b9e77"
 
-
-def save_figure(fig: Figure, path: str | Path) -> Path:
-    """Write a figure as PNG whole or not at all (temporary file, then rename), and close it."""
-    path = Path(path)
-    # savefig takes the format from the temporary name's suffix
-    with replaced_on_success(path, prefix="tmp", suffix=".png") as tmp:
-        try:
-            fig.savefig(tmp, dpi=110, bbox_inches="tight")
-        finally:
-            plt.close(fig)
-    return path
+#: Per-row errors of one set, as :func:`pincal.identification.metrics.per_pose_errors` returns them:
+#: ``(position [mm], attitude [deg] or None)``.
+Errors = tuple
 
 
+# ---------------------------------------------------------------------- what the figures show
 def _label(mset: MeasurementSet, name: str) -> str:
     return f"{name} set, {len(mset)} rows" + (" (SIMULATED data)" if mset.is_simulated else "")
 
 
-def _before_after(result: IdentificationResult, mset: MeasurementSet) -> tuple[tuple, tuple]:
+def _calibrated_label(result: IdentificationResult) -> str:
+    """``calibrated model (igwo+lm)``, naming the stage whose estimate is the result when it is not the method."""
+    if result.chosen == result.method:
+        return f"calibrated model ({result.method})"
+    if result.chosen == "nominal":
+        return f"calibrated model ({result.method}: the nominal model kept)"
+    return f"calibrated model ({result.method}: its {result.chosen} estimate)"
+
+
+def _before_after(result: IdentificationResult, mset: MeasurementSet) -> tuple[Errors, Errors]:
     """Per-row errors of the nominal and the calibrated model, as the report counts them.
 
     Both are evaluated by the result's calibration problem on these rows: the nominal model with
@@ -78,94 +88,101 @@ def _positive(values: np.ndarray) -> np.ndarray:
     return np.maximum(values, floor)
 
 
-def _legend_below(fig: Figure, ax: Axes, ncol: int = 4) -> None:
-    """One legend for the figure, below its axes (outside the data)."""
-    handles, labels = ax.get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=8, frameon=False)
-
-
+# ---------------------------------------------------------------------- per-pose errors
 def plot_pose_errors(result: IdentificationResult, path: str | Path, which: str = "validation") -> Path:
     """Per-pose position [mm] and attitude [deg] errors before and after calibration (paper Figs. 4-5).
 
     Log axes, so that the calibrated model's errors (often 40 times smaller) read as well as the
-    nominal one's; a dashed line and its value mark each model's mean.
+    nominal one's; a dashed line and its value mark each model's mean. The x axis counts the
+    rows of the set (identification or validation) in their file order, 1 first.
     """
     mset, name = _chosen_set(result, which)
-    before, after = _before_after(result, mset)
+    return _pose_errors_figure(result, mset, name, _before_after(result, mset), path)
+
+
+def _pose_errors_figure(
+    result: IdentificationResult, mset: MeasurementSet, name: str, errors: tuple[Errors, Errors], path: str | Path
+) -> Path:
+    before, after = errors
     rows = 2 if before[1] is not None else 1
-    fig, axes = plt.subplots(rows, 1, figsize=(9, 2.9 * rows + 0.6), squeeze=False, layout="constrained")
+    layout = FixedLayout(9.0, 2.6 * rows + 1.35, rows=rows, left=0.95, right=1.35, top=0.4, bottom=0.95, hgap=0.3)
+    fig, axes = layout.figure()
     index = np.arange(1, len(mset) + 1)
     for k, ax in enumerate(axes[:, 0]):
         ylabel, unit = _QUANTITIES[k]
-        for errors, colour, marker, label in (
+        shown = []
+        for values, colour, marker, label in (
             (before[k], NOMINAL_COLOUR, "o", "nominal model"),
-            (after[k], CALIBRATED_COLOUR, "s", f"calibrated model ({result.method})"),
+            (after[k], CALIBRATED_COLOUR, "s", _calibrated_label(result)),
         ):
-            values = np.asarray(errors, dtype=float)
-            ax.plot(index, _positive(values), marker + "-", ms=2.5, lw=0.7, color=colour, label=label)
+            values = np.asarray(values, dtype=float)
+            shown.append(_positive(values))
+            ax.plot(index, shown[-1], marker + "-", ms=2.5, lw=0.7, color=colour, label=label)
             mean = float(values.mean())
             ax.axhline(mean, color=colour, ls="--", lw=1.0)
-            ax.annotate(
-                f"mean {mean:.3g} {unit}",
-                (1.0, mean),
-                xycoords=("axes fraction", "data"),
-                xytext=(4, 0),
-                textcoords="offset points",
-                va="center",
-                fontsize=8,
-                color=colour,
-            )
-        ax.set_yscale("log")
+            ax.text(1.006, mean, f"mean {mean:.3g} {unit}", transform=ax.get_yaxis_transform(), va="center",
+                    fontsize=8, color=colour)  # fmt: skip
+        log_ticks(ax, "y", np.concatenate(shown))
         ax.set_ylabel(ylabel + ", log scale")
         ax.set_xlim(0, len(mset) + 1)
-        ax.grid(alpha=0.3, which="both")
-    axes[-1, 0].set_xlabel("pose (row of the measurement file)")
-    axes[0, 0].set_title(f"Errors per pose, {_label(mset, name)}", fontsize=10)
-    _legend_below(fig, axes[0, 0])
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True, nbins=6))
+        ax.grid(alpha=0.3, axis="y")
+        place_labels(fig, ax)
+        if k < rows - 1:
+            ax.tick_params(labelbottom=False)
+    axes[-1, 0].set_xlabel(f"row of the {name} set (1 to {len(mset)}, in file order)")
+    axes_title(axes[0, 0], f"Errors per pose, {_label(mset, name)}", fontsize=10)
+    legend_below(fig, axes[0, 0])
     return save_figure(fig, path)
 
 
+# ---------------------------------------------------------------------- histograms
 def plot_error_histograms(result: IdentificationResult, path: str | Path, which: str = "validation") -> Path:
     """Histograms of position [mm] and attitude [deg] errors, each model with its own bins, on a log axis.
 
     Each model's errors are binned between their own smallest and largest value (log-spaced
-    bins), so the calibrated model's narrow distribution is resolved as finely as the nominal one.
+    bins), so the calibrated model's narrow distribution is resolved as finely as the nominal
+    one. A dashed line marks each model's mean; the panel's title gives both means.
     """
     mset, name = _chosen_set(result, which)
-    before, after = _before_after(result, mset)
+    return _histograms_figure(result, mset, name, _before_after(result, mset), path)
+
+
+def _histograms_figure(
+    result: IdentificationResult, mset: MeasurementSet, name: str, errors: tuple[Errors, Errors], path: str | Path
+) -> Path:
+    before, after = errors
     cols = 2 if before[1] is not None else 1
-    fig, axes = plt.subplots(1, cols, figsize=(5 * cols, 3.6), squeeze=False, layout="constrained")
+    layout = FixedLayout(5.0 * cols, 3.9, cols=cols, left=0.75, right=0.2, top=0.75, bottom=0.95, wgap=0.8)
+    fig, axes = layout.figure()
     for k, ax in enumerate(axes[0]):
         xlabel, unit = _QUANTITIES[k]
-        for errors, colour, label in (
+        means, shown = [], []
+        for values, colour, label in (
             (before[k], NOMINAL_COLOUR, "nominal model"),
-            (after[k], CALIBRATED_COLOUR, f"calibrated model ({result.method})"),
+            (after[k], CALIBRATED_COLOUR, _calibrated_label(result)),
         ):
-            raw = np.asarray(errors, dtype=float)
-            values = _positive(raw)  # a log axis cannot show an exact zero
-            bins = np.geomspace(values.min() / 1.05, values.max() * 1.05, 16)
-            ax.hist(values, bins=bins, color=colour, alpha=0.65, label=label)
+            raw = np.asarray(values, dtype=float)
+            positive = _positive(raw)  # a log axis cannot show an exact zero
+            bins = np.geomspace(positive.min() / 1.05, positive.max() * 1.05, 16)
+            shown.append(bins)
+            counts, _ = np.histogram(positive, bins=bins)
+            ax.stairs(counts, bins, fill=True, color=colour, alpha=0.65, label=label)  # one patch, not 15 bars
             mean = float(raw.mean())  # the data's mean, as the per-pose figure prints it
             ax.axvline(mean, color=colour, ls="--", lw=1.0)
-            ax.annotate(
-                f"mean\n{mean:.3g} {unit}",
-                (mean, 1.0),
-                xycoords=("data", "axes fraction"),
-                xytext=(3, -3),
-                textcoords="offset points",
-                va="top",
-                fontsize=7,
-                color=colour,
-            )
-        ax.set_xscale("log")
+            means.append(f"{mean:.3g} {unit}")
+        log_ticks(ax, "x", np.concatenate(shown), max_labels=6)
         ax.set_xlabel(xlabel + ", log scale")
         ax.set_ylabel("poses")
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))
-    fig.suptitle(f"Error histograms, {_label(mset, name)}", fontsize=10)
-    _legend_below(fig, axes[0, 0])
+        place_labels(fig, ax, y_left=0.45)
+        axes_title(ax, f"means (dashed): nominal {means[0]}, calibrated {means[1]}")
+    fig.suptitle(f"Error histograms, {_label(mset, name)}", fontsize=10, y=1 - 0.12 / layout.height, va="top")
+    legend_below(fig, axes[0, 0])
     return save_figure(fig, path)
 
 
+# ---------------------------------------------------------------------- workspace
 def plot_workspace_errors(result: IdentificationResult, path: str | Path) -> Path:
     """Position error [mm] of both models against the tool's distance [m] from the base frame {S}, every row.
 
@@ -175,18 +192,26 @@ def plot_workspace_errors(result: IdentificationResult, path: str | Path) -> Pat
     sets = [("identification", result.identification)]
     if result.validation is not None:
         sets.append(("validation", result.validation))
-    fig, ax = plt.subplots(figsize=(8, 4.2), layout="constrained")
-    for name, mset in sets:
+    return _workspace_figure(result, [(name, mset, _before_after(result, mset)) for name, mset in sets], path)
+
+
+def _workspace_figure(
+    result: IdentificationResult, sets: Sequence[tuple[str, MeasurementSet, tuple[Errors, Errors]]], path: str | Path
+) -> Path:
+    fig, axes = FixedLayout(8.0, 4.6, left=0.95, right=0.25, top=0.4, bottom=1.15).figure()
+    ax = axes[0, 0]
+    shown = []
+    for name, mset, (before, after) in sets:
         distance = np.linalg.norm(result.model.forward(mset.joints)[:, :3, 3], axis=1)
-        before, after = _before_after(result, mset)
         for errors, colour, model in (
             (before[0], NOMINAL_COLOUR, "nominal"),
             (after[0], CALIBRATED_COLOUR, "calibrated"),
         ):
             filled = name == "identification"
+            shown.append(_positive(np.asarray(errors, dtype=float)))
             ax.scatter(
                 distance,
-                _positive(np.asarray(errors, dtype=float)),
+                shown[-1],
                 s=14,
                 marker="o" if model == "nominal" else "s",
                 facecolors=colour if filled else "none",
@@ -194,16 +219,18 @@ def plot_workspace_errors(result: IdentificationResult, path: str | Path) -> Pat
                 linewidths=0.8,
                 label=f"{model} model, {name} rows",
             )
-    ax.set_yscale("log")
+    log_ticks(ax, "y", np.concatenate(shown))
     ax.set_xlabel("distance of the tool from the base frame {S} [m]")
     ax.set_ylabel("position error [mm], log scale")
-    ax.grid(alpha=0.3, which="both")
+    ax.grid(alpha=0.3)
+    place_labels(fig, ax)
     simulated = " (SIMULATED data)" if result.identification.is_simulated else ""
-    ax.set_title(f"Position error across the workspace, {result.method}{simulated}", fontsize=10)
-    _legend_below(fig, ax, ncol=2)
+    axes_title(ax, f"Position error across the workspace, {result.method}{simulated}", fontsize=10)
+    legend_below(fig, ax, ncol=2)
     return save_figure(fig, path)
 
 
+# ---------------------------------------------------------------------- convergence
 def _cost_units(result: IdentificationResult, squared: bool) -> str:
     """The unit of eq. 13's fitness (or of the LM cost, ``squared``) in words."""
     weighting = result.weighting
@@ -219,16 +246,18 @@ def plot_convergence(
     title: str = "Convergence of the global stage",
     ylabel: str = "best eq. 13 fitness [mm, 1 rad counted as 10 mm]",
 ) -> Path:
-    """Best fitness per iteration of one or more runs (e.g. GWO against IGWO), log axis."""
-    fig, ax = plt.subplots(figsize=(7, 4.4), layout="constrained")
+    """Best fitness per iteration of one or more runs (e.g. GWO against IGWO); a log axis where they span a decade."""
+    fig, axes = FixedLayout(7.0, 4.6, left=1.0, top=0.45, bottom=1.0).figure()
+    ax = axes[0, 0]
     for name, h in histories.items():
         ax.plot(np.arange(len(h)), h, label=name)
     ax.set_xlabel("iteration")
-    ax.set_ylabel(ylabel)
-    ax.set_yscale("log")
-    ax.grid(alpha=0.3, which="both")
-    ax.set_title(title, fontsize=10)
-    _legend_below(fig, ax, ncol=2)
+    log = value_scale(ax, np.concatenate([np.asarray(h, dtype=float) for h in histories.values()]))
+    ax.set_ylabel(ylabel + (", log scale" if log else ""))
+    ax.grid(alpha=0.3)
+    place_labels(fig, ax, y_left=0.75)
+    axes_title(ax, title, fontsize=10)
+    legend_below(fig, ax, ncol=2)
     return save_figure(fig, path)
 
 
@@ -243,8 +272,8 @@ def plot_method_bars(
     names = list(values)
     x = np.arange(len(names))
     width = 0.38 if reference else 0.7
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
-    for k, (ax, unit) in enumerate(zip(axes, ["ACPE [mm]", "ACAE [deg]"], strict=True)):
+    fig, axes = FixedLayout(11.0, 4.0, cols=2, left=0.8, top=0.5, bottom=0.9, wgap=0.9).figure()
+    for k, (ax, unit) in enumerate(zip(axes[0], ["ACPE [mm]", "ACAE [deg]"], strict=True)):
         ours = [np.nan if values[n][k] is None else values[n][k] for n in names]
         ax.bar(x - (width / 2 if reference else 0), ours, width, color=CALIBRATED_COLOUR, label="pincal")
         if reference:
@@ -254,79 +283,117 @@ def plot_method_bars(
         ax.set_ylabel(unit)
         ax.grid(alpha=0.3, axis="y")
         ax.legend(fontsize=8)
-    fig.suptitle(title, fontsize=10)
+        place_labels(fig, ax, y_left=0.6)
+    fig.suptitle(title, fontsize=10, y=1 - 0.12 / 4.0, va="top")
     return save_figure(fig, path)
 
 
 def plot_stage_convergence(result: IdentificationResult, path: str | Path) -> Path:
     """Convergence of a calibration: each LM run's cost per step, and what the global stage gained.
 
-    Right (or only) panel: least-squares cost per accepted Levenberg-Marquardt step on a log
-    axis, for the LM probe and the refinement, start and end values written. Left panel (when
-    the method has a global stage): the best eq. 13 fitness of the grey-wolf pack relative to
-    its start [%] per iteration, or, when it never improved on its start (a pack seeded with
-    the LM probe's estimate often does not), a note saying so with the fitness it kept. Units
-    follow :attr:`IdentificationResult.weighting` and are stated in words.
+    Right (or only) panel: least-squares cost per accepted Levenberg-Marquardt step, for the LM
+    probe and the refinement, start and end values written; on a log axis when the costs span
+    more than a factor of 10, else on a linear one (a log axis over a 0.003 % change has no
+    distinct tick labels). Left panel, only when the method's global stage improved on its
+    start: the grey-wolf pack's best eq. 13 fitness relative to its start [%] per iteration;
+    when it did not (a pack seeded with the LM probe's estimate often does not), one line under
+    the title says so with the fitness it kept. Units follow
+    :attr:`IdentificationResult.weighting` and are stated in words.
     """
     global_stages = [s for s in result.stages if s.history_kind == "fitness"]
     lm_stages = [s for s in result.stages if s.history_kind == "cost"]
-    panels = [p for p in (global_stages, lm_stages) if p]
-    fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 4.0), squeeze=False, layout="constrained")
-    for ax, stages in zip(axes[0], panels, strict=True):
-        if stages[0].history_kind == "fitness":
-            seeded = any(s.name == "lm-probe" for s in result.stages)
-            _global_panel(ax, stages, _cost_units(result, squared=False), seeded)
+    improved = [s for s in global_stages if _gain(s).max() > 1e-9]
+    panels: list[tuple[str, list[StageResult]]] = [("global", improved)] if improved else []
+    if lm_stages:
+        panels.append(("lm", lm_stages))
+    width = 6.0 * max(len(panels), 1)
+    seeded = any(t.name == "lm-probe" for t in result.stages)
+    notes = [
+        line
+        for s in global_stages
+        if s not in improved
+        for line in textwrap.wrap(_no_gain_note(s, seeded), width=int(width * 16))
+    ]
+    line = 0.16  # [inch] per line of 8-point text
+    layout = FixedLayout(width, 4.0 + line * len(notes), cols=max(len(panels), 1), left=1.0,
+                         top=0.85 + line * len(notes), bottom=0.95, wgap=1.1)  # fmt: skip
+    fig, axes = layout.figure()
+    for ax, (kind, stages) in zip(axes[0], panels, strict=False):
+        if kind == "global":
+            _global_panel(ax, stages, _cost_units(result, squared=False))
         else:
             _lm_panel(ax, stages, _cost_units(result, squared=True))
+        place_labels(fig, ax, y_left=0.6)
+    for ax in axes[0][len(panels) :]:
+        ax.set_axis_off()
     simulated = " (SIMULATED data)" if result.identification.is_simulated else ""
     fig.suptitle(
-        f"Convergence of {result.method}, {len(result.identification)} identification rows{simulated}", fontsize=10
+        f"Convergence of {result.method}, {len(result.identification)} identification rows{simulated}",
+        fontsize=10,
+        y=1 - 0.1 / layout.height,
+        va="top",
     )
+    for k, text in enumerate(notes):
+        fig.text(0.5, 1 - (0.36 + line * k) / layout.height, text, ha="center", va="top", fontsize=8)
     return save_figure(fig, path)
 
 
-def _global_panel(ax: Axes, stages: Sequence[StageResult], units: str, seeded: bool) -> None:
-    """The global stages' improvement of the best fitness over their start [%], or a note that there was none."""
-    ax.set_title(f"global stage: best wolf against its start\n(fitness in {units})", fontsize=9)
-    improved = False
+def _gain(stage: StageResult) -> np.ndarray:
+    """The global stage's improvement of its best fitness over its start [%], per iteration."""
+    h = np.asarray(stage.history, dtype=float)
+    return 100.0 * (h[0] - h) / h[0] if h[0] > 0 else np.zeros_like(h)
+
+
+def _no_gain_note(stage: StageResult, seeded: bool) -> str:
+    """One line: the global stage found nothing better than its start, with the fitness it kept."""
+    note = (
+        f"{stage.name}: no improvement over its start (best eq. 13 fitness {stage.history[0]:.4g} throughout "
+        f"{len(stage.history) - 1} iterations; {stage.note})"
+    )
+    return note + ("; its pack starts from the LM probe's estimate, which it could not better" if seeded else "")
+
+
+def _global_panel(ax: Axes, stages: Sequence[StageResult], units: str) -> None:
+    """The global stages' improvement of the best fitness over their start [%]."""
+    axes_title(ax, f"global stage: best wolf against its start\n(fitness in {units})")
     for s in stages:
         h = np.asarray(s.history, dtype=float)
-        gain = 100.0 * (h[0] - h) / h[0] if h[0] > 0 else np.zeros_like(h)
-        if gain.max() > 1e-9:
-            improved = True
-            ax.plot(np.arange(len(h)), gain, "-", label=f"{s.name}: {h[0]:.4g} -> {h[-1]:.4g} ({s.note})")
-    if improved:
-        ax.set_xlabel("iteration")
-        ax.set_ylabel("improvement of the best eq. 13 fitness\nover the stage's start [%]")
-        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="lower right")
-        return
-    ax.set_axis_off()
-    lines = [
-        f"{s.name} found no improvement over its start\n"
-        f"(best eq. 13 fitness {s.history[0]:.4g} throughout {len(s.history) - 1} iterations; {s.note})"
-        for s in stages
-    ]
-    if seeded:
-        lines.append("its pack starts from the LM probe's estimate, which it could not better")
-    ax.text(0.5, 0.5, "\n\n".join(lines), ha="center", va="center", fontsize=8, wrap=True, transform=ax.transAxes)
+        ax.plot(np.arange(len(h)), _gain(s), "-", label=f"{s.name}: {h[0]:.4g} -> {h[-1]:.4g} ({s.note})")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("improvement of the best eq. 13 fitness\nover the stage's start [%]")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
 
 
 def _lm_panel(ax: Axes, stages: Sequence[StageResult], units: str) -> None:
-    """Least-squares cost per accepted LM step, log axis, each run's start and end values in its label."""
+    """Least-squares cost per accepted LM step, each run's start and end in its label.
+
+    On a log axis where the costs span more than a factor of 10; else, as the share [%] by
+    which each cost exceeds the lowest one, on a linear axis (a log axis over a 0.003 % change
+    would repeat one tick label).
+    """
+    values = np.concatenate([np.asarray(s.history, dtype=float) for s in stages])
+    lowest = float(values.min())
+    log = lowest > 0 and values.max() > 10 * lowest
     for s in stages:
         h = np.asarray(s.history, dtype=float)
-        ax.plot(np.arange(len(h)), h, "o-", ms=3, label=f"{s.name}: {h[0]:.3g} -> {h[-1]:.3g} ({s.note})")
+        shown = h if log or lowest <= 0 else 100.0 * (h - lowest) / lowest
+        ax.plot(np.arange(len(h)), shown, "o-", ms=3, label=f"{s.name}: {h[0]:.5g} -> {h[-1]:.5g} ({s.note})")
     ax.set_xlabel("accepted Levenberg-Marquardt step")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_ylabel("sum of squared residuals, log scale")
-    ax.set_title(f"Levenberg-Marquardt\n(cost in {units})", fontsize=9)
-    ax.set_yscale("log")
-    ax.grid(alpha=0.3, which="both")
+    if log:
+        log_ticks(ax, "y", values)
+        ax.set_ylabel("sum of squared residuals, log scale")
+    else:
+        linear_ticks(ax.yaxis)
+        ax.set_ylabel(f"cost above the lowest ({lowest:.6g}) [%]")
+    axes_title(ax, f"Levenberg-Marquardt\n(cost in {units})")
+    ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper right")
 
 
+# ---------------------------------------------------------------------- a result's plots
 def write_result_plots(result: IdentificationResult, folder: str | Path) -> list[Path]:
     """Write every plot of a calibration into ``folder``; returns the files written.
 
@@ -334,14 +401,17 @@ def write_result_plots(result: IdentificationResult, folder: str | Path) -> list
     and attitude errors before and after, the paper's Figs. 4-5), ``histograms_identification.png``
     and ``histograms_validation.png``, ``workspace_errors.png`` (error against the tool's
     distance from the base) and ``convergence.png``. The validation files are written only when
-    the result has a validation set.
+    the result has a validation set. Each set's errors are computed once, for all its figures.
     """
     folder = Path(folder)
-    sets = ["identification"] + (["validation"] if result.validation is not None else [])
+    sets = [("identification", result.identification)]
+    if result.validation is not None:
+        sets.append(("validation", result.validation))
+    errors = [(name, mset, _before_after(result, mset)) for name, mset in sets]
     written = []
-    for which in sets:
-        written.append(plot_pose_errors(result, folder / f"pose_errors_{which}.png", which=which))
-        written.append(plot_error_histograms(result, folder / f"histograms_{which}.png", which=which))
-    written.append(plot_workspace_errors(result, folder / "workspace_errors.png"))
+    for name, mset, both in errors:
+        written.append(_pose_errors_figure(result, mset, name, both, folder / f"pose_errors_{name}.png"))
+        written.append(_histograms_figure(result, mset, name, both, folder / f"histograms_{name}.png"))
+    written.append(_workspace_figure(result, errors, folder / "workspace_errors.png"))
     written.append(plot_stage_convergence(result, folder / "convergence.png"))
     return written

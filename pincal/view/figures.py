@@ -1,0 +1,169 @@
+"""Figures that lay themselves out without measuring their text: fixed grids, plain ticks, one draw.
+
+matplotlib's layout engines (``constrained``, ``tight``, ``bbox_inches="tight"``) draw a figure
+to measure every tick label and title, then draw it again; log axes label their ticks in math
+text, laid out glyph by glyph. A pincal figure instead has a fixed grid of axes with margins in
+inches (:class:`FixedLayout`), axis labels and titles at fixed offsets (:func:`place_labels`,
+:func:`axes_title`), plain-number tick labels (:func:`log_ticks`, :func:`value_scale`) and a
+legend at the bottom edge (:func:`legend_below`), so :func:`save_figure` renders it once with
+Agg. Figures are made on matplotlib's object API (``Figure`` on an Agg canvas); ``pyplot``, its
+global figure registry and its backend machinery are never imported.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.axis import Axis
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullLocator, ScalarFormatter
+
+from pincal.files import replaced_on_success
+
+#: Resolution of every PNG [dots per inch].
+DPI = 110
+
+#: zlib level of the PNG files: 1 writes them several times faster than the default 6, for files
+#: about 5 % larger (plots are mostly flat colour).
+PNG_COMPRESSION = 1
+
+
+def save_figure(fig: Figure, path: str | Path) -> Path:
+    """Write a figure as PNG whole or not at all (temporary file, then rename)."""
+    path = Path(path)
+    # savefig takes the format from the temporary name's suffix
+    with replaced_on_success(path, prefix="tmp", suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESSION})
+    return path
+
+
+# ---------------------------------------------------------------------- fixed layouts
+@dataclass(frozen=True)
+class FixedLayout:
+    """A figure's size and the margins around its grid of axes [inch]; nothing is measured at draw time.
+
+    Attributes:
+        width, height: the figure.
+        rows, cols: the grid of axes.
+        left, right, top, bottom: margins between the grid and the figure's edges.
+        hgap, wgap: gaps between rows and between columns of axes.
+    """
+
+    width: float
+    height: float
+    rows: int = 1
+    cols: int = 1
+    left: float = 0.9
+    right: float = 0.25
+    top: float = 0.5
+    bottom: float = 0.6
+    hgap: float = 0.45
+    wgap: float = 0.8
+
+    def figure(self) -> tuple[Figure, np.ndarray]:
+        """A new figure on the Agg canvas and its ``(rows, cols)`` axes, placed by the margins."""
+        fig = Figure(figsize=(self.width, self.height))
+        FigureCanvasAgg(fig)
+        axes = fig.subplots(self.rows, self.cols, squeeze=False)
+        axes_h = (self.height - self.top - self.bottom - (self.rows - 1) * self.hgap) / self.rows
+        axes_w = (self.width - self.left - self.right - (self.cols - 1) * self.wgap) / self.cols
+        fig.subplots_adjust(
+            left=self.left / self.width,
+            right=1 - self.right / self.width,
+            top=1 - self.top / self.height,
+            bottom=self.bottom / self.height,
+            hspace=self.hgap / axes_h,
+            wspace=self.wgap / axes_w,
+        )
+        return fig, axes
+
+
+def place_labels(fig: Figure, ax: Axes, x_below: float = 0.38, y_left: float = 0.62) -> None:
+    """Put the axis labels at fixed offsets from the axes [inch] (matplotlib would measure the tick labels)."""
+    box = ax.get_position()
+    width, height = box.width * fig.get_figwidth(), box.height * fig.get_figheight()
+    ax.xaxis.set_label_coords(0.5, -x_below / height)
+    ax.yaxis.set_label_coords(-y_left / width, 0.5)
+
+
+def axes_title(ax: Axes, text: str, fontsize: float = 9) -> None:
+    """An axes title just above the axes, at a fixed position."""
+    ax.set_title(text, fontsize=fontsize, y=1.0, pad=4)
+
+
+def plain_number(value: float, _position: object = None) -> str:
+    """A tick label as a plain number (``0.02``, ``1e-05``): no math text to lay out."""
+    return f"{value:g}"
+
+
+def log_ticks(ax: Axes, which: str, values: Sequence[float] | np.ndarray, max_labels: int = 8) -> None:
+    """A log ``which`` axis ("x" or "y") over the positive ``values``, with at most ``max_labels`` plain labels.
+
+    The limits are the values' extremes widened by 5 % of their span in decades (at least a
+    factor 1.1), so that only the ticks inside them are made (each tick is a few artists to make
+    and draw): 1, 2 and 5 per decade where they fit, else every decade (every few decades for
+    a wide span), at least two. No minor ticks. (A horizontal axis 4 inches wide holds about 6
+    labels such as ``0.0005``; a vertical one 2.4 inches tall about 8.)
+    """
+    shown = np.asarray(values, dtype=float)
+    shown = shown[np.isfinite(shown) & (shown > 0)]
+    low, high = (float(shown.min()), float(shown.max())) if len(shown) else (0.1, 10.0)
+    margin = max(1.1, (high / low) ** 0.05)
+    low, high = low / margin, high * margin
+    decades = np.arange(math.floor(math.log10(low)), math.ceil(math.log10(high)) + 1)
+    ticks: np.ndarray = np.zeros(0)
+    for subs in ((1.0, 2.0, 5.0), (1.0,)):
+        ticks = np.array([m * 10.0**d for d in decades for m in subs])
+        ticks = ticks[(ticks >= low) & (ticks <= high)]
+        if len(ticks) <= max_labels:
+            break
+    else:
+        ticks = ticks[:: math.ceil(len(ticks) / max_labels)]
+    if len(ticks) < 2:  # a span of less than a factor 2.5: the values 1..9 per decade
+        ticks = np.array([m * 10.0**d for d in decades for m in range(1, 10)])
+        ticks = ticks[(ticks >= low) & (ticks <= high)][: max(max_labels, 2)]
+    axis: Axis = ax.xaxis if which == "x" else ax.yaxis
+    if which == "x":
+        ax.set_xscale("log")
+        ax.set_xlim(low, high)
+    else:
+        ax.set_yscale("log")
+        ax.set_ylim(low, high)
+    axis.set_major_locator(FixedLocator(ticks.tolist()))
+    axis.set_minor_locator(NullLocator())
+    axis.set_major_formatter(FuncFormatter(plain_number))
+
+
+def legend_below(fig: Figure, ax: Axes, ncol: int = 4) -> None:
+    """One legend for the figure, at its bottom edge (outside the data)."""
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", bbox_to_anchor=(0.5, 0.0), ncol=ncol, fontsize=8, frameon=False)
+
+
+def linear_ticks(axis: Axis, nbins: int = 6) -> None:
+    """Ticks of a linear axis labelled as plain numbers: no offset (``+1.13e-2``) and no power of ten."""
+    formatter = ScalarFormatter(useOffset=False)
+    formatter.set_scientific(False)
+    axis.set_major_formatter(formatter)
+    axis.set_major_locator(MaxNLocator(nbins=nbins))
+
+
+def value_scale(ax: Axes, values: np.ndarray) -> bool:
+    """The y axis on a log scale where the values span more than a factor of 10, else linear; True for log.
+
+    A log axis over a small relative change has no distinct tick labels (over 0.003 % every
+    label reads the same); the linear one gets plain labels (:func:`linear_ticks`).
+    """
+    values = np.asarray(values, dtype=float)
+    positive = values[values > 0]
+    if len(positive) and positive.max() > 10 * positive.min():
+        log_ticks(ax, "y", positive)
+        return True
+    linear_ticks(ax.yaxis)
+    return False
