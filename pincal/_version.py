@@ -1,8 +1,8 @@
-"""pincal's version, in a module of its own so that any stage can read it without importing the package root."""
+"""pincal's version, in a module of its own so that any stage can read it without importing the package root.
 
-from importlib import metadata as _metadata
+The one place the version is written: pyproject.toml reads it from here (hatch's version
+source), so that the installed metadata and ``pincal.__version__`` agree without importing
+``importlib.metadata`` (and ``email``) on every start of the command line.
+"""
 
-try:
-    __version__ = _metadata.version("pincal")
-except _metadata.PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0.0.0+source"
+__version__ = "0.1.0"

@@ -89,3 +89,16 @@ def test_atomic_writers_give_normal_permissions(tmp_path):
         tmp.write_text("y")
     assert old.read_text() == "y" and stat.S_IMODE(old.stat().st_mode) == 0o640
     assert sorted(p.name for p in tmp_path.iterdir()) == ["new.json", "old.txt"]  # no temporary file left
+
+
+def test_version_is_the_installed_metadata_without_importing_it():
+    """pincal.__version__ is the installed package's version; importing pincal does not load importlib.metadata."""
+    import subprocess
+    import sys
+    from importlib import metadata
+
+    import pincal
+
+    assert pincal.__version__ == metadata.version("pincal")
+    code = "import sys, pincal.cli; print('importlib.metadata' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout == "False\n"
