@@ -9,6 +9,9 @@ theme:
   navigation_depth: 3
 hooks:
   - docs/hooks.py
+# the hook is code for the build, not a page: not copied into the site
+exclude_docs: |
+  hooks.py
 validation:
   omitted_files: warn
   absolute_links: warn

@@ -33,7 +33,17 @@ class Diagnostic:
         return {"code": self.code, "message": self.message, "evidence": self.evidence, "fix": self.fix}
 
     def __str__(self) -> str:
-        return f"WARNING ({self.code}): {self.message} Evidence: {self.evidence}. Likely fix: {self.fix}."
+        """``WARNING (code): message. Evidence: ... . Likely fix: ... .``, each part ending in one full stop."""
+        return (
+            f"WARNING ({self.code}): {_sentence(self.message)} Evidence: {_sentence(self.evidence)} "
+            f"Likely fix: {_sentence(self.fix)}"
+        )
+
+
+def _sentence(text: str) -> str:
+    """``text`` ending in exactly one full stop (or its own question or exclamation mark)."""
+    text = text.strip()
+    return text if text.endswith((".", "?", "!")) else text + "."
 
 
 def format_warnings(warnings: tuple[Diagnostic, ...] | list[Diagnostic]) -> str:

@@ -104,6 +104,7 @@ def test_every_pincal_file_with_joints_feeds_back(tmp_path, capsys):
     np.testing.assert_allclose(got.joints, measured.joints, atol=1e-13)
     assert got.ignored == ("x[mm]", "y[mm]", "z[mm]", "qx", "qy", "qz", "qw") and got.poses is None
     assert read_configurations(points, poe).ignored == ("x[mm]", "y[mm]", "z[mm]")
+    assert "sigma 0.01 mm per axis" in points.read_text() and " deg per axis" not in points.read_text()
     as_targets = read_targets(points, poe)  # no full pose: the joints are the targets
     assert as_targets.poses is None and as_targets.ignored == ("x[mm]", "y[mm]", "z[mm]")
     # compensate's output holds the commands, and its per-target results are read past
@@ -175,6 +176,34 @@ def test_demo_refuses_an_existing_folder_before_printing(tmp_path, capsys):
     captured = capsys.readouterr()
     assert captured.out == "" and "exists" in captured.err
     assert (tmp_path / "x" / "keep.txt").read_text() == "mine"
+
+
+def test_demo_runs_again_over_its_own_untouched_result(demo_folder, tmp_path, capsys):
+    """A second `pincal demo` replaces the first one's folder; one with a file of the user's, or edited, stays."""
+    import os
+    import shutil
+
+    out = tmp_path / "pincal-demo"
+    shutil.copytree(demo_folder, out)  # copy2: the files keep their times
+    assert main(["demo", "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert "replacing" in captured.err and "previous pincal demo" in captured.err
+    assert (out / "report.json").is_file() and "results in" in captured.out
+    (out / "notes.txt").write_text("mine")
+    assert main(["demo", "--out", str(out)]) == 2
+    assert "it holds notes.txt, which pincal did not write" in capsys.readouterr().err
+    assert (out / "notes.txt").read_text() == "mine"
+    (out / "notes.txt").unlink()
+    urdf = out / "calibrated.urdf"
+    later = (out / "report.json").stat().st_mtime_ns + 10**9
+    os.utime(urdf, ns=(later, later))  # edited after the run
+    assert main(["demo", "--out", str(out)]) == 2
+    assert "calibrated.urdf changed after the run" in capsys.readouterr().err
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "report.json").write_text('{"robot": {"name": "ur5", "urdf": null}, "files": {}}')
+    assert main(["demo", "--out", str(other)]) == 2
+    assert "its report is not that of the embedded TX60 campaign" in capsys.readouterr().err
 
 
 def test_measurement_set_from_poses_and_a_clean_namespace():

@@ -130,3 +130,31 @@ def test_every_documented_public_object_has_a_docstring():
     pytest.importorskip("griffe")
     hooks = _load_hooks()
     assert hooks.missing_docstrings(hooks.documented_modules(DOCS), [ROOT]) == []
+
+
+def test_docs_build_leaves_no_trace_for_git_and_no_hook_in_the_site():
+    """`mkdocs build` writes site/, which git ignores, and does not copy docs/hooks.py into it."""
+    ignored = (ROOT / ".gitignore").read_text().split()
+    assert "/site/" in ignored or "site/" in ignored
+    config = (ROOT / "mkdocs.yml").read_text()
+    excluded = config.split("exclude_docs: |", 1)[1].split("\n\n", 1)[0] if "exclude_docs: |" in config else ""
+    assert "hooks.py" in excluded.split()
+
+
+def test_no_page_points_to_a_numbered_method_section():
+    """docs/method.md has no numbered sections: no page nor the embedded data's header cites one."""
+    texts = [README.read_text(), *(page.read_text() for page in _doc_pages())]
+    texts.append((ROOT / "pincal" / "measurements" / "data" / "tx60_table2_simulated.csv").read_text()[:2000])
+    for text in texts:
+        assert not re.search(r"method\.md,? section \d", text)
+
+
+def test_simulate_header_points_to_a_page_that_exists(tmp_path):
+    """The simulate command's Table 2 header names docs/benchmarks.md's section on the embedded data, which exists."""
+    from pincal.cli import main
+
+    out = tmp_path / "s.csv"
+    assert main(["simulate", "--poses", "3", "--out", str(out), "--quiet"]) == 0
+    header = out.read_text()
+    assert "method.md section" not in header and "docs/benchmarks.md#the-embedded-simulated-data" in header
+    assert "## The embedded SIMULATED data" in (DOCS / "benchmarks.md").read_text()

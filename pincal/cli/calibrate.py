@@ -218,8 +218,19 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """Calibrate the embedded simulated TX60 campaign (the README's first command)."""
     from pincal.measurements.datasets import DEFAULT_DATA_FILE, DEFAULT_NOISE, load_default
     from pincal.output.folders import check_output_folder
+    from pincal.output.result_files import demo_result_problem
 
+    previous = not args.force and Path(args.out).is_dir()
+    if previous:  # a second run of the README's install line: replace only a result the demo wrote, untouched
+        why = demo_result_problem(Path(args.out))
+        if why:
+            raise InputError(
+                f"{args.out}: exists and is not an untouched result of pincal demo ({why}); choose another --out"
+            )
+        args.force = True
     check_output_folder(args.out, args.force)  # refuse before printing anything
+    if previous:
+        _info(args, f"replacing {args.out}/, the result of a previous pincal demo (it holds only what that run wrote)")
     poe, data = load_default()
     identification, validation = data.split(args.split, seed=args.seed)
     print(f"pincal demo: SIMULATED data, not real measurements ({DEFAULT_DATA_FILE}, embedded in pincal):")

@@ -54,7 +54,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     truth_name = args.truth or ("table2" if poe.n_joints == 6 else "random")
     if truth_name == "table2":
         truth = table2_truth(poe)
-        truth_text = "nominal plus the errors of Qiao et al. (2024) Table 2 (method.md section 12)"
+        truth_text = (
+            "nominal plus the errors of Qiao et al. (2024) Table 2: dw [rad] and dv [mm] added to the twists, "
+            "tool error g_SH exp(dxi_SH) (docs/benchmarks.md#the-embedded-simulated-data)"
+        )
     else:
         truth, _ = random_truth(poe, args.seed, angle_rad=args.error_mrad * 1e-3, length_m=args.error_mm * 1e-3)
         truth_text = (

@@ -2,7 +2,8 @@
 
 160 configurations of the packaged TX60, measured in the shoulder frame {S} by a simulated
 tracker on a "truth" robot: the nominal model plus the errors of the paper's Table 2 (read as
-method.md section 12 says), with Gaussian noise of 0.010 mm and 0.003 deg per axis. The CSV in
+:data:`pincal.measurements.simulation.TABLE2` says), with Gaussian noise of 0.010 mm and 0.003 deg
+per axis. The CSV in
 ``pincal/measurements/data`` is written by :func:`write_default_data` (``scripts/make_default_data.py``) and
 its header comment says that it is simulated and how; a test regenerates it and compares.
 """
@@ -63,8 +64,8 @@ def default_data_comment() -> str:
             "made by pincal.measurements.datasets.default_campaign(); "
             "regenerate with: python scripts/make_default_data.py",
             "robot: urdf/tx60.urdf, chain shoulder -> flange; rows are in the shoulder frame {S}",
-            "truth: nominal TX60 plus the errors of Qiao et al. (2024) Table 2, read as pincal's method.md",
-            "  section 12 says (dw [rad] and dv [mm] added to the twists, tool error g_SH exp(dxi_SH))",
+            "truth: nominal TX60 plus the errors of Qiao et al. (2024) Table 2, read as pincal reads them",
+            "  (dw [rad] and dv [mm] added to the twists, tool error g_SH exp(dxi_SH); docs/benchmarks.md)",
             f"poses: {DEFAULT_POSES} configurations, joints uniform within +-({ranges}) deg of zero,",
             f"  flange at most {-TX60_CAMPAIGN_BOX[0][2]:g} m below the shoulder; seed {DEFAULT_SEED}",
             f"tracker noise: Gaussian, {DEFAULT_NOISE.describe()}",

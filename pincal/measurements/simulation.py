@@ -2,9 +2,9 @@ r"""Simulated calibration campaigns: a truth robot, random poses, tracker noise,
 
 Every set this module makes says so: its ``source`` starts with "simulated" and describes the
 truth, noise and seed. The truth is the nominal model plus an error set, either the paper's
-Table 2 (:data:`TABLE2`, read as method.md section 12 says: :math:`\delta\omega` [rad] and
-:math:`\delta v` [mm] added to the nominal twist coordinates, the tool error as
-:math:`g_{SH}\exp(\delta\xi_{SH})`) or random errors of given magnitudes.
+Table 2 (:data:`TABLE2`: :math:`\delta\omega` [rad] and :math:`\delta v` [mm] added to the nominal
+twist coordinates, the tool error as :math:`g_{SH}\exp(\delta\xi_{SH})`) or random errors of given
+magnitudes.
 """
 
 from __future__ import annotations
@@ -24,7 +24,10 @@ from pincal.kinematics.poe import PoeModel
 from pincal.measurements.sets import MeasurementSet
 
 #: Paper Table 2 (Qiao et al. 2024), the identified TX60 errors, used as pincal's simulation
-#: truth. Rows dw_x, dw_y, dw_z [rad], dv_x, dv_y, dv_z [mm]; columns xi_1..xi_6, xi_SH.
+#: truth. Rows dw_x, dw_y, dw_z [rad], dv_x, dv_y, dv_z [mm]; columns xi_1..xi_6, xi_SH. The paper
+#: does not say how they combine with the model; pincal adds them to the nominal twist
+#: coordinates (w parts in rad, v parts in mm) and applies the tool column as g_SH exp(dxi_SH):
+#: read so, they move a TX60 by the paper's "before" errors (ACPE ~0.6 mm, ACAE ~0.15 deg).
 TABLE2 = np.array(
     [
         [-2.20e-4, 4.10e-4, 6.10e-4, 2.60e-4, -3.10e-4, 1.90e-4, 9.00e-5],
@@ -38,7 +41,7 @@ TABLE2 = np.array(
 
 #: Joint ranges of the embedded TX60 campaign [deg], each +- about zero: restricted like a tracker
 #: campaign that keeps the reflector in view (joint 1 within +-75 deg, moderate wrist motion).
-#: With the Table 2 truth they give the nominal errors method.md quotes (ACPE ~0.6 mm, ~0.15 deg).
+#: With the Table 2 truth they give the paper's nominal errors (ACPE ~0.6 mm, ~0.15 deg).
 TX60_CAMPAIGN_JOINT_RANGE_DEG = np.array([75.0, 70.0, 100.0, 120.0, 90.0, 180.0])
 
 #: Box for the flange origin in the shoulder frame [m] (lower, upper corners): at most 0.30 m
@@ -59,8 +62,10 @@ class TrackerNoise:
     sigma_position_m: float = 1e-5
     sigma_orientation_rad: float = float(np.radians(0.003))
 
-    def describe(self) -> str:
-        """The noise in mm and deg, labelled."""
+    def describe(self, orientation: bool = True) -> str:
+        """The noise in mm and deg, labelled; of the positions alone when the rows have no ``orientation``."""
+        if not orientation:
+            return f"sigma {self.sigma_position_m * 1e3:g} mm per axis"
         return f"sigma {self.sigma_position_m * 1e3:g} mm and {np.degrees(self.sigma_orientation_rad):g} deg per axis"
 
 
@@ -282,7 +287,7 @@ def simulate_campaign(
         f"simulated: {n_poses} {'given' if configurations is not None else 'random'} configurations "
         f"of {truth.tool_frame!r} in {truth.base_frame!r}",
         "full pose" if orientation else f"position only, {K} reflector(s)",
-        noise.describe(),
+        noise.describe(orientation),
         f"seed {seed}",
     ]
     if joint_bounds is not None:
@@ -321,8 +326,7 @@ def apply_joint_offsets(poe: PoeModel, offsets: ArrayLike) -> PoeModel:
     A robot whose joints read :math:`\theta` while they stand at :math:`\theta + \delta` has
     :math:`\prod_i e^{\hat\xi_i(\theta_i + \delta_i)} g_{SH} = \prod_i e^{\hat\xi'_i\theta_i} g'_{SH}`
     with :math:`E_i = e^{\hat\xi_i\delta_i}`, :math:`\xi'_i = \mathrm{Ad}(E_1\cdots E_{i-1})\xi_i`
-    and :math:`g'_{SH} = E_1\cdots E_n g_{SH}`: offsets are absorbed by the POE twists
-    (method.md section 5).
+    and :math:`g'_{SH} = E_1\cdots E_n g_{SH}`: offsets are absorbed by the POE twists.
 
     Args:
         poe: the robot.

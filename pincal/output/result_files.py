@@ -33,6 +33,7 @@ __all__ = [
     "LoadedCalibration",
     "load_calibration",
     "copy_nominal_urdf",
+    "demo_result_problem",
     "file_sha256",
     "report_with_source",
     "save_report",
@@ -44,6 +45,8 @@ REPORT_FILE = "report.json"
 CALIBRATED_URDF = "calibrated.urdf"
 IDENTIFICATION_CSV = "identification.csv"
 VALIDATION_CSV = "validation.csv"
+#: What the source of the demo's rows says (the embedded campaign's header, :mod:`pincal.measurements.datasets`).
+DEMO_SOURCE = "pincal's embedded default TX60 campaign"
 
 
 def report_with_source(
@@ -237,3 +240,39 @@ def finite_array(value: Any, path: Path | str, what: str) -> Array:
     if not np.all(np.isfinite(array)):
         raise InputError(f"{path}: {what} holds a value that is not a finite number")
     return array
+
+
+def demo_result_problem(folder: Path) -> str:
+    """Why ``folder`` is not an untouched result of ``pincal demo``, which a new run may replace; "" if it is one.
+
+    It is one when it is empty, or when its ``report.json`` is that of the embedded TX60 campaign
+    and the folder holds only the files the report names, none changed after the report was
+    written: then replacing it loses nothing (the demo writes it again, the same). Anything
+    else the user made there (another calibration, a file of their own, an edited URDF) stays.
+    """
+    entries = sorted(folder.iterdir())
+    if not entries:
+        return ""
+    try:
+        report = read_json_file(folder / REPORT_FILE, "report")
+    except InputError:
+        return f"no readable {REPORT_FILE}"
+    robot = report.get("robot") if isinstance(report, dict) else None
+    data = report.get("data") if isinstance(report, dict) else None
+    source = data.get("identification_source") if isinstance(data, dict) else None
+    if not (isinstance(robot, dict) and robot.get("name") == "tx60" and robot.get("urdf") is None) or not (
+        isinstance(source, str) and DEMO_SOURCE in source
+    ):
+        return "its report is not that of the embedded TX60 campaign"
+    files = report.get("files")
+    names = {REPORT_FILE}
+    for value in files.values() if isinstance(files, dict) else ():
+        names.update(v for v in (value if isinstance(value, list) else [value]) if isinstance(v, str))
+    others = [e.name for e in entries if e.name not in names or not e.is_file() or e.is_symlink()]
+    if others:
+        return f"it holds {', '.join(others[:3])}{', ...' if len(others) > 3 else ''}, which pincal did not write"
+    written = (folder / REPORT_FILE).stat().st_mtime_ns
+    changed = [e.name for e in entries if e.stat().st_mtime_ns > written]
+    if changed:
+        return f"{', '.join(changed[:3])} changed after the run"
+    return ""
