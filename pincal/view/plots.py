@@ -244,10 +244,10 @@ def plot_convergence(
     histories: Mapping[str, Sequence[float] | np.ndarray],
     path: str | Path,
     title: str = "Convergence of the global stage",
-    ylabel: str = "best eq. 13 fitness [mm, 1 rad counted as 10 mm]",
+    ylabel: str = "best eq. 13 fitness [mm; 1 rad as 10 mm]",
 ) -> Path:
     """Best fitness per iteration of one or more runs (e.g. GWO against IGWO); a log axis where they span a decade."""
-    fig, axes = FixedLayout(7.0, 4.6, left=1.0, top=0.45, bottom=1.0).figure()
+    fig, axes = FixedLayout(7.0, 4.8, left=0.9, top=0.45, bottom=1.0).figure()
     ax = axes[0, 0]
     for name, h in histories.items():
         ax.plot(np.arange(len(h)), h, label=name)
@@ -255,7 +255,7 @@ def plot_convergence(
     log = value_scale(ax, np.concatenate([np.asarray(h, dtype=float) for h in histories.values()]))
     ax.set_ylabel(ylabel + (", log scale" if log else ""))
     ax.grid(alpha=0.3)
-    place_labels(fig, ax, y_left=0.75)
+    place_labels(fig, ax, y_left=0.6)
     axes_title(ax, title, fontsize=10)
     legend_below(fig, ax, ncol=2)
     return save_figure(fig, path)
@@ -283,7 +283,7 @@ def plot_method_bars(
         ax.set_ylabel(unit)
         ax.grid(alpha=0.3, axis="y")
         ax.legend(fontsize=8)
-        place_labels(fig, ax, y_left=0.6)
+        place_labels(fig, ax, y_left=0.5)
     fig.suptitle(title, fontsize=10, y=1 - 0.12 / 4.0, va="top")
     return save_figure(fig, path)
 
