@@ -91,10 +91,10 @@ def test_saved_rows_read_back_as_simulated(demo_folder):
 
 
 def test_existing_folder_needs_force_and_force_replaces_it_whole(demo_folder, capsys):
-    """Without --force exit 2; with --force the folder is replaced; a non-result folder never is."""
-    assert main(["demo", "--out", str(demo_folder), "--quiet"]) == 2
-    one_error_line(capsys, str(demo_folder), "use --force")
+    """Without --force exit 2 (the demo's own untouched result aside); with --force replaced; a non-result never."""
     (demo_folder / "stale.txt").write_text("old")
+    assert main(["demo", "--out", str(demo_folder), "--quiet"]) == 2
+    one_error_line(capsys, str(demo_folder), "stale.txt, which pincal did not write")
     assert main(["demo", "--out", str(demo_folder), "--quiet", "--force"]) == 0
     assert not (demo_folder / "stale.txt").exists() and (demo_folder / "report.json").is_file()
     other = demo_folder.parent / "not-a-result"
