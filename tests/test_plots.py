@@ -176,3 +176,26 @@ def test_without_validation_only_identification_plots(results, tmp_path):
         "workspace_errors.png",
         "convergence.png",
     ]
+
+
+def test_png_files_hold_the_drawn_pixels(results, tmp_path):
+    """save_figure's PNG decodes (Pillow) to the pixels the Agg canvas drew; png_bytes refuses non-RGB input."""
+    from PIL import Image
+
+    from pincal.view.figures import FixedLayout, png_bytes, save_figure
+
+    fig, axes = FixedLayout(3.0, 2.0).figure()
+    axes[0, 0].plot([0, 1, 2], [1, 3, 2], color="#d95f02")
+    path = save_figure(fig, tmp_path / "f.png")
+    drawn = np.asarray(fig.canvas.buffer_rgba())
+    with Image.open(path) as image:
+        assert image.mode == "RGB" and image.size == (330, 220)  # 3 x 2 inches at 110 dpi
+        np.testing.assert_array_equal(np.asarray(image), drawn[:, :, :3])
+    assert np.all(drawn[:, :, 3] == 255)  # opaque: nothing lost by dropping alpha
+    rng = np.random.default_rng(0)
+    noise = rng.integers(0, 256, size=(7, 5, 3), dtype=np.uint8)
+    (tmp_path / "n.png").write_bytes(png_bytes(noise, level=6))
+    with Image.open(tmp_path / "n.png") as image:
+        np.testing.assert_array_equal(np.asarray(image), noise)
+    with pytest.raises(ValueError, match="RGB"):
+        png_bytes(np.zeros((2, 2, 4), dtype=np.uint8))

@@ -6,13 +6,16 @@ text, laid out glyph by glyph. A pincal figure instead has a fixed grid of axes 
 inches (:class:`FixedLayout`), axis labels and titles at fixed offsets (:func:`place_labels`,
 :func:`axes_title`), plain-number tick labels (:func:`log_ticks`, :func:`value_scale`) and a
 legend at the bottom edge (:func:`legend_below`), so :func:`save_figure` renders it once with
-Agg. Figures are made on matplotlib's object API (``Figure`` on an Agg canvas); ``pyplot``, its
-global figure registry and its backend machinery are never imported.
+Agg and writes the pixels as PNG itself (:func:`png_bytes`). Figures are made on matplotlib's
+object API (``Figure`` on an Agg canvas); ``pyplot``, its global figure registry and its
+backend machinery are never imported.
 """
 
 from __future__ import annotations
 
 import math
+import struct
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,18 +32,47 @@ from pincal.files import replaced_on_success
 #: Resolution of every PNG [dots per inch].
 DPI = 110
 
-#: zlib level of the PNG files: 1 writes them several times faster than the default 6, for files
-#: about 5 % larger (plots are mostly flat colour).
+#: zlib level of the PNG files: 1 is several times faster than zlib's default 6, for files about
+#: 15 % larger (a plot is mostly flat colour, which compresses well at any level).
 PNG_COMPRESSION = 1
 
 
 def save_figure(fig: Figure, path: str | Path) -> Path:
-    """Write a figure as PNG whole or not at all (temporary file, then rename)."""
+    """Draw a figure once with Agg and write it as PNG, whole or not at all (temporary file, then rename)."""
     path = Path(path)
-    # savefig takes the format from the temporary name's suffix
+    fig.set_dpi(DPI)
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    canvas.draw()
+    pixels = np.asarray(canvas.buffer_rgba())[:, :, :3]  # an opaque figure: alpha is 255 everywhere
+    data = png_bytes(pixels, PNG_COMPRESSION)
     with replaced_on_success(path, prefix="tmp", suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESSION})
+        tmp.write_bytes(data)
     return path
+
+
+def png_bytes(rgb: np.ndarray, level: int = PNG_COMPRESSION) -> bytes:
+    """An 8-bit RGB image ``(height, width, 3)`` as a PNG file (W3C PNG specification, 3rd edition).
+
+    The datastream is the signature, ``IHDR`` (width, height, bit depth 8, colour type 2: RGB, no
+    interlace), one ``IDAT`` holding the zlib stream of the rows, each after filter byte 0
+    (none), and ``IEND``; every chunk is its length, type, data and the CRC-32 of type and data
+    (section 5.3). Pillow, which matplotlib saves through, tries the five row filters on every
+    row of an RGB(A) image and keeps the best: for a plot that costs twice the compression itself
+    and gives larger files than no filter at zlib level 1.
+    """
+    rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
+    height, width, channels = rgb.shape
+    if channels != 3:
+        raise ValueError(f"png_bytes takes (height, width, 3) RGB pixels, got {rgb.shape}")
+    rows = np.zeros((height, 1 + 3 * width), dtype=np.uint8)  # column 0: filter type 0
+    rows[:, 1:] = rgb.reshape(height, 3 * width)
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    body = zlib.compress(rows.tobytes(), level)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", body) + chunk(b"IEND", b"")
 
 
 # ---------------------------------------------------------------------- fixed layouts
@@ -68,7 +100,7 @@ class FixedLayout:
 
     def figure(self) -> tuple[Figure, np.ndarray]:
         """A new figure on the Agg canvas and its ``(rows, cols)`` axes, placed by the margins."""
-        fig = Figure(figsize=(self.width, self.height))
+        fig = Figure(figsize=(self.width, self.height), dpi=DPI, facecolor="white")  # opaque: saved as RGB
         FigureCanvasAgg(fig)
         axes = fig.subplots(self.rows, self.cols, squeeze=False)
         axes_h = (self.height - self.top - self.bottom - (self.rows - 1) * self.hgap) / self.rows
