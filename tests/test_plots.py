@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from matplotlib.lines import Line2D
 from matplotlib.patches import StepPatch
 
 import pincal.view.plots as plots
@@ -46,8 +47,9 @@ def figures(monkeypatch):
                 "texts": [t.get_text() for ax in shown for t in ax.texts]
                 + [t.get_text() for t in fig.texts if t is not fig._suptitle],
                 "axis_legends": [ax.get_legend() is not None for ax in shown],
-                "legend_labels": [t.get_text() for legend in fig.legends for t in legend.get_texts()],
-                "figure_legends": len(fig.legends),
+                "legend_labels": [t.get_text() for t in fig.texts if t is not fig._suptitle],
+                "legend_samples": len([a for a in fig.artists if isinstance(a, Line2D)]),
+                "figure_legends": len(fig.legends),  # matplotlib's own, which measures its labels
                 "bars": [[(c.get_label(), len(c)) for c in ax.containers] for ax in shown],
                 "stairs": [[len(s.get_data().values) for s in ax.patches if isinstance(s, StepPatch)] for ax in shown],
                 "collections": [len(ax.collections) for ax in shown],
@@ -105,7 +107,7 @@ def test_pose_errors_read_on_log_axes_with_their_means(results, tmp_path, figure
     (fig,) = figures
     assert fig["ylabels"] == ["position error [mm], log scale", "attitude error [deg], log scale"]
     assert fig["yscales"] == ["log", "log"] and "validation set" in fig["titles"][0]
-    assert fig["figure_legends"] == 1 and not any(fig["axis_legends"])
+    assert fig["legend_samples"] == 2 and fig["figure_legends"] == 0 and not any(fig["axis_legends"])
     means = [t for t in fig["texts"] if t.startswith("mean ")]
     assert len(means) == 4 and any(t.endswith(" mm") for t in means) and any(t.endswith(" deg") for t in means)
     before, after = plots._before_after(result, result.validation)
@@ -122,13 +124,13 @@ def test_histograms_bin_each_model_on_its_own_range(results, tmp_path, figures):
     (fig,) = figures
     assert fig["xscales"] == ["log", "log"]
     assert fig["xlabels"] == ["position error [mm], log scale", "attitude error [deg], log scale"]
-    assert fig["figure_legends"] == 1 and not any(fig["axis_legends"])
+    assert fig["legend_samples"] == 2 and fig["figure_legends"] == 0 and not any(fig["axis_legends"])
     assert fig["stairs"] == [[15, 15], [15, 15]]  # one step patch of 15 bins per model and panel
     before, after = plots._before_after(result, result.validation)
     counts, _ = np.histogram(after[0], bins=np.geomspace(after[0].min() / 1.05, after[0].max() * 1.05, 16))
     assert np.count_nonzero(counts) >= 8
     # the means are in the titles, above the bars, not written over them
-    assert fig["texts"] == []
+    assert not any(t.startswith("mean") for t in fig["texts"])
     assert fig["titles"][0] == f"means (dashed): nominal {before[0].mean():.3g} mm, calibrated {after[0].mean():.3g} mm"
 
 
@@ -138,7 +140,8 @@ def test_workspace_figure_plots_both_models_against_distance(results, tmp_path, 
     (fig,) = figures
     assert fig["xlabels"] == ["distance of the tool from the base frame {S} [m]"]
     assert fig["ylabels"] == ["position error [mm], log scale"] and fig["yscales"] == ["log"]
-    assert fig["collections"] == [4] and fig["figure_legends"] == 1
+    assert fig["collections"] == [4] and fig["legend_samples"] == 4 and fig["figure_legends"] == 0
+    assert fig["legend_labels"][:2] == ["nominal model, identification rows", "nominal model, validation rows"]
 
 
 def test_convergence_states_its_units_and_what_the_global_stage_found(results, tmp_path, figures):

@@ -19,12 +19,14 @@ import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.axis import Axis
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullLocator, ScalarFormatter
 
 from pincal.files import replaced_on_success
@@ -172,10 +174,29 @@ def log_ticks(ax: Axes, which: str, values: Sequence[float] | np.ndarray, max_la
     axis.set_major_formatter(FuncFormatter(plain_number))
 
 
-def legend_below(fig: Figure, ax: Axes, ncol: int = 4) -> None:
-    """One legend for the figure, at its bottom edge (outside the data)."""
-    handles, labels = ax.get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", bbox_to_anchor=(0.5, 0.0), ncol=ncol, fontsize=8, frameon=False)
+#: One legend entry: its label and the ``Line2D`` style of its sample (colour, line, marker, ...).
+LegendEntry = tuple[str, dict[str, Any]]
+
+
+def legend_below(fig: Figure, entries: Sequence[LegendEntry], ncol: int = 4, bottom: float = 0.12) -> None:
+    """A legend at the figure's bottom edge, laid out without measuring it: fixed columns, rows of 0.2 inch.
+
+    Each entry is a short sample line (with its marker) and its label, left-aligned in a column
+    of equal width (the figure's width over ``ncol``); the last row sits ``bottom`` inches above
+    the edge. matplotlib's own legend measures every label to pack its box.
+    """
+    width, height = fig.get_figwidth(), fig.get_figheight()
+    columns = min(ncol, len(entries)) or 1
+    rows = math.ceil(len(entries) / columns)
+    for k, (label, style) in enumerate(entries):
+        row, column = divmod(k, columns)
+        x = (0.3 + column * (width - 0.6) / columns) / width  # [figure fraction]
+        y = (bottom + 0.2 * (rows - 1 - row) + 0.06) / height
+        sample = Line2D(
+            [x, x + 0.15 / width, x + 0.3 / width], [y, y, y], transform=fig.transFigure, markevery=[1], **style
+        )
+        fig.add_artist(sample)
+        fig.text(x + 0.38 / width, y, label, fontsize=8, va="center", ha="left")
 
 
 def linear_ticks(axis: Axis, nbins: int = 6) -> None:

@@ -25,6 +25,7 @@ from pincal.identification.result import IdentificationResult, StageResult
 from pincal.measurements.sets import MeasurementSet
 from pincal.view.figures import (
     FixedLayout,
+    LegendEntry,
     axes_title,
     legend_below,
     linear_ticks,
@@ -111,13 +112,11 @@ def _pose_errors_figure(
     for k, ax in enumerate(axes[:, 0]):
         ylabel, unit = _QUANTITIES[k]
         shown = []
-        for values, colour, marker, label in (
-            (before[k], NOMINAL_COLOUR, "o", "nominal model"),
-            (after[k], CALIBRATED_COLOUR, "s", _calibrated_label(result)),
-        ):
+        for values, (label, style) in zip((before[k], after[k]), _pose_styles(result), strict=True):
             values = np.asarray(values, dtype=float)
             shown.append(_positive(values))
-            ax.plot(index, shown[-1], marker + "-", ms=2.5, lw=0.7, color=colour, label=label)
+            colour = style["color"]
+            ax.plot(index, shown[-1], label=label, **style)
             mean = float(values.mean())
             ax.axhline(mean, color=colour, ls="--", lw=1.0)
             ax.text(1.006, mean, f"mean {mean:.3g} {unit}", transform=ax.get_yaxis_transform(), va="center",
@@ -132,8 +131,16 @@ def _pose_errors_figure(
             ax.tick_params(labelbottom=False)
     axes[-1, 0].set_xlabel(f"row of the {name} set (1 to {len(mset)}, in file order)")
     axes_title(axes[0, 0], f"Errors per pose, {_label(mset, name)}", fontsize=10)
-    legend_below(fig, axes[0, 0])
+    legend_below(fig, _pose_styles(result))
     return save_figure(fig, path)
+
+
+def _pose_styles(result: IdentificationResult) -> list[LegendEntry]:
+    """Label and line style of each model in the per-pose figure (and its legend)."""
+    return [
+        ("nominal model", {"color": NOMINAL_COLOUR, "marker": "o", "ms": 2.5, "lw": 0.7}),
+        (_calibrated_label(result), {"color": CALIBRATED_COLOUR, "marker": "s", "ms": 2.5, "lw": 0.7}),
+    ]
 
 
 # ---------------------------------------------------------------------- histograms
@@ -178,7 +185,14 @@ def _histograms_figure(
         place_labels(fig, ax, y_left=0.45)
         axes_title(ax, f"means (dashed): nominal {means[0]}, calibrated {means[1]}")
     fig.suptitle(f"Error histograms, {_label(mset, name)}", fontsize=10, y=1 - 0.12 / layout.height, va="top")
-    legend_below(fig, axes[0, 0])
+    swatch = {"lw": 6, "alpha": 0.65, "solid_capstyle": "butt"}
+    legend_below(
+        fig,
+        [
+            ("nominal model", {"color": NOMINAL_COLOUR, **swatch}),
+            (_calibrated_label(result), {"color": CALIBRATED_COLOUR, **swatch}),
+        ],
+    )
     return save_figure(fig, path)
 
 
@@ -200,7 +214,7 @@ def _workspace_figure(
 ) -> Path:
     fig, axes = FixedLayout(8.0, 4.6, left=0.95, right=0.25, top=0.4, bottom=1.15).figure()
     ax = axes[0, 0]
-    shown = []
+    shown, entries = [], []
     for name, mset, (before, after) in sets:
         distance = np.linalg.norm(result.model.forward(mset.joints)[:, :3, 3], axis=1)
         for errors, colour, model in (
@@ -219,6 +233,9 @@ def _workspace_figure(
                 linewidths=0.8,
                 label=f"{model} model, {name} rows",
             )
+            face = colour if filled else "none"
+            marker = {"marker": "o" if model == "nominal" else "s", "ms": 4, "mfc": face, "mec": colour, "mew": 0.8}
+            entries.append((f"{model} model, {name} rows", {"ls": "none", "color": colour, **marker}))
     log_ticks(ax, "y", np.concatenate(shown))
     ax.set_xlabel("distance of the tool from the base frame {S} [m]")
     ax.set_ylabel("position error [mm], log scale")
@@ -226,7 +243,7 @@ def _workspace_figure(
     place_labels(fig, ax)
     simulated = " (SIMULATED data)" if result.identification.is_simulated else ""
     axes_title(ax, f"Position error across the workspace, {result.method}{simulated}", fontsize=10)
-    legend_below(fig, ax, ncol=2)
+    legend_below(fig, sorted(entries, key=lambda e: "calibrated" in e[0]), ncol=2)
     return save_figure(fig, path)
 
 
@@ -249,15 +266,17 @@ def plot_convergence(
     """Best fitness per iteration of one or more runs (e.g. GWO against IGWO); a log axis where they span a decade."""
     fig, axes = FixedLayout(7.0, 4.8, left=0.9, top=0.45, bottom=1.0).figure()
     ax = axes[0, 0]
+    entries: list[LegendEntry] = []
     for name, h in histories.items():
-        ax.plot(np.arange(len(h)), h, label=name)
+        (line,) = ax.plot(np.arange(len(h)), h, label=name)
+        entries.append((name, {"color": line.get_color(), "lw": 1.5}))
     ax.set_xlabel("iteration")
     log = value_scale(ax, np.concatenate([np.asarray(h, dtype=float) for h in histories.values()]))
     ax.set_ylabel(ylabel + (", log scale" if log else ""))
     ax.grid(alpha=0.3)
     place_labels(fig, ax, y_left=0.6)
     axes_title(ax, title, fontsize=10)
-    legend_below(fig, ax, ncol=2)
+    legend_below(fig, entries, ncol=2)
     return save_figure(fig, path)
 
 
