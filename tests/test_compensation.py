@@ -148,6 +148,44 @@ def test_a_start_that_fails_falls_back_to_the_default_starts():
     assert dp.max() <= MICRO and dphi.max() <= MICRO
 
 
+def test_solves_from_several_starts_keep_the_first_inside_the_limits():
+    """Of several starts the first that converges inside the limits wins, else the first converged, else the closest."""
+    from pincal.output.inverse_kinematics import solve_ik_from_starts
+
+    result = tx60_result()
+    Q = program(3, seed=33)
+    Q[:, 5] = np.radians([150, -160, 170])
+    T = result.nominal.forward(Q)
+    turned = Q.copy()
+    turned[:, 5] += np.where(Q[:, 5] > 0, 2 * np.pi, -2 * np.pi)  # converges one turn away: outside the limits
+    far = np.full_like(Q, 0.0)
+    far[:, 2] = np.pi - 1e-3  # folded elbow: the target is not reached from there in one iteration
+    settings = CompensationSettings(max_iterations=1)
+    for starts, expected_rank in (((turned, Q), 0), ((Q, turned), 0), ((turned, turned), 1)):
+        sol, rank = solve_ik_from_starts(result.nominal, T, np.stack(starts, axis=1), CompensationSettings())
+        assert list(rank) == [expected_rank] * 3
+        np.testing.assert_allclose(sol.joints, Q if expected_rank == 0 else turned, atol=1e-7)
+    sol, rank = solve_ik_from_starts(result.nominal, T, np.stack((far, Q + 1e-3), axis=1), settings)
+    assert list(rank) == [2] * 3 and np.all(np.abs(sol.joints - Q) < 0.01)  # the closer of two unconverged
+
+
+def test_calibrated_solve_falls_back_to_the_start_where_the_nominal_one_strays(monkeypatch):
+    """A nominal solution that strays (one turn of joint 6 outside its limits) is not where the compensation ends."""
+    import pincal.output.compensation as compensation
+
+    result = tx60_result()
+    Q = program(4, seed=34)
+    Q[:, 5] = np.radians([150, -160, 170, -140])
+    T = result.nominal.forward(Q)
+    strayed = Q + np.where(np.arange(6) == 5, np.sign(Q[:, 5:6]) * 2 * np.pi, 0.0)
+    monkeypatch.setattr(compensation, "_nominal_ik", lambda *args: (strayed, np.ones(4, dtype=bool)))
+    comp = compensate(result, T, initial=Q)
+    assert comp.converged.all() and comp.within_limits.all()
+    assert np.degrees(np.abs(comp.joints - Q)).max() < 1  # from the start, not a turn away
+    monkeypatch.undo()
+    assert compensate(result, T, initial=Q).ok.all()
+
+
 def test_redundant_panda_is_compensated():
     """A 7-DoF Panda calibrated on a simulated truth: compensated joints reach the targets, the truth follows."""
     nominal = cached_poe("panda")

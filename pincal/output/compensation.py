@@ -58,6 +58,7 @@ from pincal.output.inverse_kinematics import (
     _nominal_ik,
     pose_errors_to,
     solve_ik,
+    solve_ik_from_starts,
     tool_jacobian,
 )
 from pincal.threads import numeric_threads
@@ -331,7 +332,10 @@ def compensate(
             up or down). Where a target's start does not converge inside the limits, and for
             every target without ``initial``, the default starts are tried: the middle of the
             joint ranges first, then random ones (:class:`CompensationSettings`); the first
-            start that converges inside the limits wins. Not allowed with joint targets.
+            start that converges inside the limits wins. The calibrated model's solve starts
+            from that nominal solution and, where it does not converge inside the limits,
+            from ``initial`` too (a pose the robot reached at ``initial``: the nominal model's
+            solve may stray where the calibrated one does not). Not allowed with joint targets.
         settings: tolerances and solver settings.
 
     Returns:
@@ -365,7 +369,11 @@ def compensate(
             if not np.all(np.isfinite(initial)):
                 raise InputError("initial joints must be finite")
         program, program_converged = _nominal_ik(nominal, poses, initial, s)
-    sol = solve_ik(calibrated, poses, program, s)
+    if initial is None:
+        sol = solve_ik(calibrated, poses, program, s)
+    else:  # from the program, else from the given start (where the nominal model's solve went astray)
+        starts = np.stack([program, np.broadcast_to(initial, program.shape)], axis=1)
+        sol, _ = solve_ik_from_starts(calibrated, poses, starts, s)
     _, dp0, dphi0 = pose_errors_to(calibrated, poses, program)
     return Compensation(
         joints=sol.joints,

@@ -134,22 +134,22 @@ def _nominal_ik(
 
     From ``initial`` (``(n,)`` or ``(N, n)``) when given; for the targets where it does not
     converge inside the limits, and for all without ``initial``, from :func:`_default_starts`.
+    Revolute joints are wrapped nearest the start they came from.
     """
     N, n = len(targets), nominal.n_joints
     defaults = _default_starts(nominal, settings)
     if initial is None:
-        Q, converged, _ = _best_start(nominal, targets, np.broadcast_to(defaults, (N, *defaults.shape)), settings)
-        return Q, converged
+        sol, _ = solve_ik_from_starts(nominal, targets, np.broadcast_to(defaults, (N, *defaults.shape)), settings, True)
+        return sol.joints, sol.converged
     given = np.broadcast_to(np.asarray(initial, dtype=float), (N, n))[:, None, :]
-    Q, converged, rank = _best_start(nominal, targets, given, settings)
+    sol, rank = solve_ik_from_starts(nominal, targets, given, settings, wrap=True)
+    Q, converged = sol.joints.copy(), sol.converged.copy()
     retry = np.flatnonzero(rank > 0)
     if retry.size:
-        shape = (len(retry), *defaults.shape)
-        Q_retry, converged_retry, rank_retry = _best_start(
-            nominal, targets[retry], np.broadcast_to(defaults, shape), settings
-        )
-        better = rank_retry < rank[retry]
-        Q[retry[better]], converged[retry[better]] = Q_retry[better], converged_retry[better]
+        starts = np.broadcast_to(defaults, (len(retry), *defaults.shape))
+        again, rank_again = solve_ik_from_starts(nominal, targets[retry], starts, settings, wrap=True)
+        better = rank_again < rank[retry]
+        Q[retry[better]], converged[retry[better]] = again.joints[better], again.converged[better]
     return Q, converged
 
 
@@ -162,22 +162,30 @@ def _default_starts(nominal: PoeModel, settings: CompensationSettings) -> Array:
     return np.vstack([(lo + hi) / 2, draws])
 
 
-def _best_start(
-    nominal: PoeModel, targets: Array, seeds: Array, settings: CompensationSettings
-) -> tuple[Array, np.ndarray, np.ndarray]:
-    """Solve each target from each of its ``(N, S, n)`` seeds; keep one solution per target.
+def solve_ik_from_starts(
+    poe: PoeModel, targets: Array, starts: Array, settings: CompensationSettings, wrap: bool = False
+) -> tuple[_Solution, np.ndarray]:
+    r""":func:`solve_ik` of each target from each of its ``(N, S, n)`` starts, one solution kept per target.
 
-    Revolute joints are wrapped nearest the seed. Per target the first seed whose solve
-    converged inside the limits wins (rank 0), else the first that converged (rank 1), else the
-    one that came closest (rank 2). Returns the joints ``(N, n)``, converged ``(N,)``, rank ``(N,)``.
+    Per target the first start whose solve converged inside the limits wins (rank 0), else the
+    first that converged (rank 1), else the one that came closest (rank 2). ``wrap`` moves
+    revolute joints by whole turns nearest their start (only for unit joint speeds, as in a
+    nominal model: a calibrated joint with a gain repeats after :math:`2\pi/g`, not :math:`2\pi`).
+
+    Returns:
+        The kept solutions and their ranks ``(N,)``.
     """
-    N, S, n = seeds.shape
-    revolute = np.array([kind != PRISMATIC for kind in nominal.joint_kinds])
-    flat_seeds = seeds.reshape(N * S, n)
-    sol = solve_ik(nominal, np.repeat(targets, S, axis=0), flat_seeds, settings)
-    Q = np.where(revolute, sol.joints - 2 * np.pi * np.round((sol.joints - flat_seeds) / (2 * np.pi)), sol.joints)
-    inside = ~np.any(_limit_excess(nominal, Q) > 0, axis=1)
+    N, S, n = starts.shape
+    flat = starts.reshape(N * S, n)
+    sol = solve_ik(poe, np.repeat(targets, S, axis=0), flat, settings)
+    Q = sol.joints
+    if wrap:
+        revolute = np.array([kind != PRISMATIC for kind in poe.joint_kinds])
+        Q = np.where(revolute, Q - 2 * np.pi * np.round((Q - flat) / (2 * np.pi)), Q)
+    inside = ~np.any(_limit_excess(poe, Q) > 0, axis=1)
     rank = np.where(sol.converged & inside, 0, np.where(sol.converged, 1, 2))
     order = np.where(sol.converged, np.tile(np.arange(S), N), sol.position_error_m + sol.angle_error_rad)
     pick = np.lexsort((order, rank, np.repeat(np.arange(N), S))).reshape(N, S)[:, 0]
-    return Q[pick], sol.converged[pick], rank[pick]
+    kept = _Solution(Q[pick], sol.position_error_m[pick], sol.angle_error_rad[pick], sol.converged[pick],
+                     sol.iterations[pick])  # fmt: skip
+    return kept, rank[pick]
