@@ -83,7 +83,8 @@ def add_workspace_arguments(parser: argparse.ArgumentParser) -> None:
         type=_height_value,
         metavar="MM|none",
         help="lowest tool-origin height in the base frame [mm], e.g. the floor or table; 'none': no limit "
-        "(default for random poses, without --box: the robot's floor, the xy plane of its root frame)",
+        "(default for random poses, without --box: the robot's floor, the xy plane of its root frame; "
+        "simulate's TX60: the embedded data's box)",
     )
     parser.add_argument(
         "--box",
