@@ -16,6 +16,7 @@ from pincal.measurements import MeasurementSet
 from pincal.measurements.configurations import read_configurations, read_targets, write_configurations
 from pincal.measurements.datasets import tx60
 from pincal.measurements.measurement_files import DataError, read_measurements
+from pincal.measurements.simulation import floor_box
 
 
 # ---------------------------------------------------------------------- 1. frames
@@ -85,21 +86,57 @@ def test_configurations_file_round_trip_and_errors(tmp_path):
         read_configurations(tmp_path / "bad.csv", poe)
     (tmp_path / "poses.csv").write_text("x,y,z,qx,qy,qz,qw\n0,0,0.5,0,0,0,1\n")
     assert read_targets(tmp_path / "poses.csv", poe).poses is not None
-    with pytest.raises(DataError, match="unknown column"):
+    with pytest.raises(DataError, match="columns x, y, z, qx, qy, qz, qw: expected joint columns"):
         read_configurations(tmp_path / "poses.csv", poe)  # configurations are joints, not poses
+    (tmp_path / "typo.csv").write_text("q1,q2,q3,q4,q5,q6,convergd\n0,0,0,0,0,0,1\n")
+    with pytest.raises(DataError, match="column 'convergd': unknown column"):
+        read_configurations(tmp_path / "typo.csv", poe)  # what pincal does not write is still an error
+
+
+def test_every_pincal_file_with_joints_feeds_back(tmp_path, capsys):
+    """Measurement files and compensate's output feed back as configurations; the columns read past are named."""
+    poe = tx60()
+    full, points = tmp_path / "full.csv", tmp_path / "points.csv"
+    assert main(["simulate", "--poses", "12", "--out", str(full), "--quiet"]) == 0
+    assert main(["simulate", "--poses", "12", "--position-only", "--out", str(points), "--quiet"]) == 0
+    measured = read_measurements(full, poe)
+    got = read_configurations(full, poe)
+    np.testing.assert_allclose(got.joints, measured.joints, atol=1e-13)
+    assert got.ignored == ("x[mm]", "y[mm]", "z[mm]", "qx", "qy", "qz", "qw") and got.poses is None
+    assert read_configurations(points, poe).ignored == ("x[mm]", "y[mm]", "z[mm]")
+    assert "sigma 0.01 mm per axis" in points.read_text() and " deg per axis" not in points.read_text()
+    as_targets = read_targets(points, poe)  # no full pose: the joints are the targets
+    assert as_targets.poses is None and as_targets.ignored == ("x[mm]", "y[mm]", "z[mm]")
+    # compensate's output holds the commands, and its per-target results are read past
+    result = tmp_path / "r"
+    assert main(["calibrate", "--data", str(full), "--method", "lm", "--error-model", "revolute", "--prior", "none",
+                 "--compliance", "none", "--out", str(result), "--quiet"]) == 0  # fmt: skip
+    commands = tmp_path / "c.csv"
+    assert main(["compensate", str(result), "--targets", str(full), "--out", str(commands)]) in (0, 1)
+    again = read_configurations(commands, poe)
+    written = np.radians([[float(c) for c in line.split(",")[:6]] for line in commands.read_text().splitlines()[4:]])
+    np.testing.assert_allclose(again.joints, written, atol=1e-13)
+    assert again.ignored[0] == "converged" and again.ignored[-1] == "status" and len(again.ignored) == 7
+    capsys.readouterr()
+    assert main(["simulate", "--configurations", str(commands), "--out", str(tmp_path / "s.csv")]) == 0
+    assert f"{commands}: columns not used here: converged, outside_limits" in capsys.readouterr().err
+    assert main(["select-poses", "--candidates", str(commands), "--k", "3", "--out", str(tmp_path / "k.csv")]) == 0
+    assert main(["compensate", str(result), "--targets", str(commands), "--out", str(tmp_path / "c2.csv")]) in (0, 1)
+    assert "columns not used here: converged" in capsys.readouterr().err
 
 
 # ---------------------------------------------------------------------- 7. workspace
-def test_z_min_and_box_keep_the_tool_above_the_floor(tmp_path):
+def test_z_min_and_box_keep_the_tool_above_the_floor(tmp_path, capsys):
     """Simulate and select-poses on a UR10 with --z-min keep every tool origin above it; --box bounds all axes."""
     ur10 = pincal.PoeModel.from_pinocchio(load_robot("ur10"), "tool0")
     data = tmp_path / "d.csv"
     assert main(["simulate", "ur10", "--poses", "50", "--z-min", "-100", "--out", str(data), "--quiet"]) == 0
     z = read_measurements(data, ur10).positions[:, 2]
-    assert z.min() >= -0.1 and "tool in the box" in data.read_text()
+    assert z.min() >= -0.1 and "tool origin z >= -0.1 m" in data.read_text()
     free = tmp_path / "free.csv"
-    assert main(["simulate", "ur10", "--poses", "50", "--out", str(free), "--quiet"]) == 0
-    assert read_measurements(free, ur10).positions[:, 2].min() < -0.1  # without it the floor is crossed
+    assert main(["simulate", "ur10", "--poses", "50", "--z-min", "none", "--out", str(free)]) == 0
+    assert read_measurements(free, ur10).positions[:, 2].min() < -0.1  # without a floor it is crossed
+    assert "random poses anywhere inside the joint limits" in capsys.readouterr().err
     out = tmp_path / "sel.csv"
     box = ["--box", "-800", "-800", "0", "800", "800", "1200"]
     assert main(["select-poses", "ur10", "--k", "20", "--n-candidates", "300", *box, "--out", str(out)]) == 0
@@ -111,6 +148,25 @@ def test_z_min_and_box_keep_the_tool_above_the_floor(tmp_path):
     assert main(["select-poses", "--k", "3", "--box", "0", "0", "0", "0", "1", "1", "--out", str(tmp_path / "y")]) == 2
 
 
+def test_random_poses_stay_above_the_robots_floor_by_default(tmp_path, capsys):
+    """Without --z-min or --box, random poses keep the tool above the root frame's xy plane, and say so."""
+    ur5 = pincal.PoeModel.from_pinocchio(load_robot("ur5"), "tool0")
+    out = tmp_path / "sel.csv"
+    assert main(["select-poses", "ur5", "--k", "8", "--n-candidates", "60", "--out", str(out)]) == 0
+    assert "tool origin z >= 0 mm (base frame), above the robot's floor" in capsys.readouterr().out
+    assert ur5.forward(read_configurations(out, ur5).joints)[:, 2, 3].min() >= 0
+    data = tmp_path / "d.csv"
+    assert main(["simulate", "ur5", "--poses", "20", "--out", str(data)]) == 0
+    assert "--z-min none for no limit" in capsys.readouterr().err
+    assert read_measurements(data, ur5).positions[:, 2].min() >= 0 and "tool origin z >= 0 m" in data.read_text()
+    tx60_floor = floor_box(tx60())  # base frame: the shoulder, 375 mm above base_link's floor
+    assert tx60_floor is not None and tx60_floor[0][2] == pytest.approx(-0.375, abs=1e-9)
+    model = load_robot("tx60")
+    placement = pin.SE3(pin.rpy.rpyToMatrix(np.pi / 2, 0, 0), np.zeros(3))
+    model.addFrame(pin.Frame("tilted", 0, 0, placement, pin.FrameType.OP_FRAME))
+    assert floor_box(pincal.PoeModel.from_pinocchio(model, "flange", "tilted")) is None  # no floor height there
+
+
 # ---------------------------------------------------------------------- 4, 6, 8
 def test_demo_refuses_an_existing_folder_before_printing(tmp_path, capsys):
     """`pincal demo` into an existing folder fails before its banner."""
@@ -120,6 +176,34 @@ def test_demo_refuses_an_existing_folder_before_printing(tmp_path, capsys):
     captured = capsys.readouterr()
     assert captured.out == "" and "exists" in captured.err
     assert (tmp_path / "x" / "keep.txt").read_text() == "mine"
+
+
+def test_demo_runs_again_over_its_own_untouched_result(demo_folder, tmp_path, capsys):
+    """A second `pincal demo` replaces the first one's folder; one with a file of the user's, or edited, stays."""
+    import os
+    import shutil
+
+    out = tmp_path / "pincal-demo"
+    shutil.copytree(demo_folder, out)  # copy2: the files keep their times
+    assert main(["demo", "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert "replacing" in captured.err and "previous pincal demo" in captured.err
+    assert (out / "report.json").is_file() and "results in" in captured.out
+    (out / "notes.txt").write_text("mine")
+    assert main(["demo", "--out", str(out)]) == 2
+    assert "it holds notes.txt, which pincal did not write" in capsys.readouterr().err
+    assert (out / "notes.txt").read_text() == "mine"
+    (out / "notes.txt").unlink()
+    urdf = out / "calibrated.urdf"
+    later = (out / "report.json").stat().st_mtime_ns + 10**9
+    os.utime(urdf, ns=(later, later))  # edited after the run
+    assert main(["demo", "--out", str(out)]) == 2
+    assert "calibrated.urdf changed after the run" in capsys.readouterr().err
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "report.json").write_text('{"robot": {"name": "ur5", "urdf": null}, "files": {}}')
+    assert main(["demo", "--out", str(other)]) == 2
+    assert "its report is not that of the embedded TX60 campaign" in capsys.readouterr().err
 
 
 def test_measurement_set_from_poses_and_a_clean_namespace():

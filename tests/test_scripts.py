@@ -23,6 +23,8 @@ SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
         ("benchmark_compliance.py", ["--seeds", "1"], "SIMULATED: mean validation ACPE"),
         ("benchmark_hand.py", ["--quick"], "SIMULATED TX60: a sensor on the hand against a tracker"),
         ("ros_round_trip.py", ["--xacro", "../tests/data/ur_like/urdf/ur_like.urdf.xacro", "--poses", "30"], "tool0"),
+        ("benchmark_demo.py", ["--runs", "1"], "pincal demo wall time"),
+        ("make_doc_images.py", ["--out", "{tmp}/p.png"], "SIMULATED data"),
     ],
 )
 def test_script_runs(script, args, expect, tmp_path):

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+import sys
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from pincal.exceptions import InputError
-from pincal.kinematics.poe import PoeModel
+from pincal.kinematics.poe import PRISMATIC, PoeModel
 from pincal.kinematics.robots import RobotFrames, default_frames, likely_tool_frames, load_robot, load_urdf
 
 
@@ -80,13 +81,34 @@ def poe_from_arguments(args: argparse.Namespace) -> tuple[PoeModel, str]:
     return PoeModel.from_pinocchio(model, tool, base), label
 
 
+def note_ignored_columns(path: object, ignored: Sequence[str], quiet: bool = False) -> None:
+    """Say on stderr which columns of a configurations or targets file were read past (none: nothing)."""
+    if ignored and not quiet:
+        print(f"{path}: columns not used here: {', '.join(ignored)}", file=sys.stderr)
+
+
+def joints_value(text: str, poe: PoeModel, option: str) -> np.ndarray:
+    """``Q1,...,QN`` of an option: one value per chain joint, deg (mm for prismatic joints) -> ``(n,)`` [rad or m]."""
+    units = ["mm" if kind == PRISMATIC else "deg" for kind in poe.joint_kinds]
+    expected = f"{poe.n_joints} comma-separated values, one per joint ({', '.join(units)})"
+    try:
+        values = np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        raise InputError(f"{option} {text}: expected {expected}") from None
+    if values.shape != (poe.n_joints,) or not np.all(np.isfinite(values)):
+        raise InputError(f"{option} {text}: expected {expected}")
+    return np.where([kind == PRISMATIC for kind in poe.joint_kinds], values * 1e-3, np.radians(values))
+
+
 def add_workspace_arguments(parser: argparse.ArgumentParser) -> None:
     """``--z-min`` and ``--box``: where the tool origin may go, in the base frame [mm]."""
     parser.add_argument(
         "--z-min",
-        type=float,
-        metavar="MM",
-        help="lowest tool-origin height in the base frame [mm], e.g. the floor or table (default: no limit)",
+        type=_height_value,
+        metavar="MM|none",
+        help="lowest tool-origin height in the base frame [mm], e.g. the floor or table; 'none': no limit "
+        "(default for random poses, without --box: the robot's floor, the xy plane of its root frame; "
+        "simulate's TX60: the embedded data's box)",
     )
     parser.add_argument(
         "--box",
@@ -97,9 +119,16 @@ def add_workspace_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _height_value(text: str) -> float:
+    """A ``--z-min``: a finite height [mm], or ``none`` (no limit: minus infinity)."""
+    if text.strip().lower() == "none":
+        return -np.inf
+    return _number(text, float, np.isfinite, "expected a finite height [mm] or 'none'")
+
+
 def workspace_from_arguments(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray] | None:
-    """The ``(lower, upper)`` box [m] that ``--box`` and ``--z-min`` give, or None when neither is."""
-    if args.box is None and args.z_min is None:
+    """The ``(lower, upper)`` box [m] that ``--box`` and ``--z-min`` give, or None when neither is (or ``none``)."""
+    if args.box is None and (args.z_min is None or args.z_min == -np.inf):
         return None
     lower, upper = np.full(3, -np.inf), np.full(3, np.inf)
     if args.box is not None:
@@ -108,19 +137,39 @@ def workspace_from_arguments(args: argparse.Namespace) -> tuple[np.ndarray, np.n
         if not np.all(np.isfinite(corners)) or np.any(lower >= upper):
             raise InputError(f"--box {' '.join(f'{v:g}' for v in args.box)}: expected X0 Y0 Z0 below X1 Y1 Z1 [mm]")
     if args.z_min is not None:
-        if not np.isfinite(args.z_min):
-            raise InputError(f"--z-min {args.z_min}: expected a finite height [mm]")
         lower[2] = max(lower[2], args.z_min * 1e-3)
         if lower[2] >= upper[2]:
             raise InputError(f"--z-min {args.z_min:g} mm: at or above the top of --box ({upper[2] * 1e3:g} mm)")
     return lower, upper
 
 
+def random_workspace(args: argparse.Namespace, poe: PoeModel) -> tuple[tuple[np.ndarray, np.ndarray] | None, str]:
+    """The workspace of random poses: ``--box``/``--z-min``, else the robot's floor; and a line saying which.
+
+    Without either option the tool origin stays above the robot's floor
+    (:func:`pincal.measurements.simulation.floor_box`), and the line says so and how to change it.
+    """
+    from pincal.measurements.simulation import floor_box
+
+    given = workspace_from_arguments(args)
+    if given is not None or args.box is not None or args.z_min is not None:
+        return given, "" if given is None else describe_workspace(given)
+    floor = floor_box(poe)
+    if floor is None:
+        return None, (
+            f"no default floor: the base frame {poe.base_frame!r} is tilted from the root frame (give --z-min or --box)"
+        )
+    return floor, (
+        f"{describe_workspace(floor)}, above the robot's floor (the xy plane of its root frame; "
+        "the default: --z-min MM or --box to change it, --z-min none for no limit)"
+    )
+
+
 def describe_workspace(box: tuple[np.ndarray, np.ndarray]) -> str:
     """``tool origin z >= -300 mm`` or the box's corners, in mm (base frame)."""
     lower, upper = box
     if np.all(np.isinf(lower[:2])) and np.all(np.isinf(upper)):
-        return f"tool origin z >= {lower[2] * 1e3:g} mm (base frame)"
+        return f"tool origin z >= {lower[2] * 1e3 + 0.0:g} mm (base frame)"
     lo = ", ".join(f"{v * 1e3:g}" for v in lower)
     hi = ", ".join(f"{v * 1e3:g}" for v in upper)
     return f"tool origin in the box ({lo})..({hi}) mm (base frame)"

@@ -10,7 +10,9 @@ from pincal.cli.common import (
     add_robot_arguments,
     add_workspace_arguments,
     describe_workspace,
+    note_ignored_columns,
     poe_from_arguments,
+    random_workspace,
     seed_value,
     workspace_from_arguments,
 )
@@ -34,6 +36,7 @@ def cmd_select_poses(args: argparse.Namespace) -> int:
     where = "" if box is None else f", {describe_workspace(box)}"
     if args.candidates:
         given = read_configurations(args.candidates, poe)
+        note_ignored_columns(args.candidates, given.ignored)
         assert given.joints is not None
         CANDIDATES.check(len(given.joints), args.candidates)
         numbers = np.arange(len(given.joints)) if given.candidates is None else given.candidates
@@ -47,9 +50,12 @@ def cmd_select_poses(args: argparse.Namespace) -> int:
             raise InputError(f"--n-candidates {args.n_candidates}: need at least 1")
         CANDIDATES.check(args.n_candidates, "--n-candidates")
         rng = np.random.default_rng(args.seed)
+        box, where = random_workspace(args, poe)
+        print(f"random candidates: {where}" if where else "random candidates anywhere inside the joint limits")
         candidates = configurations_in_box(poe, args.n_candidates, rng, box)
         numbers = np.arange(len(candidates))
-        source = f"{args.n_candidates} random configurations inside the joint limits{where} (seed {args.seed})"
+        inside = f", {describe_workspace(box)}" if box is not None else ""
+        source = f"{args.n_candidates} random configurations inside the joint limits{inside} (seed {args.seed})"
     if args.k > len(candidates):
         raise InputError(f"--k {args.k}: more than the {len(candidates)} candidates")
     selection = select_poses(

@@ -17,8 +17,10 @@ from pincal.cli.common import (
     add_workspace_arguments,
     bounded_value,
     describe_workspace,
+    note_ignored_columns,
     poe_from_arguments,
     positive_value,
+    random_workspace,
     seed_value,
     sensor_pose_from_arguments,
     workspace_from_arguments,
@@ -56,14 +58,24 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         return _simulate_hand(args, poe, label, out)
     if args.sensor_pose is not None:
         raise InputError("--sensor-pose describes a sensor on the hand: add --frame hand")
-    given = read_configurations(args.configurations, poe).joints if args.configurations else None
+    given = None
+    if args.configurations:
+        configurations = read_configurations(args.configurations, poe)
+        note_ignored_columns(args.configurations, configurations.ignored, args.quiet)
+        given = configurations.joints
     n_poses = len(given) if given is not None else (args.poses or 160)
     if args.outliers > n_poses:
         raise InputError(f"--outliers {args.outliers}: more than the {n_poses} rows")
     box = workspace_from_arguments(args)
-    truth, truth_text = _truth(args, poe, args.truth or ("table2" if poe.n_joints == 6 else "random"))
     is_tx60 = not args.urdf and label == "tx60"
+    truth, truth_text = _truth(args, poe, args.truth or ("table2" if is_tx60 else "random"))
     limits = np.radians(TX60_CAMPAIGN_JOINT_RANGE_DEG)
+    workspace = box
+    if given is None and is_tx60 and args.box is None and args.z_min is None:
+        workspace = TX60_CAMPAIGN_BOX  # the embedded data's: `pincal simulate --out x.csv` reproduces it
+    elif given is None:
+        workspace, where = random_workspace(args, poe)
+        _info(args, f"random poses: {where}" if where else "random poses anywhere inside the joint limits")
     if given is not None and box is not None:
         outside = ~tool_in_box(poe, given, box)
         if outside.any():
@@ -77,7 +89,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         n_poses=n_poses,
         seed=args.seed,
         noise=TrackerNoise(args.noise_mm * 1e-3, float(np.radians(args.noise_deg))),
-        workspace=box if box is not None else (TX60_CAMPAIGN_BOX if is_tx60 else None),
+        workspace=workspace,
         joint_bounds=(-limits, limits) if is_tx60 else None,
         orientation=not args.position_only,
         n_outliers=args.outliers,
@@ -106,21 +118,35 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+#: ``--truth``: the paper's errors, a physical random truth (joint placements), random twist errors.
+TRUTHS = ("table2", "random", "twists")
+
+
 def _truth(args: argparse.Namespace, poe: Any, name: str) -> tuple[Any, str]:
     """The simulated robot ``--truth`` names, and a line saying what it is."""
     from pincal.kinematics.poe import PoeModel
     from pincal.measurements.simulation import perturb_joint_placements, random_truth, table2_truth
 
     if name == "table2":
-        return table2_truth(poe), "nominal plus the errors of Qiao et al. (2024) Table 2 (method.md section 12)"
-    if name == "placements":
+        if poe.n_joints != 6:
+            raise InputError(f"--truth table2: the paper's Table 2 is for 6 joints, the chain has {poe.n_joints}")
+        text = (
+            "nominal plus the errors of Qiao et al. (2024) Table 2: dw [rad] and dv [mm] added to the twists, "
+            "tool error g_SH exp(dxi_SH) (docs/benchmarks.md#the-embedded-simulated-data)"
+        )
+        return table2_truth(poe), text
+    if name == "random":
         bounds = (args.error_mm * 1e-3, args.error_mrad * 1e-3)
         model = perturb_joint_placements(poe.model, args.seed, *bounds, joints=list(poe.joint_names))
         truth = PoeModel.from_pinocchio(model, poe.tool_frame, poe.base_frame, poe.locked_q)
-        text = f"each joint placement moved by up to {args.error_mm:g} mm and {args.error_mrad:g} mrad per axis"
-        return truth, f"nominal with {text} (uniform)"
+        text = (
+            f"each joint placement (its zero offset included) moved by up to {args.error_mm:g} mm and "
+            f"{args.error_mrad:g} mrad per axis"
+        )
+        return truth, f"nominal with {text} (uniform; a URDF holds it)"
     truth, _ = random_truth(poe, args.seed, angle_rad=args.error_mrad * 1e-3, length_m=args.error_mm * 1e-3)
-    return truth, f"nominal plus uniform random errors up to {args.error_mrad:g} mrad and {args.error_mm:g} mm (poe42)"
+    text = f"nominal plus uniform random errors up to {args.error_mrad:g} mrad and {args.error_mm:g} mm"
+    return truth, text + " on every twist coordinate (joint gains and pitches included: no URDF holds them)"
 
 
 def _simulate_hand(args: argparse.Namespace, poe: Any, label: str, out: Any) -> int:
@@ -134,7 +160,7 @@ def _simulate_hand(args: argparse.Namespace, poe: Any, label: str, out: Any) -> 
 
     if args.configurations or args.outliers:
         raise InputError("--frame hand plans its own poses around the targets: drop --configurations and --outliers")
-    truth, truth_text = _truth(args, poe, args.truth or "placements")
+    truth, truth_text = _truth(args, poe, args.truth or "random")
     mount = sensor_pose_from_arguments(args)
     if mount is None:
         mount = np.eye(4)
@@ -223,10 +249,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     sim.add_argument(
         "--truth",
-        choices=("table2", "random", "placements"),
-        help="errors of the simulated robot: the paper's Table 2 (6 joints; the default for 6 joints with --frame "
-        "base), random poe42 errors, or joint placements moved by up to --error-mm and --error-mrad per axis "
-        "(the default with --frame hand)",
+        choices=TRUTHS,
+        help="errors of the simulated robot: the paper's Table 2 (the TX60's own errors; its default), random "
+        "(the default for any other robot and with --frame hand: every joint placement, its zero offset "
+        "included, moved by up to --error-mm and --error-mrad per axis, as a real arm is off; a URDF holds it), "
+        "or twists (random errors of every twist coordinate, joint gains and pitches included, which no URDF "
+        "holds)",
     )
     mm, mrad, deg = bounded_value(0, 1e3, "mm"), bounded_value(0, 1e3, "mrad"), bounded_value(0, 180, "deg")
     sim.add_argument("--error-mm", type=mm, default=1.0, help="bound of random length errors [mm] (default: 1)")

@@ -1,4 +1,4 @@
-"""Checks of a URDF before and after Pinocchio parses it, and yourdfpy's parse without its log lines.
+"""Checks of a URDF before and after Pinocchio parses it.
 
 Before the parse (:func:`check_urdf_text`, on the file's text):
 
@@ -7,24 +7,18 @@ Before the parse (:func:`check_urdf_text`, on the file's text):
   :data:`pincal.limits.URDF_JOINTS`): Pinocchio's recursive parser overflows its stack and
   crashes (SIGSEGV, no message) near 4000 joints;
 - XML entity references other than XML's five (``&amp;``, ``&lt;``, ...): urdfdom, Pinocchio's
-  parser, does not expand them while yourdfpy (lxml) does, so the two would read different
-  robots (a joint named ``&j;`` in one, ``joint_1`` in the other).
+  parser, does not expand them while other readers (yourdfpy, lxml) do, so the two would read
+  different robots (a joint named ``&j;`` in one, ``joint_1`` in the other).
 
 After the parse (:func:`check_urdf_model`): every joint and frame placement finite and within
 :data:`MAX_ORIGIN_M`, every joint's lower limit at or below its upper limit and both within
 :data:`MAX_JOINT_LIMIT`, every link mass
 from 0 to :data:`MAX_LINK_MASS_KG`, so that no number downstream overflows.
-
-:func:`quiet_yourdfpy` keeps yourdfpy's log lines ("Entity ... not defined", "Using different
-parsing approach") off stderr; the caller puts them into its own one-line error.
 """
 
 from __future__ import annotations
 
-import contextlib
-import logging
 import re
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -112,23 +106,3 @@ def _check_placement(placement: pin.SE3, path: Path, what: str) -> None:
         raise InputError(
             f"{path}: {what}: origin ({shown}) m is not finite or beyond {MAX_ORIGIN_M:g} m from its parent"
         )
-
-
-@contextlib.contextmanager
-def quiet_yourdfpy() -> Iterator[list[str]]:
-    """Collect yourdfpy's log messages instead of printing them; yields the list they are added to."""
-    said: list[str] = []
-
-    class Collect(logging.Handler):
-        def emit(self, record: logging.LogRecord) -> None:
-            said.append(record.getMessage())
-
-    logger = logging.getLogger("yourdfpy")
-    handler, propagate = Collect(), logger.propagate
-    logger.addHandler(handler)
-    logger.propagate = False
-    try:
-        yield said
-    finally:
-        logger.removeHandler(handler)
-        logger.propagate = propagate

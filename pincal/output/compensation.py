@@ -58,6 +58,7 @@ from pincal.output.inverse_kinematics import (
     _nominal_ik,
     pose_errors_to,
     solve_ik,
+    solve_ik_from_starts,
     tool_jacobian,
 )
 from pincal.threads import numeric_threads
@@ -92,9 +93,9 @@ class CompensationSettings:
         max_iterations: iterations per solve (each a batch over the targets still open).
         damping: initial :math:`\mu = \lambda^2` relative to the largest diagonal entry of
             :math:`J J^T`; it adapts per target (:func:`solve_ik`).
-        n_seeds: starting configurations of the nominal inverse kinematics when neither
-            joint targets nor ``initial`` are given: the middle of the joint ranges, then
-            random configurations inside the limits.
+        n_seeds: starting configurations of the nominal inverse kinematics of pose targets
+            without ``initial`` (or where ``initial`` fails): the middle of the joint ranges,
+            then random configurations inside the limits.
         seed: seed of those random configurations.
         max_joint_change_rad: a compensated revolute joint may differ from the program by
             this much [rad] (default 5 deg); beyond it the target is not ``ok`` ("near a
@@ -193,10 +194,12 @@ class Compensation:
         """
         N = len(self)
         status = self.status
-        counts = [f"{status.count(name)} {name}" for name in reversed(STATUSES) if name == "ok" or name in status]
         limit = self._change_limit_text()
-        if STATUSES[2] in status and limit:
-            counts[-1] += f" (a joint change above {limit})"
+        counts = []
+        for name in reversed(STATUSES):
+            if name == "ok" or name in status:
+                why = f" (a joint change above {limit})" if name == STATUSES[2] and limit else ""
+                counts.append(f"{status.count(name)} {name}{why}")
         dp, dphi = self.predicted_position_error_m * 1e3, np.degrees(self.predicted_angle_error_rad)
         ok = self.ok
         lines = [
@@ -321,10 +324,15 @@ def compensate(
             joint values of a program computed on the nominal model, whose nominal tool poses
             become the targets and which are the uncompensated joints.
         initial: for pose targets, the starting joints of the nominal inverse kinematics,
-            ``(n,)`` for all targets or ``(N, n)``, e.g. the program's own joints (they pick
-            the arm's branch: elbow up or down). Without it: several starts, the middle of
-            the joint ranges first, then random ones (:class:`CompensationSettings`); the
-            first start that converges inside the limits wins. Not allowed with joint targets.
+            ``(n,)`` for all targets or ``(N, n)``, e.g. the joints the robot stood at when it
+            reached the pose, or the program's own joints (they pick the arm's branch: elbow
+            up or down). Where a target's start does not converge inside the limits, and for
+            every target without ``initial``, the default starts are tried: the middle of the
+            joint ranges first, then random ones (:class:`CompensationSettings`); the first
+            start that converges inside the limits wins. The calibrated model's solve starts
+            from that nominal solution and, where it does not converge inside the limits,
+            from ``initial`` too (a pose the robot reached at ``initial``: the nominal model's
+            solve may stray where the calibrated one does not). Not allowed with joint targets.
         settings: tolerances and solver settings.
 
     Returns:
@@ -358,7 +366,11 @@ def compensate(
             if not np.all(np.isfinite(initial)):
                 raise InputError("initial joints must be finite")
         program, program_converged = _nominal_ik(nominal, poses, initial, s)
-    sol = solve_ik(calibrated, poses, program, s)
+    if initial is None:
+        sol = solve_ik(calibrated, poses, program, s)
+    else:  # from the program, else from the given start (where the nominal model's solve went astray)
+        starts = np.stack([program, np.broadcast_to(initial, program.shape)], axis=1)
+        sol, _ = solve_ik_from_starts(calibrated, poses, starts, s)
     _, dp0, dphi0 = pose_errors_to(calibrated, poses, program)
     return Compensation(
         joints=sol.joints,
