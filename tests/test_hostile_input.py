@@ -244,15 +244,15 @@ def test_limits_document_themselves_and_refuse_bad_variables(monkeypatch):
 
 
 # ---------------------------------------------------------------------- item 8: stderr
-def test_yourdfpy_log_lines_stay_off_stderr(tmp_path, caplog):
-    """The "Entity ... not defined" / "Using different parsing approach" never reach the log or stderr."""
-    from pincal.output.export import _yourdfpy_load
-
+def test_a_urdf_with_a_dtd_exports_without_a_log_line(tmp_path, capfd):
+    """A URDF with a DTD (an entity declared, none used) reads and exports with nothing on stderr."""
     urdf = tmp_path / "r.urdf"
-    urdf.write_text(chain_urdf(3, joint="&undefined;"))
-    with caplog.at_level(logging.DEBUG):
-        _yourdfpy_load(urdf)  # it recovers (another parser); pincal's own check refuses such a file earlier
-    assert not [r for r in caplog.records if r.name.startswith("yourdfpy")]
+    text = chain_urdf(3).replace('<robot name="chain">', '<!DOCTYPE robot [<!ENTITY unused "1">]>\n<robot name="chain">')
+    urdf.write_text(text)
+    assert main(["info", "--urdf", str(urdf), "--tool-frame", "tool"]) == 0
+    poe = pincal.PoeModel.from_pinocchio(pincal.load_urdf(urdf), "tool")
+    pincal.export_urdf(poe, urdf, tmp_path / "out.urdf")
+    assert capfd.readouterr().err == ""
 
 
 def test_a_payload_at_its_limits_gives_no_runtime_warning(folder, tmp_path):

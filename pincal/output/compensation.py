@@ -52,7 +52,6 @@ from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PRISMATIC
 from pincal.measurements.configurations import Targets, read_targets
 from pincal.measurements.measurement_files import ANGLE_UNITS, LENGTH_UNITS
-from pincal.output.export import models_of
 from pincal.output.inverse_kinematics import (
     _limit_excess,
     _nominal_ik,
@@ -61,6 +60,7 @@ from pincal.output.inverse_kinematics import (
     solve_ik_from_starts,
     tool_jacobian,
 )
+from pincal.output.models import models_of
 from pincal.threads import numeric_threads
 
 __all__ = [

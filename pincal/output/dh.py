@@ -45,7 +45,7 @@ from pincal.kinematics.compliance import with_compliance
 from pincal.kinematics.lie import Array
 from pincal.kinematics.nearest_urdf import nearest_urdf_model
 from pincal.kinematics.poe import PRISMATIC, PoeModel
-from pincal.output.export import models_of
+from pincal.output.models import models_of
 
 #: The conventions: ``"dh"`` standard, ``"mdh"`` modified (Craig) with Hayati's beta.
 CONVENTIONS = ("dh", "mdh")

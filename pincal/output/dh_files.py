@@ -23,7 +23,7 @@ import pinocchio as pin
 from pincal.exceptions import InputError
 from pincal.files import write_files_atomically
 from pincal.output.dh import CONVENTIONS, FORMULAS, DhRow, DhTable, dh_table
-from pincal.output.export import ExportError, _check_outputs
+from pincal.output.models import ExportError, check_outputs
 from pincal.output.ros_kinematics import ORIGIN_FIELDS, yaml_number
 from pincal.output.sidecar import ROUND_TRIP_TOL
 from pincal.output.urdf_text import rpy_from_matrix
@@ -95,7 +95,7 @@ def write_dh_table(
     """
     path = Path(path)
     kind = dh_format(path, file_format)
-    _check_outputs([path], [], overwrite)
+    check_outputs([path], [], overwrite)
     table = dh_table(result, convention, n_samples, seed)
     text = (_csv_text if kind == "csv" else _yaml_text)(table, _comments(table, source))
 

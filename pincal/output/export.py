@@ -36,13 +36,13 @@ import numpy as np
 import pinocchio as pin
 
 from pincal.exceptions import InputError, PincalError
-from pincal.files import check_output_file, resolved, write_files_atomically
-from pincal.identification.metrics import ErrorStats, error_stats
-from pincal.kinematics import lie
+from pincal.files import write_files_atomically
+from pincal.identification.metrics import ErrorStats
 from pincal.kinematics.compliance import with_compliance
 from pincal.kinematics.nearest_urdf import JointResidue, apply_residues, nearest_urdf_model
 from pincal.kinematics.poe import PoeModel
 from pincal.kinematics.robots import load_urdf
+from pincal.output.models import ExportError, check_outputs, model_deviation, models_of, urdf_model_of
 from pincal.output.sidecar import (
     ROUND_TRIP_TOL,
     SIDECAR_FORMAT,
@@ -79,40 +79,6 @@ __all__ = [
 _UNCHANGED_TOL = 1e-14
 
 
-class ExportError(PincalError):
-    """The written URDF does not reproduce the model it was made from (a bug: please report it)."""
-
-
-# ---------------------------------------------------------------------- models of a result
-def models_of(result: Any) -> tuple[PoeModel, PoeModel, str | None]:
-    """``(calibrated, nominal, error model name)`` of a result.
-
-    Args:
-        result: an :class:`~pincal.identification.IdentificationResult`, a
-            :class:`~pincal.output.result_files.LoadedCalibration` (both have ``model``,
-            ``nominal`` and ``error_model``) or a calibrated :class:`PoeModel`, whose nominal
-            is rebuilt from its source Pinocchio model and whose error model is unknown (None).
-    """
-    if isinstance(result, PoeModel):
-        nominal = PoeModel.from_pinocchio(result.model, result.tool_frame, result.base_frame, locked=result.locked_q)
-        return result, nominal, None
-    calibrated, source = getattr(result, "model", None), getattr(result, "nominal", None)
-    if not isinstance(calibrated, PoeModel) or not isinstance(source, PoeModel):
-        raise InputError(
-            f"expected an IdentificationResult, a LoadedCalibration or a PoeModel, got {type(result).__name__}"
-        )
-    error_model = getattr(result, "error_model", None)
-    return calibrated, source, getattr(error_model, "name", None)
-
-
-def model_deviation(a: PoeModel, b: PoeModel, n_samples: int = 1000, seed: int = 0) -> ErrorStats:
-    """Tool pose differences of two models of one chain on random configurations inside ``a``'s limits."""
-    Q = a.random_configurations(n_samples, rng=seed)
-    Ta, Tb = a.forward(Q), b.forward(Q)
-    dphi = lie.log3(Ta[:, :3, :3] @ np.swapaxes(Tb[:, :3, :3], -1, -2))
-    return error_stats(Ta[:, :3, 3] - Tb[:, :3, 3], dphi)
-
-
 # ---------------------------------------------------------------------- the export
 @dataclass(frozen=True)
 class ExportReport:
@@ -140,6 +106,9 @@ class ExportReport:
         compliance_reload_m: max tool position difference of the reloaded model's deflection,
             whose torques use the calibrated URDF's geometry, from the calibrated model's,
             computed on the nominal geometry [m] (0 without compliance).
+        urdf_fit: when the URDF holds the calibration's best URDF-exact fit (the calibrated model
+            is not a URDF), that fit's name; the sidecar then keeps the whole calibrated model
+            (format version 3). None when the URDF holds the calibrated model's nearest URDF.
     """
 
     urdf: Path
@@ -155,13 +124,20 @@ class ExportReport:
     relative_mesh_paths: tuple[str, ...] = ()
     compliant_joints: tuple[str, ...] = ()
     compliance_reload_m: float = 0.0
+    urdf_fit: str | None = None
 
     def summary(self) -> str:
         """A few labelled lines for the terminal."""
         u = self.urdf_only
+        held = (
+            "joint gains and pitches; pincal.load_calibrated applies them"
+            if self.urdf_fit is None
+            else f"the calibrated model whole; the URDF holds the best URDF-exact fit ({self.urdf_fit}); "
+            "pincal.load_calibrated restores the calibrated model"
+        )
         lines = [
             f"wrote {self.urdf} (origins changed: {', '.join(self.changed_joints)})",
-            f"wrote {self.sidecar} (joint gains and pitches; pincal.load_calibrated applies them)",
+            f"wrote {self.sidecar} ({held})",
             f"URDF alone vs the calibrated model, {u.n} random configurations inside the joint limits: "
             f"mean {u.acpe_mm:.4f} mm, max {u.max_mm:.4f} mm, max {u.max_deg:.5f} deg",
         ]
@@ -230,13 +206,17 @@ def export_urdf(
         ExportError: the written URDF does not reproduce the model (a bug).
     """
     calibrated, _, em_name = models_of(result)
+    companion = urdf_model_of(result)
     urdf_in, urdf_out = Path(urdf_in), Path(urdf_out)
     sidecar_path = Path(sidecar) if sidecar is not None else default_sidecar_path(urdf_out)
-    _check_outputs([urdf_out, sidecar_path], [urdf_in], overwrite)
+    check_outputs([urdf_out, sidecar_path], [urdf_in], overwrite)
 
     model_in = load_urdf(urdf_in)
     poe_in = _same_chain(calibrated, model_in, urdf_in)
-    urdf_poe, residues = nearest_urdf_model(calibrated)
+    nearest, residues = nearest_urdf_model(calibrated)
+    # The URDF holds the calibrated model's nearest URDF, or the URDF-exact fit the calibration
+    # made for export (a poe42 or compliant model's; the sidecar then keeps the whole model).
+    urdf_poe = nearest if companion is None else with_compliance(companion, None)
     target = poe_in.replace_kinematics(urdf_poe.twists, urdf_poe.tool)
     structure = _urdf_structure(urdf_in)
     origins = _new_origins(target, model_in, structure)
@@ -245,7 +225,10 @@ def export_urdf(
     text = _read_text(urdf_in)
     changed = [name for name, M in origins.items() if not _same_origin(text.origins.get(name), M)]
     moved = f"the origins of {', '.join(changed)} changed" if changed else "no joint origin changed"
-    note = f"calibrated by pincal (error model {em_name or 'unknown'}): {moved}; joint gains and pitches in "
+    if companion is None:
+        note = f"calibrated by pincal (error model {em_name or 'unknown'}): {moved}; joint gains and pitches in "
+    else:
+        note = f"calibrated by pincal: the best URDF-exact fit, {moved}; the calibrated {em_name} model in "
     note += sidecar_path.name
     if calibrated.compliance is not None:
         note += " (and the joint compliance, which a URDF cannot hold)"
@@ -255,7 +238,9 @@ def export_urdf(
     exact = urdf_only.max_mm * 1e-3 <= ROUND_TRIP_TOL and math.radians(urdf_only.max_deg or 0.0) <= ROUND_TRIP_TOL
     gains = np.array([r.gain for r in residues])
     pitches = np.array([r.pitch_m_per_rad for r in residues])
-    sidecar_data = _sidecar_dict(urdf_out.name, calibrated, em_name, residues, urdf_poe, urdf_only)
+    sidecar_data = _sidecar_dict(
+        urdf_out.name, calibrated, em_name, None if companion is not None else residues, urdf_poe, urdf_only
+    )
     sidecar_bytes = (json.dumps(sidecar_data, indent=1, allow_nan=False) + "\n").encode("utf-8")
 
     def check(staged: Mapping[Path, Path]) -> tuple[float, float, float]:
@@ -285,15 +270,17 @@ def export_urdf(
         max_pitch_m_per_rad=float(np.abs(pitches).max()),
         compliant_joints=() if calibrated.compliance is None else calibrated.compliance.compliant_joints,
         compliance_reload_m=reload_m,
+        urdf_fit=None if companion is None else _urdf_fit_name(result),
     )
 
 
-def _check_outputs(outputs: list[Path], inputs: list[Path], overwrite: bool) -> None:
-    """The guard of every output (:func:`pincal.files.check_output_file`), and two different outputs."""
-    if len({resolved(out, "output") for out in outputs}) < len(outputs):
-        raise InputError(f"the outputs {', '.join(map(str, outputs))} must be different files")
-    for out in outputs:
-        check_output_file(out, overwrite, inputs, option="output")
+def _urdf_fit_name(result: Any) -> str:
+    """The name of the URDF-exact fit a result exports (``"revolute, prior 1 mm / 1 mrad"``)."""
+    urdf = getattr(result, "urdf", None)
+    if urdf is not None and hasattr(urdf, "candidate"):
+        return str(urdf.candidate)
+    entry = getattr(result, "report", {}).get("urdf") or {}
+    return str(entry.get("candidate", "URDF-exact fit"))
 
 
 def _same_chain(calibrated: PoeModel, model_in: pin.Model, urdf_in: Path) -> PoeModel:

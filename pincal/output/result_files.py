@@ -87,6 +87,8 @@ class LoadedCalibration:
         nominal_urdf: the URDF the nominal model was built from: the result folder's copy
             (:data:`NOMINAL_URDF`) when it has one, else the original; None for a robot name.
         notes: what the user should know (e.g. the original URDF changed since the calibration).
+        urdf_model: the URDF-exact model the calibration exports when its own is not one
+            (``report.json`` ``urdf``; :class:`~pincal.identification.result.UrdfModel`), or None.
     """
 
     nominal: PoeModel
@@ -97,6 +99,7 @@ class LoadedCalibration:
     path: Path
     nominal_urdf: Path | None = None
     notes: tuple[str, ...] = ()
+    urdf_model: PoeModel | None = None
 
     @property
     def urdf(self) -> Path:
@@ -180,6 +183,7 @@ def load_calibration(path: str | Path) -> LoadedCalibration:
     if report.get("compliance"):
         deflection = GravityDeflection.from_dict(report["compliance"], nominal, str(path))
         calibrated = with_compliance(calibrated, deflection)
+    urdf_model = None if report.get("urdf") is None else _urdf_model(report["urdf"], nominal, path)
     return LoadedCalibration(
         nominal=nominal,
         model=calibrated,
@@ -189,7 +193,29 @@ def load_calibration(path: str | Path) -> LoadedCalibration:
         path=path,
         nominal_urdf=nominal_urdf,
         notes=notes,
+        urdf_model=urdf_model,
     )
+
+
+def _urdf_model(entry: Any, nominal: PoeModel, path: Path) -> PoeModel:
+    """The URDF-exact model of a report's ``urdf`` entry (a revolute fit, or the nominal model)."""
+    if not isinstance(entry, dict):
+        raise InputError(f"{path}: urdf must be an object, got {type(entry).__name__}")
+    em_name = _field(entry, "error_model", str, path, "urdf.")
+    if em_name not in ERROR_MODELS:
+        raise InputError(f"{path}: urdf.error_model {em_name!r} is not one of {', '.join(sorted(ERROR_MODELS))}")
+    values = finite_array(
+        _field(_field(entry, "parameters", dict, path, "urdf."), "values", list, path, "urdf.parameters."),
+        path,
+        "urdf.parameters.values",
+    )
+    em = make_error_model(em_name, nominal)
+    if values.shape != (em.n_params,):
+        raise InputError(f"{path}: urdf.parameters: {values.size} values, the {em_name} model has {em.n_params}")
+    bound = np.where(np.array(em.param_units) == "rad", ANGLE_RANGE_RAD[1], LENGTH_RANGE_M[1])
+    if not np.all(np.abs(values) <= bound):
+        raise InputError(f"{path}: urdf.parameters.values beyond what any calibration gives")
+    return em.poe(values)
 
 
 def _same_bytes(original: Path, loaded: LoadedCalibration) -> bool:

@@ -47,7 +47,7 @@ from pincal.kinematics import lie
 from pincal.kinematics.compliance import with_compliance
 from pincal.kinematics.nearest_urdf import nearest_urdf_model
 from pincal.kinematics.poe import REVOLUTE, PoeModel
-from pincal.output.export import ExportError, _check_outputs, model_deviation, models_of
+from pincal.output.models import ExportError, check_outputs, model_deviation, models_of
 from pincal.output.sidecar import ROUND_TRIP_TOL
 from pincal.output.urdf_text import rpy_from_matrix
 
@@ -199,7 +199,7 @@ def write_ur_kinematics(
         The :class:`UrKinematics` written.
     """
     path = Path(path)
-    _check_outputs([path], [], overwrite)
+    check_outputs([path], [], overwrite)
     ur = ur_kinematics(result, n_samples, seed)
     text = _yaml_text(ur, source)
 

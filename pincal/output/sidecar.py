@@ -33,6 +33,7 @@ import numpy as np
 from pincal.exceptions import InputError
 from pincal.files import complete_interrupted_writes, read_json_file
 from pincal.identification.metrics import ErrorStats
+from pincal.kinematics import lie
 from pincal.kinematics.compliance import GravityDeflection, with_compliance
 from pincal.kinematics.nearest_urdf import JointResidue, apply_residues
 from pincal.kinematics.poe import PRISMATIC, PoeModel
@@ -43,6 +44,9 @@ from pincal.kinematics.robots import load_urdf
 SIDECAR_FORMAT = "pincal-calibration-sidecar"
 SIDECAR_VERSION = 1
 SIDECAR_VERSION_COMPLIANCE = 2
+#: Version 3: the whole calibrated model (twists and tool), beside a URDF that holds another fit
+#: of the calibration (the best URDF-exact one: :class:`~pincal.identification.result.UrdfModel`).
+SIDECAR_VERSION_WHOLE = 3
 #: The sidecar of ``robot.urdf`` is ``robot.calibration.json`` unless named otherwise.
 SIDECAR_SUFFIX = ".calibration.json"
 #: A joint gain in a sidecar must lie in this range (a calibrated gain is within a few percent of 1).
@@ -61,12 +65,14 @@ def _sidecar_dict(
     urdf_name: str,
     calibrated: PoeModel,
     em_name: str | None,
-    residues: tuple[JointResidue, ...],
+    residues: tuple[JointResidue, ...] | None,
     urdf_poe: PoeModel,
     urdf_only: ErrorStats,
 ) -> dict[str, Any]:
     from pincal._version import __version__
 
+    if residues is None:
+        return _whole_model_dict(urdf_name, calibrated, em_name, urdf_poe, urdf_only, __version__)
     joints = []
     for k, r in enumerate(residues):
         entry: dict[str, Any] = {"name": r.name, "type": r.kind, "gain": r.gain}
@@ -103,6 +109,79 @@ def _sidecar_dict(
     if calibrated.compliance is not None:
         out["compliance"] = calibrated.compliance.to_dict()
     return out
+
+
+def _whole_model_dict(
+    urdf_name: str, calibrated: PoeModel, em_name: str | None, urdf_poe: PoeModel, urdf_only: ErrorStats, version: str
+) -> dict[str, Any]:
+    """A sidecar of format version 3: the whole calibrated model beside a URDF that holds another fit."""
+    joints = [
+        {
+            "name": name,
+            "type": kind,
+            "twist": [float(x) for x in calibrated.twists[k]],
+            "urdf_twist": [float(x) for x in urdf_poe.twists[k]],
+        }
+        for k, (name, kind) in enumerate(zip(calibrated.joint_names, calibrated.joint_kinds, strict=True))
+    ]
+    out: dict[str, Any] = {
+        "format": SIDECAR_FORMAT,
+        "format_version": SIDECAR_VERSION_WHOLE,
+        "written_by": f"pincal {version}",
+        "about": (
+            "The calibrated POE model whole, beside a URDF that holds the best URDF-exact fit of the same "
+            "calibration (the calibrated model's joint gains, pitches or compliance have no place in a URDF). "
+            "pincal.load_calibrated(urdf, sidecar) returns this model: the chain of the URDF with these joint "
+            "twists and this tool transform (base frame, zero configuration)."
+        ),
+        "urdf": urdf_name,
+        "error_model": em_name,
+        "base_frame": calibrated.base_frame,
+        "tool_frame": calibrated.tool_frame,
+        "units": {
+            "twist": "(v, w) in Pinocchio order, base frame, SI",
+            "urdf_twist": "the URDF's joint twist the sidecar was written for; checked against the URDF to 1e-9",
+            "tool_transform": "4x4 homogeneous, base frame at the zero configuration, m",
+            "urdf_only_deviation": "mm and deg",
+        },
+        "joints": joints,
+        "tool_transform": calibrated.tool_matrix.tolist(),
+        "urdf_only_deviation": urdf_only.to_dict(),
+    }
+    if calibrated.compliance is not None:
+        out["compliance"] = calibrated.compliance.to_dict()
+    return out
+
+
+def _whole_model_from(data: Any, where: str, poe: PoeModel) -> PoeModel:
+    """The calibrated model of a version-3 sidecar on the URDF's chain ``poe``, checked against the URDF."""
+    try:
+        entries = list(data["joints"])
+        if [e["name"] for e in entries] != list(poe.joint_names):
+            raise InputError(
+                f"{where}: its joints {[e['name'] for e in entries]} are not the URDF chain's {list(poe.joint_names)}"
+            )
+        twists = np.array([np.asarray(e["twist"], dtype=float) for e in entries]).reshape(len(entries), 6)
+        recorded = np.array([np.asarray(e["urdf_twist"], dtype=float) for e in entries]).reshape(len(entries), 6)
+        tool = np.asarray(data["tool_transform"], dtype=float)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"{where}: not a pincal sidecar ({type(exc).__name__}: {exc})") from exc
+    gap = float(np.abs(recorded - poe.twists).max()) if len(entries) else 0.0
+    if not gap <= ROUND_TRIP_TOL:  # NaN fails too
+        raise InputError(
+            f"{where}: the URDF's joints differ by {gap:.3g} from the ones this sidecar was written for; "
+            "export the URDF and sidecar again"
+        )
+    if not (np.all(np.isfinite(twists)) and tool.shape == (4, 4) and np.all(np.isfinite(tool))):
+        raise InputError(f"{where}: twists must be finite 6-vectors and tool_transform a finite 4x4 matrix")
+    lie.check_rotations(tool[None, :3, :3], f"{where}: tool_transform")
+    gains = np.linalg.norm(
+        np.where(np.array(poe.joint_kinds)[:, None] == PRISMATIC, twists[:, :3], twists[:, 3:]), axis=1
+    )
+    lo, hi = GAIN_RANGE
+    if not np.all((gains >= lo) & (gains <= hi)):
+        raise InputError(f"{where}: a joint twist's gain is outside [{lo:g}, {hi:g}] (a calibrated gain is near 1)")
+    return poe.replace_kinematics(twists, tool)
 
 
 def _residues_from(data: Any, where: str, poe: PoeModel) -> tuple[JointResidue, ...]:
@@ -163,17 +242,20 @@ def _load_checked(urdf: Path, data: Any, where: str) -> PoeModel:
     if not isinstance(data, dict) or data.get("format") != SIDECAR_FORMAT:
         raise InputError(f'{where}: not a pincal sidecar (no "format": {SIDECAR_FORMAT!r})')
     version = data.get("format_version")
-    if version not in (SIDECAR_VERSION, SIDECAR_VERSION_COMPLIANCE):
+    if version not in (SIDECAR_VERSION, SIDECAR_VERSION_COMPLIANCE, SIDECAR_VERSION_WHOLE):
         raise InputError(
             f"{where}: sidecar format version {version!r}; this pincal reads versions "
-            f"{SIDECAR_VERSION} and {SIDECAR_VERSION_COMPLIANCE}"
+            f"{SIDECAR_VERSION}, {SIDECAR_VERSION_COMPLIANCE} and {SIDECAR_VERSION_WHOLE}"
         )
     try:
         tool, base = str(data["tool_frame"]), data["base_frame"]
     except KeyError as exc:
         raise InputError(f"{where}: the sidecar lacks {exc}") from exc
     poe = PoeModel.from_pinocchio(load_urdf(urdf), tool, None if base is None else str(base))
-    exact = apply_residues(poe, _residues_from(data, where, poe))
+    if version == SIDECAR_VERSION_WHOLE:
+        exact = _whole_model_from(data, where, poe)
+    else:
+        exact = apply_residues(poe, _residues_from(data, where, poe))
     if "compliance" not in data:
         return exact
     return with_compliance(exact, GravityDeflection.from_dict(data["compliance"], poe, where))
