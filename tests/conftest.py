@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import functools
+from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -43,14 +45,45 @@ def tx60() -> PoeModel:
     return cached_poe("tx60")
 
 
+class DemoRun(NamedTuple):
+    """What `pincal demo` printed and the folder it wrote."""
+
+    folder: Path
+    out: str
+    err: str
+
+
 @pytest.fixture(scope="session")
-def demo_folder(tmp_path_factory):
-    """`pincal demo --out DIR --quiet`, run once for the whole test session (SIMULATED data)."""
+def demo_run(tmp_path_factory) -> DemoRun:
+    """`pincal demo` run once for the whole session exactly as the README gives it (SIMULATED data).
+
+    In an empty folder, without options: it writes ``pincal-demo/`` there; stdout (the table)
+    and stderr (progress bar, "wrote ...") are captured. The tests of the demo's output, of its
+    folder and the README's printed block all read this one run.
+    """
+    import contextlib
+    import io
+    import os
+
     from pincal.cli import main
 
-    out = tmp_path_factory.mktemp("demo") / "demo"
-    assert main(["demo", "--out", str(out), "--quiet"]) == 0
-    return out
+    where = tmp_path_factory.mktemp("demo")
+    out, err = io.StringIO(), io.StringIO()
+    before = os.getcwd()
+    os.chdir(where)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = main(["demo"])
+    finally:
+        os.chdir(before)
+    assert code == 0, err.getvalue()
+    return DemoRun(where / "pincal-demo", out.getvalue(), err.getvalue())
+
+
+@pytest.fixture(scope="session")
+def demo_folder(demo_run: DemoRun) -> Path:
+    """The folder `pincal demo` wrote (tests must not change it)."""
+    return demo_run.folder
 
 
 @pytest.fixture(scope="session")

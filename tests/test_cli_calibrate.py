@@ -5,6 +5,8 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import shutil
+import socket
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +15,9 @@ import pytest
 from pincal.cli import main
 from pincal.cli.calibrate import ProgressBar
 from pincal.measurements import read_measurements
-from pincal.measurements.datasets import default_data_path, load_default
+from pincal.identification.metrics import evaluate
+from pincal.measurements.simulation import table2_truth
+from pincal.measurements.datasets import default_campaign, default_data_path, load_default
 
 STATS_KEYS = {"acpe_mm", "acae_deg", "max_mm", "rms_mm", "n"}
 
@@ -39,16 +43,15 @@ def campaign(tmp_path_factory):
     return path
 
 
-def test_demo_prints_the_table_and_says_simulated(tmp_path, capsys):
+def test_demo_prints_the_table_and_says_simulated(demo_run):
     """The demo prints the SIMULATED label and the paper-style table; the progress bar goes to stderr."""
-    assert main(["demo", "--out", str(tmp_path / "d")]) == 0
-    captured = capsys.readouterr()
-    assert captured.out.startswith("pincal demo: SIMULATED data, not real measurements")
-    assert "110 identification / 50 validation rows (SIMULATED data)" in captured.out
-    assert "nominal model" in captured.out and ("lm *" in captured.out or "lm-probe *" in captured.out)
-    assert "valid ACPE [mm]" in captured.out and "cross-validated RMS position error" in captured.out
-    assert "igwo  [" in captured.err and "iterations, best fitness (eq. 13)" in captured.err
-    assert f"wrote {tmp_path / 'd'}/" in captured.err
+    out, err = demo_run.out, demo_run.err
+    assert out.startswith("pincal demo: SIMULATED data, not real measurements")
+    assert "110 identification / 50 validation rows (SIMULATED data)" in out
+    assert "nominal model" in out and ("lm *" in out or "lm-probe *" in out)
+    assert "valid ACPE [mm]" in out and "cross-validated RMS position error" in out
+    assert "igwo  [" in err and "iterations, best fitness (eq. 13)" in err
+    assert "wrote pincal-demo/: " in err and "igwo  [" not in out and "wrote " not in out
 
 
 def test_demo_folder_holds_every_output(demo_folder):
@@ -65,12 +68,18 @@ def test_demo_folder_holds_every_output(demo_folder):
 
 
 def test_report_schema(demo_folder):
-    """report.json has the documented keys: stats per set, method, parameters, timings, versions."""
+    """report.json has the documented keys; validation: before = the nominal model's error, after <= 1.05x the floor."""
     report = json.loads((demo_folder / "report.json").read_text())
     for part in ("identification", "validation"):
         for when in ("before", "after"):
             assert STATS_KEYS <= set(report[part][when])
-    assert report["validation"]["after"]["acpe_mm"] < 0.05 < report["validation"]["before"]["acpe_mm"]
+    poe, data = load_default()
+    _, validation = data.split(110, seed=0)
+    nominal, floor = evaluate(poe, validation), evaluate(default_campaign(poe).truth, validation)  # floor: the truth
+    before, after = report["validation"]["before"], report["validation"]["after"]
+    assert before["acpe_mm"] == pytest.approx(nominal.acpe_mm, rel=1e-9)
+    assert before["acae_deg"] == pytest.approx(nominal.acae_deg, rel=1e-9)
+    assert after["acpe_mm"] <= 1.05 * floor.acpe_mm and after["acae_deg"] <= 1.05 * floor.acae_deg
     assert report["method"] == "igwo+lm" and report["error_model"] == "poe42" and report["n_parameters"] == 42
     assert {"O1", "O2", "O3", "O4", "O5"} <= set(report["observability"])
     assert len(report["parameters"]["values"]) == 42 and len(report["parameters"]["units"]) == 42
@@ -90,14 +99,18 @@ def test_saved_rows_read_back_as_simulated(demo_folder):
     np.testing.assert_allclose(saved.joints, identification.joints, atol=1e-15)
 
 
-def test_existing_folder_needs_force_and_force_replaces_it_whole(demo_folder, capsys):
-    """Without --force exit 2; with --force the folder is replaced; a non-result folder never is."""
-    assert main(["demo", "--out", str(demo_folder), "--quiet"]) == 2
-    one_error_line(capsys, str(demo_folder), "use --force")
-    (demo_folder / "stale.txt").write_text("old")
-    assert main(["demo", "--out", str(demo_folder), "--quiet", "--force"]) == 0
-    assert not (demo_folder / "stale.txt").exists() and (demo_folder / "report.json").is_file()
-    other = demo_folder.parent / "not-a-result"
+def test_existing_folder_needs_force_and_force_replaces_it_whole(demo_folder, campaign, tmp_path, capsys):
+    """Without --force exit 2; with --force the folder is replaced whole (no old file left); a non-result folder never is."""
+    folder = tmp_path / "result"
+    shutil.copytree(demo_folder, folder)
+    assert main(["demo", "--out", str(folder), "--quiet"]) == 2
+    one_error_line(capsys, str(folder), "use --force")
+    (folder / "stale.txt").write_text("old")
+    argv = ["calibrate", "--data", str(campaign), "--method", "lm", "--out", str(folder), "--quiet", "--force"]
+    assert main(argv) == 0
+    assert json.loads((folder / "report.json").read_text())["method"] == "lm"
+    assert not (folder / "stale.txt").exists() and not (folder / "validation.csv").exists()  # the demo's, unsplit now
+    other = tmp_path / "not-a-result"
     other.mkdir()
     (other / "precious.txt").write_text("keep")
     assert main(["demo", "--out", str(other), "--quiet", "--force"]) == 2
@@ -105,7 +118,7 @@ def test_existing_folder_needs_force_and_force_replaces_it_whole(demo_folder, ca
     assert (other / "precious.txt").read_text() == "keep"
 
 
-def test_failure_leaves_no_folder(tmp_path, monkeypatch, capsys):
+def test_failure_leaves_no_folder(campaign, tmp_path, monkeypatch, capsys):
     """An error while writing (exit 2, one line) leaves neither the output folder nor a temporary one."""
     import pincal.view.plots
 
@@ -113,7 +126,8 @@ def test_failure_leaves_no_folder(tmp_path, monkeypatch, capsys):
         raise OSError("disk full")
 
     monkeypatch.setattr(pincal.view.plots, "write_result_plots", broken)
-    assert main(["demo", "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    argv = ["calibrate", "--data", str(campaign), "--method", "lm", "--out", str(tmp_path / "out"), "--quiet"]
+    assert main(argv) == 2
     one_error_line(capsys, "disk full", "nothing was written")
     assert list(tmp_path.iterdir()) == []
 
@@ -232,11 +246,12 @@ def test_progress_bar_writes_one_line_off_a_terminal():
     assert len(lines) == 1 and lines[0].startswith("igwo  [######") and "20/100 iterations" in lines[0]
 
 
-def test_quiet_writes_nothing_on_stderr(tmp_path, capsys):
-    """--quiet: no progress bar and no messages; the table is still printed."""
-    assert main(["demo", "--out", str(tmp_path / "q"), "--quiet"]) == 0
+def test_quiet_writes_nothing_on_stderr(campaign, tmp_path, capsys):
+    """--quiet: no progress bar and no messages, the table still printed (without it, test_demo_prints_... sees both)."""
+    argv = ["calibrate", "--data", str(campaign), "--method", "igwo+lm", "--error-model", "poe42", "--prior", "none"]
+    assert main([*argv, "--compliance", "none", "--out", str(tmp_path / "q"), "--quiet"]) == 0
     captured = capsys.readouterr()
-    assert captured.err == "" and "nominal model" in captured.out
+    assert captured.err == "" and "nominal model" in captured.out and "igwo" in captured.out
 
 
 def test_view_command_serves_for_a_duration(demo_folder, capsys):
@@ -255,20 +270,46 @@ def test_view_of_a_data_set_against_a_robot(campaign, capsys):
     one_error_line(capsys, "--pose 41: the data hold 40 configurations")
 
 
-def test_demo_view_serves_the_written_folder(tmp_path, monkeypatch, capsys):
-    """`pincal demo --view` serves the view of the folder it has just written."""
-    import pincal.cli.view as view_command
+def test_demo_view_serves_the_written_folder(tmp_path, capsys):
+    """`pincal demo --view --port P` serves, on P, the view of the folder it has just written; SIGTERM stops it (exit 0)."""
+    import signal
+    import threading
+    import time
+    import urllib.request
 
-    served = {}
+    with socket.socket() as probe:  # a free port
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    base = f"http://127.0.0.1:{port}/pincal/"
+    seen: dict[str, object] = {}
+    main_thread = threading.main_thread().ident
+    previous = signal.getsignal(signal.SIGTERM)
 
-    def fake_serve(scene, urdf, port=None, pose=0, duration=None):
-        served.update(scene=scene, urdf=urdf, port=port)
-        return 0
+    def visit() -> None:  # the browser: wait for the page, read it and the state, then stop the server
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline and "page" not in seen:
+            try:
+                seen["page"] = urllib.request.urlopen(base, timeout=5).read().decode()
+                seen["state"] = json.loads(urllib.request.urlopen(base + "state", timeout=5).read())
+            except OSError:
+                time.sleep(0.2)
+        # SIGTERM once `serve` has turned it into KeyboardInterrupt; else SIGINT (main returns 130)
+        stop = signal.SIGTERM if signal.getsignal(signal.SIGTERM) is not previous else signal.SIGINT
+        signal.pthread_kill(main_thread, stop)
 
-    monkeypatch.setattr(view_command, "serve", fake_serve)
-    assert main(["demo", "--out", str(tmp_path / "v"), "--quiet", "--view", "--port", "7999"]) == 0
-    assert served["port"] == 7999 and served["scene"].calibrated is not None
-    assert served["scene"].n_configurations == 160 and Path(served["urdf"]).name == "tx60.urdf"
+    visitor = threading.Thread(target=visit, daemon=True)
+    visitor.start()
+    try:
+        code = main(["demo", "--out", str(tmp_path / "v"), "--quiet", "--view", "--port", str(port)])
+    finally:
+        visitor.join(timeout=30)
+        signal.signal(signal.SIGTERM, previous)
+    assert code == 0 and "page" in seen, capsys.readouterr().err
+    assert f"open http://127.0.0.1:{port}/pincal/" in capsys.readouterr().out
+    assert "<title>pincal: nominal vs calibrated, errors magnified x200 (nominal) and x5000" in seen["page"]
+    assert (tmp_path / "v" / "report.json").is_file()  # the folder written, then served
+    assert seen["state"]["summary"].startswith("all 160 poses: mean position error nominal 0.6")
+    assert seen["state"]["caption"].startswith("pose 1 of 160 (identification)")
 
 
 def test_calibrate_tracker_frame_data_with_outliers(tmp_path):
@@ -293,9 +334,16 @@ def test_calibrate_tracker_frame_data_with_outliers(tmp_path):
     report = json.loads((out / "report.json").read_text())
     assert report["frame"] == "tracker" and report["outliers"]["n_rejected"] == 3
     np.testing.assert_allclose(report["tracker_from_base"], T_tb, atol=1e-3)
-    assert report["identification"]["after"]["acpe_mm"] < 0.05
+    # the noise floor: the truth (simulate's Table 2 errors) on the rows kept, in the base frame
+    truth = table2_truth(poe)
+    rejected = {r["row"] for r in report["outliers"]["rejected"]}
+    kept = data.subset(np.array([row not in rejected for row in data.rows]))
+    assert len(kept) == 57
+    floor = evaluate(truth, kept)
+    assert report["identification"]["after"]["acpe_mm"] <= 1.05 * floor.acpe_mm
     from pincal.cli.view import scene_of_folder
 
     scene, _ = scene_of_folder(out)  # the view re-expresses the tracker rows in the base frame
     errors = np.linalg.norm(scene.predicted_calibrated - scene.measured, axis=1)
-    assert np.median(errors) < 1e-4
+    truth_errors = np.linalg.norm(lie.act(truth.forward(data.joints), np.zeros(3)) - data.positions, axis=1)
+    assert np.median(errors) <= 1.10 * np.median(truth_errors)  # the rows back in the base frame, to the noise

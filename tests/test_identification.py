@@ -104,26 +104,29 @@ def default_split():
 
 
 def test_two_stage_reaches_the_noise_floor_on_the_default_data(default_split):
-    """IGWO+LM validation ACPE <= 1.10x the truth model's (the noise floor), far below the paper's 0.237 mm."""
+    """IGWO+LM validation ACPE and ACAE <= 1.05x the truth model's on the same rows (the noise floor)."""
     nominal, ident, valid, truth = default_split
     result = calibrate(nominal, ident, validation=valid)
     floor = evaluate(truth, valid)
-    assert result.validation_after.acpe_mm <= 1.10 * floor.acpe_mm
-    assert result.validation_after.acae_deg <= 1.10 * floor.acae_deg
-    assert result.validation_after.acpe_mm < 0.237 / 5
+    assert result.validation_after.acpe_mm <= 1.05 * floor.acpe_mm
+    assert result.validation_after.acae_deg <= 1.05 * floor.acae_deg
     assert isinstance(result, IdentificationResult) and isinstance(result.model, PoeModel)
     assert [s.name for s in result.stages] == ["lm-probe", "igwo", "lm"]
 
 
 @pytest.mark.parametrize("method", METHODS)
 def test_every_method_improves_on_the_nominal_model(method, default_split):
-    """Each method runs and, except the paper's plain GWO/IGWO on short budgets, ends below the nominal error."""
-    nominal, ident, valid, _ = default_split
+    """Methods with LM reach 1.05x the noise floor on validation; GWO/IGWO alone at least halve the nominal error."""
+    nominal, ident, valid, truth = default_split
     result = calibrate(nominal, ident, method=method, validation=valid)
     assert result.method == method
-    assert result.identification_after.acpe_mm <= result.identification_before.acpe_mm
     if "lm" in method:
-        assert result.validation_after.acpe_mm < 0.05
+        assert result.validation_after.acpe_mm <= 1.05 * evaluate(truth, valid).acpe_mm
+    else:  # the paper's global stage alone, unseeded, 30 wolves x 100 iterations (0.43-0.46 here)
+        (stage,) = result.stages
+        assert stage.fitness < 0.5 * stage.history[0]  # the pack's eq. 13 fitness, from the nominal model's
+        assert result.validation_after.acpe_mm < 0.5 * result.validation_before.acpe_mm
+        assert result.identification_after.acpe_mm < 0.5 * result.identification_before.acpe_mm
 
 
 def test_report_is_json_ready_with_the_documented_keys(default_split):
@@ -165,16 +168,26 @@ def test_revolute_model_calibrates(default_split):
     np.testing.assert_allclose(np.linalg.norm(w, axis=1), 1.0, atol=1e-14)
 
 
-def test_two_stage_never_worse_than_lm_alone():
-    """On hard truths (10x Table 2, 2 deg offsets, 20 mm tool) IGWO+LM's identification cost <= LM alone's."""
+def test_the_global_stage_recovers_a_start_lm_alone_cannot():
+    """Joint offsets up to 2.8 rad (SIMULATED): LM alone stays >100x the noise floor; the paper's plain IGWO+LM reaches it.
+
+    One case found by a search over hard truths (``hard_truth`` seeds 0-9 at 2.5-2.8 rad; LM alone
+    fails on about half, the plain sequence rescues a few): the pack's best wolf starts LM in the
+    truth's basin, for every pack seed tried. pincal's default seeds the pack with the failed LM
+    probe and keeps it here (the pack finds nothing below it).
+    """
     nominal = load_default()[0]
-    for seed in range(3):
-        truth = hard_truth(nominal, seed)
-        c = simulate_campaign(nominal, truth, 60, seed=seed)
-        settings = CalibrationSettings(pack=PackSettings(n_wolves=12, n_iterations=20, patience=5))
-        two = calibrate(nominal, c.measurements, settings=settings, seed=seed)
-        lm = calibrate(nominal, c.measurements, method="lm", settings=settings)
-        assert two.stage(two.chosen).cost <= lm.stage("lm").cost * (1 + 1e-12)
+    truth = hard_truth(nominal, 3, offset_rad=2.8)
+    data = simulate_campaign(nominal, truth, 60, seed=3).measurements
+    floor = evaluate(truth, data).acpe_mm
+    fixed = {"error_model": "poe42", "prior": None, "compliance": None}
+    lm = calibrate(nominal, data, method="lm", **fixed)
+    assert lm.identification_after.acpe_mm > 100 * floor
+    for seed in (0, 1):
+        plain = calibrate(nominal, data, settings=CalibrationSettings(seed_with_lm=False), seed=seed, **fixed)
+        assert [s.name for s in plain.stages] == ["igwo", "lm"] and plain.chosen == "lm"
+        assert plain.identification_after.acpe_mm <= 1.05 * floor
+        assert plain.stage("lm").cost < 1e-4 * lm.stage("lm").cost
 
 
 def test_bad_method_and_validation_rows(default_split):
