@@ -14,10 +14,10 @@ import pytest
 
 from pincal.cli import main
 from pincal.cli.calibrate import ProgressBar
-from pincal.measurements import read_measurements
 from pincal.identification.metrics import evaluate
-from pincal.measurements.simulation import table2_truth
+from pincal.measurements import read_measurements
 from pincal.measurements.datasets import default_campaign, default_data_path, load_default
+from pincal.measurements.simulation import table2_truth
 
 STATS_KEYS = {"acpe_mm", "acae_deg", "max_mm", "rms_mm", "n"}
 
@@ -100,7 +100,7 @@ def test_saved_rows_read_back_as_simulated(demo_folder):
 
 
 def test_existing_folder_needs_force_and_force_replaces_it_whole(demo_folder, campaign, tmp_path, capsys):
-    """Without --force exit 2; with --force the folder is replaced whole (no old file left); a non-result folder never is."""
+    """Without --force exit 2; --force replaces the folder whole (no old file left); a non-result folder never."""
     folder = tmp_path / "result"
     shutil.copytree(demo_folder, folder)
     assert main(["demo", "--out", str(folder), "--quiet"]) == 2
@@ -247,7 +247,7 @@ def test_progress_bar_writes_one_line_off_a_terminal():
 
 
 def test_quiet_writes_nothing_on_stderr(campaign, tmp_path, capsys):
-    """--quiet: no progress bar and no messages, the table still printed (without it, test_demo_prints_... sees both)."""
+    """--quiet: no progress bar and no messages, the table still printed (test_demo_prints_... sees both without it)."""
     argv = ["calibrate", "--data", str(campaign), "--method", "igwo+lm", "--error-model", "poe42", "--prior", "none"]
     assert main([*argv, "--compliance", "none", "--out", str(tmp_path / "q"), "--quiet"]) == 0
     captured = capsys.readouterr()
@@ -271,7 +271,7 @@ def test_view_of_a_data_set_against_a_robot(campaign, capsys):
 
 
 def test_demo_view_serves_the_written_folder(tmp_path, capsys):
-    """`pincal demo --view --port P` serves, on P, the view of the folder it has just written; SIGTERM stops it (exit 0)."""
+    """`pincal demo --view --port P` serves on P the view of the folder it just wrote; SIGTERM stops it (exit 0)."""
     import signal
     import threading
     import time

@@ -169,11 +169,12 @@ def test_revolute_model_calibrates(default_split):
 
 
 def test_the_global_stage_recovers_a_start_lm_alone_cannot():
-    """Joint offsets up to 2.8 rad (SIMULATED): LM alone stays >100x the noise floor; the paper's plain IGWO+LM reaches it.
+    """Joint offsets up to 2.8 rad (SIMULATED): LM alone stays >100x the noise floor; plain IGWO+LM reaches it.
 
-    One case found by a search over hard truths (``hard_truth`` seeds 0-9 at 2.5-2.8 rad; LM alone
-    fails on about half, the plain sequence rescues a few): the pack's best wolf starts LM in the
-    truth's basin, for every pack seed tried. pincal's default seeds the pack with the failed LM
+    One case found by a search over hard truths (``hard_truth`` seeds 0-7 at 2.5 and 2.8 rad, 60
+    poses: LM alone failed on 8 of 16; the paper's plain sequence, a random pack then LM, reached
+    the floor on 3 of those 8 for at least one pack seed, on this one for all 3 tried): the pack's
+    best wolf starts LM in the truth's basin. pincal's default seeds the pack with the failed LM
     probe and keeps it here (the pack finds nothing below it).
     """
     nominal = load_default()[0]
