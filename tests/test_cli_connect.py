@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+import csv
 import json
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -11,7 +11,7 @@ import pytest
 
 import pincal
 from pincal.cli import main
-from pincal.kinematics.robots import likely_tool_frames, load_robot, robot_urdf_path
+from pincal.kinematics.robots import TOOL_FRAME_WORDS, likely_tool_frames, load_robot, robot_urdf_path
 from pincal.measurements import MeasurementSet
 from pincal.measurements.configurations import read_configurations, read_targets, write_configurations
 from pincal.measurements.datasets import tx60
@@ -19,14 +19,43 @@ from pincal.measurements.measurement_files import DataError, read_measurements
 
 
 # ---------------------------------------------------------------------- 1. frames
+def urdf_tool_frames(robot: str) -> list[str]:
+    """The likely tool frames read from the URDF file by yourdfpy, not Pinocchio: the leaf links a joint moves.
+
+    A leaf link is no joint's parent; it moves when the path from the root to it holds a
+    non-fixed joint. Names holding a word of ``TOOL_FRAME_WORDS`` come first, the rest in the
+    file's order (the documented rule).
+    """
+    import yourdfpy
+
+    urdf = yourdfpy.URDF.load(str(robot_urdf_path(robot)), load_meshes=False, build_scene_graph=False)
+    joint_to = {j.child: j for j in urdf.robot.joints}
+    parents = {j.parent for j in urdf.robot.joints}
+
+    def moves(link: str) -> bool:
+        while link in joint_to:
+            if joint_to[link].type != "fixed":
+                return True
+            link = joint_to[link].parent
+        return False
+
+    leaves = [link.name for link in urdf.robot.links if link.name not in parents and moves(link.name)]
+    tool_like = [name for name in leaves if any(w in name.lower() + "_" for w in TOOL_FRAME_WORDS)]
+    return tool_like + [name for name in leaves if name not in tool_like]
+
+
 def test_info_frames_of_a_urdf_lists_likely_tool_frames_first(capsys):
-    """`info --urdf U --frames` lists the URDF's frames; likely tool frames (tree ends, tool-like names) first."""
+    """`info --urdf U --frames` lists every frame of the URDF; the likely tool frames (moving leaf links) first."""
     urdf = str(robot_urdf_path("panda"))
-    assert likely_tool_frames(load_robot("panda"))[0] == "panda_hand_tcp"
-    assert likely_tool_frames(load_robot("ur10")) == ["ee_link", "tool0"]
+    assert urdf_tool_frames("panda") == ["panda_hand_tcp", "panda_leftfinger", "panda_rightfinger"]  # the helper
+    for robot in ("panda", "ur10", "tx60", "ur5"):
+        assert likely_tool_frames(load_robot(robot)) == urdf_tool_frames(robot), robot
     assert main(["info", "--urdf", urdf, "--frames"]) == 0
     out = capsys.readouterr().out
-    assert "likely tool frames: panda_hand_tcp" in out and "panda_link7" in out and "panda_joint4" in out
+    assert f"likely tool frames: {', '.join(urdf_tool_frames('panda'))}\n" in out
+    model = load_robot("panda")
+    listed = [line.split()[1] for line in out.splitlines()[4:] if line.strip()]  # after the header and its rule
+    assert listed == [f.name for f in model.frames] and len(listed) == model.nframes
     assert main(["info", "--urdf", urdf]) == 0  # no tool frame known: the frames, and what to give
     out = capsys.readouterr().out
     assert "panda_link3" in out and "give --tool-frame" in out
@@ -41,7 +70,10 @@ def test_every_give_tool_frame_error_lists_the_likely_frames(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "give --tool-frame" in err and "likely tool frames: panda_hand_tcp" in err and "--frames" in err
     assert main(["info", "--urdf", urdf, "--tool-frame", "hand"]) == 2
-    assert "valid frames: panda_hand_tcp, panda_leftfinger, panda_rightfinger, universe" in capsys.readouterr().err
+    likely = urdf_tool_frames("panda")
+    expected = likely + [f.name for f in load_robot("panda").frames if f.name not in likely]
+    listed = capsys.readouterr().err.split("valid frames: ")[1].strip()
+    assert len(expected) == 26 and listed == ", ".join(expected)  # all of them (the message shows up to 40)
 
 
 # ---------------------------------------------------------------------- 2. one configurations format
@@ -66,7 +98,15 @@ def test_select_poses_output_feeds_select_poses_simulate_and_compensate(tmp_path
     assert main(["calibrate", "--data", str(data), "--split", "20", "--out", str(result), "--quiet"]) == 0
     capsys.readouterr()
     code = main(["compensate", str(result), "--targets", str(first), "--out", str(tmp_path / "c.csv")])
-    assert code in (0, 1) and "30 targets:" in capsys.readouterr().out
+    # exit 1 exactly when a compensated command leaves the URDF's joint limits (checked here, from the file)
+    lines = (tmp_path / "c.csv").read_text().splitlines()
+    rows = list(csv.DictReader(line for line in lines if not line.startswith("#")))
+    joints = np.radians([[float(r[f"q{i}[deg]"]) for i in range(1, 7)] for r in rows])
+    model = load_robot("tx60")
+    outside = np.any((joints < model.lowerPositionLimit) | (joints > model.upperPositionLimit), axis=1)
+    assert len(rows) == 30 and [r["status"] == "ok" for r in rows] == list(~outside)
+    assert outside.sum() == 1  # a selected pose at a joint's limit: its correction crosses it
+    assert code == 1 and "30 targets: 29 ok" in capsys.readouterr().out
     report = json.loads((result / "report.json").read_text())
     assert report["split"] == {"identification_configurations": 20, "seed": 0}
 
@@ -163,7 +203,6 @@ def test_error_model_name_states_its_count():
     """poe42 on a 7-joint arm says 6n + 6 = 48 parameters."""
     panda = pincal.PoeModel.from_pinocchio(load_robot("panda"), "panda_hand_tcp")
     assert pincal.make_error_model("poe42", panda).describe() == "poe42 (6n + 6 = 48 parameters for 7 joints)"
-    assert Path  # used by the fixtures above
 
 
 def test_every_option_with_a_default_states_it_in_its_help():

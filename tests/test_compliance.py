@@ -53,15 +53,11 @@ def test_torques_are_minus_pinocchio_gravity_with_payload(tx60):
     for k, q in enumerate(Q):
         # a 2 kg point at the tool-frame point com: tau = J_v(com)^T (m g) with g = (0, 0, -9.81)
         J = np.empty((3, 6))
-        T = tx60.forward(q)
-        point = lie.act(T, com)
         h = 1e-6
         for i in range(6):
             e = np.zeros(6)
             e[i] = h
             J[:, i] = (lie.act(tx60.forward(q + e), com) - lie.act(tx60.forward(q - e), com)) / (2 * h)
-        base_in_world = tx60.model.frames[tx60.model.getFrameId(tx60.base_frame)]
-        assert point.shape == (3,) and base_in_world is not None
         np.testing.assert_allclose(extra[k], J.T @ (2.0 * np.array([0, 0, -9.81])), atol=1e-6)
 
 

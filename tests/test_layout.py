@@ -5,8 +5,6 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 PACKAGE = Path(__file__).resolve().parents[1] / "pincal"
 
 #: pincal's stages in the order data flows through them (README: model -> measurements ->
@@ -17,8 +15,8 @@ FOUNDATION = {"pincal._version", "pincal.exceptions", "pincal.diagnostics", "pin
 MAX_LINES = 450  # the issue's "~400": no module much over it
 
 
-def _module_name(path: Path) -> str:
-    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+def _module_name(path: Path, package: Path = PACKAGE) -> str:
+    parts = list(path.relative_to(package.parent).with_suffix("").parts)
     if parts[-1] == "__init__":
         parts = parts[:-1]
     return ".".join(parts)
@@ -41,11 +39,11 @@ def _is_type_checking(node: ast.If) -> bool:
     )
 
 
-def _imports(path: Path) -> set[str]:
+def _imports(path: Path, package_dir: Path = PACKAGE) -> set[str]:
     """Every pincal module a file imports, at any depth (function-level too), ``if TYPE_CHECKING:`` aside."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
     found: set[str] = set()
-    me = _module_name(path)
+    me = _module_name(path, package_dir)
     package = me.split(".") if path.name == "__init__.py" else me.split(".")[:-1]
 
     def visit(node: ast.AST) -> None:
@@ -60,7 +58,7 @@ def _imports(path: Path) -> set[str]:
                 if module.startswith("pincal"):
                     for alias in child.names:  # "from pincal.kinematics import lie" imports a module
                         candidate = f"{module}.{alias.name}"
-                        found.add(candidate if _exists(candidate) else module)
+                        found.add(candidate if _exists(candidate, package_dir) else module)
             elif isinstance(child, ast.Import):
                 found.update(a.name for a in child.names if a.name.startswith("pincal"))
             visit(child)
@@ -69,13 +67,53 @@ def _imports(path: Path) -> set[str]:
     return {m for m in found if m != me}
 
 
-def _exists(module: str) -> bool:
+def _exists(module: str, package: Path = PACKAGE) -> bool:
     relative = Path(*module.split(".")[1:])
-    return (PACKAGE / relative).with_suffix(".py").is_file() or (PACKAGE / relative / "__init__.py").is_file()
+    return (package / relative).with_suffix(".py").is_file() or (package / relative / "__init__.py").is_file()
 
 
-def _graph() -> dict[str, set[str]]:
-    return {_module_name(p): _imports(p) for p in sorted(PACKAGE.rglob("*.py"))}
+def _graph(package: Path = PACKAGE) -> dict[str, set[str]]:
+    return {_module_name(p, package): _imports(p, package) for p in sorted(package.rglob("*.py"))}
+
+
+def _upward_imports(graph: dict[str, set[str]]) -> list[str]:
+    """Each import from a later stage, as "module (stage) imports other (stage)"."""
+    order = {name: k for k, name in enumerate(STAGES)}
+    upward = []
+    for module, imported in graph.items():
+        mine = _stage(module)
+        if mine is None:
+            continue
+        for other in imported:
+            theirs = _stage(other)
+            if theirs is not None and order[theirs] > order[mine]:
+                upward.append(f"{module} ({mine}) imports {other} ({theirs})")
+    return sorted(upward)
+
+
+def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One import circle of the graph (its modules, the first repeated at the end), or None."""
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(module: str) -> list[str] | None:
+        state[module] = 1
+        stack.append(module)
+        for other in sorted(graph.get(module, ())):
+            if other not in graph:
+                continue
+            if state.get(other) == 1:
+                return stack[stack.index(other) :] + [other]
+            if other not in state and (found := visit(other)) is not None:
+                return found
+        stack.pop()
+        state[module] = 2
+        return None
+
+    for module in graph:
+        if module not in state and (found := visit(module)) is not None:
+            return found
+    return None
 
 
 def test_every_module_lives_in_a_stage():
@@ -86,42 +124,14 @@ def test_every_module_lives_in_a_stage():
 
 def test_imports_only_run_down_the_flow():
     """No module imports from a later stage (kinematics < measurements < identification < output < view < cli)."""
-    order = {name: k for k, name in enumerate(STAGES)}
-    upward = []
-    for module, imported in _graph().items():
-        mine = _stage(module)
-        if mine is None:
-            continue
-        for other in imported:
-            theirs = _stage(other)
-            if theirs is not None and order[theirs] > order[mine]:
-                upward.append(f"{module} ({mine}) imports {other} ({theirs})")
+    upward = _upward_imports(_graph())
     assert not upward, "\n".join(upward)
 
 
 def test_no_import_circles():
     """The module import graph (lazy imports included) has no cycle."""
-    graph = _graph()
-    state: dict[str, int] = {}
-    stack: list[str] = []
-
-    def visit(module: str) -> None:
-        state[module] = 1
-        stack.append(module)
-        for other in sorted(graph.get(module, ())):
-            if other not in graph:
-                continue
-            if state.get(other) == 1:
-                cycle = stack[stack.index(other) :] + [other]
-                pytest.fail("import circle: " + " -> ".join(cycle))
-            if other not in state:
-                visit(other)
-        stack.pop()
-        state[module] = 2
-
-    for module in graph:
-        if module not in state:
-            visit(module)
+    cycle = _cycle(_graph())
+    assert cycle is None, "import circle: " + " -> ".join(cycle or [])
 
 
 def test_no_module_is_much_over_400_lines():
@@ -134,9 +144,34 @@ def test_no_module_is_much_over_400_lines():
     assert not long, f"modules over {MAX_LINES} lines: {long}"
 
 
-def test_the_checks_see_an_upward_import(tmp_path, monkeypatch):
-    """The stage check is not vacuous: a kinematics module importing the view is reported."""
-    fake = PACKAGE / "kinematics" / "poe.py"
-    tree = _imports(fake) | {"pincal.view.plots"}
-    order = {name: k for k, name in enumerate(STAGES)}
-    assert any(order[_stage(m) or "foundation"] > order["kinematics"] for m in tree)
+def test_the_checks_see_an_upward_import_and_a_circle(tmp_path):
+    """The checks are not vacuous: on a small package written to disk they report a lazy upward import and a circle."""
+    package = tmp_path / "pincal"
+    files = {
+        "__init__.py": "",
+        "exceptions.py": "",
+        "kinematics/__init__.py": "",
+        "kinematics/poe.py": "from pincal.exceptions import X\n\ndef f():\n    from ..view import plots\n",
+        "view/__init__.py": "",
+        "view/plots.py": "from pincal.kinematics import poe\nif TYPE_CHECKING:\n    from pincal.cli import main\n",
+        "cli/__init__.py": "from pincal.view.plots import g\n",
+        "measurements/__init__.py": "",
+        "measurements/sets.py": "import pincal.identification.lm\nfrom pincal.kinematics import poe\n",  # one stage up
+    }
+    for name, text in files.items():
+        (package / name).parent.mkdir(parents=True, exist_ok=True)
+        (package / name).write_text(text)
+    graph = _graph(package)
+    assert graph["pincal.kinematics.poe"] == {"pincal.exceptions", "pincal.view.plots"}  # relative, in a function
+    assert graph["pincal.view.plots"] == {"pincal.kinematics.poe"}  # TYPE_CHECKING imports aside
+    assert _upward_imports(graph) == [
+        "pincal.kinematics.poe (kinematics) imports pincal.view.plots (view)",
+        "pincal.measurements.sets (measurements) imports pincal.identification.lm (identification)",
+    ]
+    cycle = _cycle(graph)
+    assert cycle is not None and cycle[0] == cycle[-1]
+    assert sorted(cycle[1:]) == ["pincal.kinematics.poe", "pincal.view.plots"]
+    (package / "kinematics/poe.py").write_text("from pincal.exceptions import X\n")
+    (package / "measurements/sets.py").write_text("from pincal.kinematics import poe\n")
+    graph = _graph(package)
+    assert _upward_imports(graph) == [] and _cycle(graph) is None

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import hashlib
-import os
 import shutil
 import subprocess
 import sys
@@ -210,12 +209,20 @@ def test_ctrl_c_early_is_one_line_and_exit_130(monkeypatch, capsys):
     assert capsys.readouterr().err.strip().splitlines() == ["pincal COMMAND: interrupted"]
 
 
-def test_rename_no_replace_never_replaces_an_empty_folder(tmp_path):
-    """A plain rename replaces an empty folder; rename_no_replace raises FileExistsError instead."""
+@pytest.mark.parametrize("renameat2", [True, False], ids=["renameat2", "fallback"])
+def test_rename_no_replace_never_replaces_an_empty_folder(tmp_path, monkeypatch, renameat2):
+    """rename_no_replace onto an existing empty folder raises FileExistsError and moves nothing (os.rename would)."""
+    import pincal.output.folders as folders
+
+    if not renameat2:  # where the C library lacks renameat2: the check-then-rename fallback
+        monkeypatch.setattr(folders, "_renameat2", lambda: None)
+    elif folders._renameat2() is None:
+        pytest.skip("no renameat2 in this C library")
     (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "result.txt").write_text("new")
     (tmp_path / "b").mkdir()
     with pytest.raises(FileExistsError):
         output.rename_no_replace(tmp_path / "a", tmp_path / "b")
-    assert (tmp_path / "a").is_dir()
-    os.rename(tmp_path / "a", tmp_path / "b")  # what the old code did: silently gone
-    assert not (tmp_path / "a").exists()
+    assert (tmp_path / "a" / "result.txt").read_text() == "new" and list((tmp_path / "b").iterdir()) == []
+    output.rename_no_replace(tmp_path / "a", tmp_path / "c")  # a free name: moved
+    assert (tmp_path / "c" / "result.txt").read_text() == "new" and not (tmp_path / "a").exists()

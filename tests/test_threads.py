@@ -1,5 +1,7 @@
 """BLAS threads of pincal's numerics (pincal.threads) and the global stage's sample of configurations."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from threadpoolctl import threadpool_info
@@ -61,14 +63,26 @@ def test_global_sample_keeps_whole_configurations_and_the_parameters():
 
 
 def test_sampled_global_stage_reaches_the_full_fit():
-    """With the global stage on 60 of 160 configurations, the result fits as well as on all rows (to 1e-6 mm)."""
+    """Plain IGWO+LM (LM starts from the pack's best): sampled to 60 of 160 configurations, it ends where all rows do.
+
+    With ``seed_with_lm=False`` the global stage's result is LM's only start, so the two runs'
+    global stages differ (the sampled one sees 60 configurations) while LM on every row brings
+    both to the same fit (to 1e-6 mm); the sampled pack's best, scored on all rows, is well
+    below the nominal model's fitness (it led the pack downhill on the whole set, not on noise).
+    """
     poe, data = load_default()
-    full = calibrate(poe, data, settings=CalibrationSettings(global_configurations=None))
-    sampled = calibrate(poe, data, settings=CalibrationSettings(global_configurations=60))
-    assert "60 sampled configurations" in sampled.stages[1].note
-    assert "sampled" not in full.stages[1].note
+    fixed = {"error_model": "poe42", "prior": None, "compliance": None}
+    plain = CalibrationSettings(seed_with_lm=False)
+    full = calibrate(poe, data, settings=dataclasses.replace(plain, global_configurations=None), **fixed)
+    sampled = calibrate(poe, data, settings=dataclasses.replace(plain, global_configurations=60), **fixed)
+    assert "60 sampled configurations" in sampled.stage("igwo").note
+    assert "sampled" not in full.stage("igwo").note
+    assert full.chosen == sampled.chosen == "lm"
+    assert not np.allclose(full.stage("igwo").parameters, sampled.stage("igwo").parameters)
+    nominal_fitness = float(CalibrationProblem(Poe42(poe), data).fitness(np.zeros(42)))
+    assert sampled.stage("igwo").fitness < 0.6 * nominal_fitness  # scored on all 160 configurations
     a, b = full.identification_after, sampled.identification_after
-    assert abs(a.acpe_mm - b.acpe_mm) < 1e-6
+    assert abs(a.acpe_mm - b.acpe_mm) < 1e-6 and abs(a.acae_deg - b.acae_deg) < 1e-6
 
 
 def test_import_pincal_does_not_import_scipy_linalg():
