@@ -94,7 +94,10 @@ def test_compensated_joints_land_the_truth_robot_on_the_targets():
     model_error, model_angle = pose_gaps(truth.forward(comp.joints), result.model.forward(comp.joints))
     assert np.all(miss_compensated <= model_error + MICRO) and np.all(angle_compensated <= model_angle + MICRO)
     assert miss_nominal.mean() > 0.4e-3  # the paper's "before": ~0.6 mm
-    assert miss_compensated.mean() < 0.05 * miss_nominal.mean()
+    # What is left is the calibrated model's own error at the program's joints, computed without
+    # compensating (0.0049 mm here, against 0.63 mm uncompensated).
+    own_error, _ = pose_gaps(truth.forward(Q), result.model.forward(Q))
+    assert miss_compensated.mean() <= 1.01 * own_error.mean()
     # The predicted error of the uncompensated program is the calibrated model's view of that miss.
     predicted, _ = pose_gaps(result.model.forward(Q), targets)
     np.testing.assert_allclose(comp.predicted_position_error_m, predicted, atol=1e-15)

@@ -119,10 +119,18 @@ def test_poe42_export_sidecar_restores_the_exact_model(tmp_path, robot):
     pitches = np.einsum("ij,ij->i", model.twists[:, :3], model.twists[:, 3:]) / model.gains**2
     np.testing.assert_allclose([j["pitch_m_per_rad"] for j in sidecar["joints"]], pitches, rtol=1e-12, atol=1e-18)
     assert [r.gain for r in residues] == [j["gain"] for j in sidecar["joints"]]
-    # The report's URDF-only figures are the deviation of the nearest model, and they are not zero.
-    again = model_deviation(model, nearest, N_CONFIGS, 0)
-    assert report.urdf_only == again and not report.urdf_exact
-    assert 1e-3 < report.urdf_only.acpe_mm < report.urdf_only.max_mm < 50.0
+    # The report's URDF-only figures: the written file reloaded by Pinocchio against the calibrated
+    # model on the same 1000 configurations, computed here; between exact and the nominal URDF.
+    Q = model.random_configurations(N_CONFIGS, rng=0)
+    reloaded = pin.buildModelFromUrdf(str(report.urdf))  # driven by the joint readings, as a URDF user does
+    T_model, T_urdf = model.forward(Q), pinocchio_tool_poses(result.nominal, reloaded, Q)
+    gaps_mm = np.linalg.norm(T_model[:, :3, 3] - T_urdf[:, :3, 3], axis=1) * 1e3
+    angles = np.degrees(np.linalg.norm(lie.log3(T_model[:, :3, :3] @ np.swapaxes(T_urdf[:, :3, :3], 1, 2)), axis=1))
+    u = report.urdf_only
+    expected = [gaps_mm.mean(), gaps_mm.max(), angles.max()]
+    np.testing.assert_allclose([u.acpe_mm, u.max_mm, u.max_deg], expected, rtol=1e-6)
+    assert not report.urdf_exact and u.acpe_mm > 1e-3  # gains and pitches dropped: not exact
+    assert u.acpe_mm < model_deviation(model, result.nominal, N_CONFIGS, 0).acpe_mm  # closer than the nominal URDF
 
 
 # ---------------------------------------------------------------------- what changes in the file

@@ -83,8 +83,9 @@ def test_pose_errors_read_on_log_axes_with_their_means(results, tmp_path, figure
     assert fig["figure_legends"] == 1 and not any(fig["axis_legends"])
     means = [t for t in fig["texts"] if t.startswith("mean ")]
     assert len(means) == 4 and any(t.endswith(" mm") for t in means) and any(t.endswith(" deg") for t in means)
-    before, after = plots._before_after(result, result.validation)
-    assert f"mean {before[0].mean():.3g} mm" in means and f"mean {after[0].mean():.3g} mm" in means
+    before, after = result.validation_before, result.validation_after  # the report's figures, not the plot's helper
+    for stats in (before, after):
+        assert f"mean {stats.acpe_mm:.3g} mm" in means and f"mean {stats.acae_deg:.3g} deg" in means
 
 
 def test_histograms_bin_each_model_on_its_own_range(results, tmp_path, figures):
@@ -97,8 +98,10 @@ def test_histograms_bin_each_model_on_its_own_range(results, tmp_path, figures):
     assert fig["figure_legends"] == 1 and not any(fig["axis_legends"])
     for containers in fig["bars"]:
         assert [n for _, n in containers] == [15, 15]
-    _, after = plots._before_after(result, result.validation)
-    counts, _ = np.histogram(after[0], bins=np.geomspace(after[0].min() / 1.05, after[0].max() * 1.05, 16))
+    valid = result.validation  # the calibrated model's position errors [mm], computed here
+    after = np.linalg.norm(result.model.forward(valid.joints)[:, :3, 3] - valid.positions, axis=1) * 1e3
+    assert np.mean(after) == pytest.approx(result.validation_after.acpe_mm, rel=1e-9)
+    counts, _ = np.histogram(after, bins=np.geomspace(after.min() / 1.05, after.max() * 1.05, 16))
     assert np.count_nonzero(counts) >= 8
 
 

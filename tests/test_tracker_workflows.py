@@ -156,17 +156,29 @@ def test_three_outliers_of_5_mm(tx60):
 
 
 def test_predicted_accuracy_matches_the_true_model_error(tx60):
-    """Predicted workspace accuracy within 2x of the calibrated model's real error; sigma0 ~ 1 with true sigmas."""
+    """Predicted workspace accuracy within 15 % of the real error over 8 noise draws; sigma0 within 5 % of 1.
+
+    With the true sigmas as weights, the covariance propagated to the workspace predicts the
+    RMS error of the calibrated model against the truth (one draw varies by +-25 %, the mean
+    of 8 by ~5 %); the a-posteriori sigma0 of unit weight is then ~1.
+    """
     truth = table2_truth(tx60)
-    c = simulate_campaign(tx60, truth, 110, seed=11, workspace=TX60_CAMPAIGN_BOX, joint_bounds=TX60_BOUNDS)
     weighting = Weighting(sigma_position_m=1e-5, sigma_orientation_rad=float(np.radians(0.003)))  # the true noise
-    result = calibrate(tx60, c.measurements, method="lm", settings=CalibrationSettings(weighting=weighting))
-    u = result.uncertainty
-    Qd = c.measurements.joints
-    Q = np.random.default_rng(0).uniform(Qd.min(axis=0), Qd.max(axis=0), size=(2000, 6))
-    real = np.linalg.norm(result.model.forward(Q)[:, :3, 3] - truth.forward(Q)[:, :3, 3], axis=1) * 1e3
-    assert 0.5 < u.predicted_mean_mm / np.sqrt(np.mean(real**2)) < 2.0
-    assert u.predicted_p95_mm > u.predicted_mean_mm > 0
-    assert 0.8 < u.sigma0 < 1.2  # residuals divided by the true sigmas: unit variance
+    settings = CalibrationSettings(weighting=weighting)
+    fixed = {"error_model": "poe42", "prior": None, "compliance": None, "settings": settings}
+    real_sq, predicted, sigma0 = [], [], []
+    for seed in range(11, 19):
+        c = simulate_campaign(tx60, truth, 110, seed=seed, workspace=TX60_CAMPAIGN_BOX, joint_bounds=TX60_BOUNDS)
+        result = calibrate(tx60, c.measurements, "lm", **fixed)
+        Qd = c.measurements.joints
+        Q = np.random.default_rng(0).uniform(Qd.min(axis=0), Qd.max(axis=0), size=(2000, 6))
+        real = np.linalg.norm(result.model.forward(Q)[:, :3, 3] - truth.forward(Q)[:, :3, 3], axis=1) * 1e3
+        u = result.uncertainty
+        assert u.predicted_p95_mm > u.predicted_mean_mm > 0
+        real_sq.append(np.mean(real**2))
+        predicted.append(u.predicted_mean_mm)
+        sigma0.append(u.sigma0)
+    assert 0.85 < np.mean(predicted) / np.sqrt(np.mean(real_sq)) < 1.15
+    assert 0.95 < np.mean(sigma0) < 1.05  # residuals divided by the true sigmas: unit variance
     std = result.report()["uncertainty"]["parameter_std"]
     assert len(std) == 42 and all(v is None or v > 0 for v in std.values())
