@@ -7,7 +7,8 @@ layer hidden: pixels are counted by hue (nominal ghost orange, calibrated robot 
 errors magenta, calibrated errors blue). The screenshots are written into the test's temporary
 folder (its path is printed).
 Skipped where Chromium, chromedriver or selenium is missing (``apt-get install chromium
-chromium-driver``, ``pip install ".[test]"``; CI has them).
+chromium-driver``, ``pip install ".[test]"``), except with ``PINCAL_REQUIRE_BROWSER=1``, which
+``.ci/run`` sets once it has them: then a missing piece, or a browser that does not start, fails.
 """
 
 from __future__ import annotations
@@ -31,8 +32,11 @@ try:
 except ImportError:  # pragma: no cover - CI installs it
     selenium = None
 MISSING = [n for n, x in (("chromium", CHROMIUM), ("chromedriver", CHROMEDRIVER), ("selenium", selenium)) if x is None]
+#: Set by .ci/run when Chromium and chromedriver are installed: the browser tests must run.
+REQUIRED = os.environ.get("PINCAL_REQUIRE_BROWSER") == "1"
 pytestmark = pytest.mark.skipif(
-    bool(MISSING), reason=f"{', '.join(MISSING)} not installed (apt-get install -y chromium chromium-driver)"
+    bool(MISSING) and not REQUIRED,
+    reason=f"{', '.join(MISSING)} not installed (apt-get install -y chromium chromium-driver)",
 )
 
 #: Hue windows [deg] of the colour classes (see pincal.view.style's colours).
@@ -50,7 +54,9 @@ COUNT_MESHES = "let n = 0; viewer.scene.traverse(o => { if (o.isMesh) n++; }); r
 
 @pytest.fixture(scope="module")
 def browser(tmp_path_factory) -> Iterator[Any]:
-    """Headless Chromium with software WebGL, driven by chromedriver."""
+    """Headless Chromium with software WebGL, driven by chromedriver (a failure to start fails the tests)."""
+    if MISSING:  # only with PINCAL_REQUIRE_BROWSER=1 (else the module is skipped)
+        pytest.fail(f"PINCAL_REQUIRE_BROWSER=1 but {', '.join(MISSING)} not installed", pytrace=False)
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
 
