@@ -1,9 +1,32 @@
-"""The README stays short, every README and docs Python example runs, and the docs hook finds missing docstrings."""
+"""The README stays short; every README and docs example runs and prints what its page shows; the docs hook works.
 
+An example's printed output is compared with the ```text block that follows it on the page
+(doctest-style), line by line, with these documented tolerances:
+
+- whitespace: trailing spaces are ignored and runs of spaces compare as one (table columns
+  may widen);
+- ``...`` in the page matches any text within a line (temporary paths);
+- timings are not compared: a number in a table column headed ``time [s]`` or ``[ms]``, or a
+  number followed by the unit ``s`` or ``ms``;
+- a number in the page below 1e-6 in magnitude stands for round-off and matches any printed
+  number below 1e-6;
+- other numbers match within one unit of their last digit shown (``0.0161`` matches
+  0.0160-0.0162; integers exactly).
+
+A block that prints must show its output; a ```text block must follow a block the tests run
+(a ```python block, or the ```bash block of ``pincal demo``, whose output the session's one
+demo run gives).
+"""
+
+from __future__ import annotations
+
+import contextlib
 import importlib.util
+import io
 import re
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 import pytest
 
@@ -11,11 +34,134 @@ ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 DOCS = ROOT / "docs"
 README_MAX_LINES = 200
-PYTHON_BLOCK = re.compile(r"^```python\n(.*?)^```", flags=re.S | re.M)
+FENCE = re.compile(r"^```(\w*)[^\n]*\n(.*?)^```[ \t]*$", flags=re.S | re.M)
+NUMBER = r"[-+]?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?"
+#: A number standing alone (not part of a name such as poe42, x200, k1 or 6n).
+LONE_NUMBER = re.compile(rf"(?<![\w.]){NUMBER}(?![\w])")
+#: A timing outside a table: a number followed by the unit s or ms.
+TIMING = re.compile(rf"(?<![\w.]){NUMBER}(?= ?m?s\b)")
+ROUND_OFF = 1e-6
 
 
 def _doc_pages() -> list[Path]:
     return sorted(DOCS.rglob("*.md"))
+
+
+class Block(NamedTuple):
+    """A fenced block of a page: its language, its text, the page and its first line."""
+
+    kind: str
+    text: str
+    page: Path
+    line: int
+
+    @property
+    def name(self) -> str:
+        """The block's place, ``page:line``."""
+        return f"{self.page.relative_to(ROOT)}:{self.line}"
+
+
+def page_blocks(page: Path) -> list[Block]:
+    """The fenced blocks of a page, in order."""
+    text = page.read_text(encoding="utf-8")
+    return [Block(m.group(1), m.group(2), page, text.count("\n", 0, m.start()) + 1) for m in FENCE.finditer(text)]
+
+
+def examples() -> list[tuple[Block, Block | None]]:
+    """Every ```python block of the README and the docs, with the ```text block that follows it (or None)."""
+    pairs = []
+    for page in [README, *_doc_pages()]:
+        blocks = page_blocks(page)
+        for k, block in enumerate(blocks):
+            if block.kind == "python":
+                shown = blocks[k + 1] if k + 1 < len(blocks) and blocks[k + 1].kind == "text" else None
+                pairs.append((block, shown))
+    return pairs
+
+
+def shown_outputs() -> list[tuple[Block, Block | None]]:
+    """Every ```text block of the README and the docs, with the block before it (or None)."""
+    pairs = []
+    for page in [README, *_doc_pages()]:
+        blocks = page_blocks(page)
+        pairs += [(b, blocks[k - 1] if k else None) for k, b in enumerate(blocks) if b.kind == "text"]
+    return pairs
+
+
+def _mask_table_timings(lines: list[str]) -> list[str]:
+    """Lines with the cells of a table's time column replaced by ``TIME``.
+
+    A table (pincal.kinematics.tables.format_table) is a header, a rule of dashes, then rows;
+    a row is a line whose characters at the rule's column gaps are blanks.
+    """
+    out = list(lines)
+    for k, rule in enumerate(lines):
+        if k == 0 or not re.fullmatch(r" *-+( +-+)+ *", rule):
+            continue
+        spans = [m.span() for m in re.finditer(r"-+", rule)]
+        header = lines[k - 1]
+        timed = [(a, b) for a, b in spans if re.search(r"\bm?s\]|\btime\b", header[a:b])]
+        gaps = [i for i in range(spans[0][1], spans[-1][0]) if rule[i] == " "]
+        for j in range(k + 1, len(lines)):
+            row = lines[j]
+            if not row.strip() or any(i < len(row) and row[i] != " " for i in gaps):
+                break
+            for a, b in timed:
+                if row[a:b].strip():
+                    row = row[:a] + "TIME".rjust(b - a) + row[b:]
+            out[j] = row
+    return out
+
+
+def _line_pattern(shown: str) -> tuple[re.Pattern[str], list[str]]:
+    """A regex for a shown line (TIME, ..., numbers captured), and the numbers shown in order."""
+    parts, numbers = [], []
+    for token in re.split(rf"(TIME|\.\.\.|{LONE_NUMBER.pattern})", shown):
+        if token == "TIME":
+            parts.append(f"(?:TIME|{NUMBER})")
+        elif token == "...":
+            parts.append(".*?")
+        elif token and LONE_NUMBER.fullmatch(token):
+            parts.append(f"({NUMBER})")
+            numbers.append(token)
+        elif token:
+            parts.append(re.escape(token))
+    return re.compile("".join(parts)), numbers
+
+
+def _close(printed: str, shown: str) -> bool:
+    """A printed number against the one shown (the module docstring's rules)."""
+    value, target = float(printed), float(shown)
+    if abs(target) < ROUND_OFF:
+        return abs(value) < ROUND_OFF
+    mantissa, _, exponent = shown.lower().partition("e")
+    decimals = len(mantissa.partition(".")[2])
+    if not decimals and not exponent:
+        return printed == shown
+    unit = 10.0 ** (int(exponent or 0) - decimals)
+    return abs(value - target) <= unit * (1 + 1e-9)
+
+
+def output_differences(printed: str, shown: str) -> list[str]:
+    """How printed output differs from the page's block (empty: they agree)."""
+
+    def prepared(text: str) -> list[str]:
+        lines = [line.rstrip() for line in text.rstrip("\n").splitlines()]
+        lines = _mask_table_timings(lines)
+        return [re.sub(r"\s+", " ", TIMING.sub("TIME", line)) for line in lines]
+
+    got, want = prepared(printed), prepared(shown)
+    if len(got) != len(want):
+        return [f"{len(got)} lines printed, {len(want)} shown:\n" + "\n".join(got)]
+    problems = []
+    for k, (g, w) in enumerate(zip(got, want, strict=True), start=1):
+        pattern, numbers = _line_pattern(w)
+        match = pattern.fullmatch(g)
+        if match is None:
+            problems.append(f"line {k}: printed {g!r}, shown {w!r}")
+        elif not all(_close(a, b) for a, b in zip(match.groups(), numbers, strict=True)):
+            problems.append(f"line {k}: printed {g!r}, shown {w!r} (numbers)")
+    return problems
 
 
 def _load_hooks():
@@ -49,17 +195,58 @@ def test_readme_links_resolve():
 
 
 def test_docs_pages_have_python_examples():
-    """The docs hold Python examples (so the next test cannot pass on an empty list)."""
-    blocks = [page for page in _doc_pages() for _ in PYTHON_BLOCK.findall(page.read_text())]
-    assert len(blocks) >= 5, f"only {len(blocks)} ```python blocks in docs/"
+    """The README and docs hold Python examples, and outputs shown (so the tests below cannot pass on an empty list)."""
+    assert len(examples()) >= 8 and sum(b.page == README for b, _ in examples()) >= 1
+    assert len(shown_outputs()) >= 3
 
 
-@pytest.mark.parametrize("page", _doc_pages(), ids=lambda p: str(p.relative_to(ROOT)))
-def test_python_blocks_run(page, tmp_path, monkeypatch):
-    """Every ```python block of the docs page executes without error (the README's: tests/test_readme.py)."""
+@pytest.mark.parametrize(("block", "shown"), examples(), ids=lambda x: x.name if isinstance(x, Block) else "")
+def test_python_blocks_print_what_the_page_shows(block, shown, tmp_path, monkeypatch):
+    """Each ```python block runs, and what it prints is the ```text block that follows it (the module's tolerances)."""
     monkeypatch.chdir(tmp_path)
-    for block in PYTHON_BLOCK.findall(page.read_text()):
-        exec(compile(block, str(page), "exec"), {"__name__": "__docs__"})
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        exec(compile(block.text, block.name, "exec"), {"__name__": "__docs__"})
+    if shown is None:
+        assert printed.getvalue() == "", f"{block.name} prints but its page shows no ```text output after it"
+    else:
+        assert output_differences(printed.getvalue(), shown.text) == [], shown.name
+
+
+@pytest.mark.parametrize(("shown", "before"), shown_outputs(), ids=lambda x: x.name if isinstance(x, Block) else "")
+def test_every_output_shown_is_checked(shown, before, demo_run):
+    """Each ```text block follows a block the tests run: a ```python block, or `pincal demo` (compared here)."""
+    assert before is not None and before.kind in ("python", "bash"), f"{shown.name}: no block before it"
+    if before.kind == "bash":
+        command = before.text.strip().split(" && ")[-1]
+        assert command == "pincal demo", f"{shown.name}: the output of {command!r}, which no test runs"
+        assert output_differences(demo_run.out, shown.text) == [], shown.name
+
+
+@pytest.mark.parametrize(
+    ("printed", "shown", "agree"),
+    [
+        ("x 0.0161 mm", "x 0.0162 mm", True),  # one unit of the last digit
+        ("x 0.0160 mm", "x 0.0162 mm", False),
+        ("160 poses", "161 poses", False),  # integers exactly
+        ("total 0.311 s; ok", "total 9.999 s; ok", True),  # a timing
+        ("wrote /tmp/a1/x.urdf (a)", "wrote .../x.urdf (a)", True),
+        ("max 9.50e-16 m", "max 1.43e-15 m", True),  # round-off
+        ("max 2.00e-06 m", "max 1.43e-15 m", False),
+        ("poe42 x200", "poe43 x200", False),  # names are text
+        ("a  b   c   ", "a b c", True),
+        ("a\nb", "a", False),
+        (
+            "t  time [s]  n\n-  --------  -\nx     0.014  1\n* total",
+            "t  time [s]  n\n-  --------  -\nx     1.000  1\n* total",
+            True,
+        ),
+        ("t  time [s]  n\n-  --------  -\nx     0.014  1", "t  time [s]  n\n-  --------  -\nx     0.014  2", False),
+    ],
+)
+def test_output_comparison_rules(printed, shown, agree):
+    """The comparison follows the documented tolerances, and fails where they do not apply."""
+    assert (output_differences(printed, shown) == []) is agree
 
 
 def test_hook_names_a_public_function_without_docstring(tmp_path):
