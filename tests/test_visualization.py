@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import socket
+import sys
 import urllib.error
 import urllib.request
 
@@ -91,17 +93,43 @@ def test_scene_of_tracker_rows_is_expressed_in_the_base_frame(demo):
     np.testing.assert_allclose(scene.measured, ident.positions @ W[:3, :3].T + W[:3, 3], atol=1e-9)
 
 
+def _reachable_addresses() -> list[str]:
+    """This machine's addresses other than 127.0.0.1 that a socket bound to every address answers on.
+
+    127.0.0.2 (Linux routes all of 127/8 to the loopback), ::1 and the host name's addresses;
+    each is kept only if a listener on 0.0.0.0 (or ::) accepts a connection there, so that
+    the refusal below is the server's binding and not an address that leads nowhere.
+    """
+    names = {"127.0.0.2", "::1"}
+    with contextlib.suppress(OSError):
+        names |= {a[4][0] for a in socket.getaddrinfo(socket.gethostname(), None)}
+    reachable = []
+    for address in sorted(names - {"127.0.0.1"}):
+        family = socket.AF_INET6 if ":" in address else socket.AF_INET
+        with contextlib.suppress(OSError), socket.socket(family) as listener:
+            listener.bind(("::" if family == socket.AF_INET6 else "0.0.0.0", 0))
+            listener.listen()
+            socket.create_connection((address, listener.getsockname()[1]), timeout=2).close()
+            reachable.append(address)
+    return reachable
+
+
 def test_server_listens_on_localhost_only():
-    """Both the web and the ZeroMQ sockets are bound to 127.0.0.1; another address is refused."""
+    """Both the web and the ZeroMQ sockets are bound to 127.0.0.1; this machine's other addresses are refused."""
+    others = _reachable_addresses()
+    if not others:  # pragma: no cover - Linux always has 127.0.0.2
+        pytest.skip("no address other than 127.0.0.1 reaches this machine")
     with MeshcatServer() as server:
         assert server.zmq_url.startswith("tcp://127.0.0.1:")
         assert server.url.startswith(f"http://127.0.0.1:{server.port}/")
-        with socket.create_connection(("127.0.0.1", server.port), timeout=5):
-            pass
-        others = {a[4][0] for a in socket.getaddrinfo(socket.gethostname(), None, socket.AF_INET)} - {"127.0.0.1"}
-        for address in others:
-            with pytest.raises(OSError):
-                socket.create_connection((address, server.port), timeout=2).close()
+        zmq_port = int(server.zmq_url.rsplit(":", 1)[1])
+        for port in (server.port, zmq_port):
+            with socket.create_connection(("127.0.0.1", port), timeout=5):
+                pass
+            for address in others:
+                with pytest.raises(ConnectionRefusedError):
+                    socket.create_connection((address, port), timeout=2).close()
+    assert "127.0.0.2" in others or sys.platform != "linux"
 
 
 def test_page_works_offline_and_names_the_factor(demo_view):
@@ -231,6 +259,31 @@ def test_pose_steps_from_the_page_and_the_caption_follows(demo_view):
     with pytest.raises(ValueError, match="pose 0: the data hold 160 configurations"):
         view.show_pose(0)
     assert view.show_pose(160).startswith("pose 160 of 160 (")
+    view.show_pose(1)
+
+
+def test_a_post_from_a_foreign_page_is_refused(demo_view):
+    """POST with another site's Origin gets 403 and moves nothing; the view's own origin, or none (curl), is served."""
+    server, view = demo_view
+    base = server.url.removesuffix("/pincal/")
+
+    def post(index: int, origin: str | None) -> int:
+        headers = {} if origin is None else {"Origin": origin}
+        req = urllib.request.Request(f"{base}/pincal/pose?index={index}", data=b"", method="POST", headers=headers)
+        try:
+            return urllib.request.urlopen(req, timeout=10).status
+        except urllib.error.HTTPError as error:
+            return error.code
+
+    view.show_pose(1)
+    for origin in ("http://evil.example", f"http://127.0.0.1:{server.port}.evil.example", "null", "http://127.0.0.1:1"):
+        assert post(7, origin) == 403, origin
+        assert view.pose_index == 0, origin  # not moved
+    assert post(7, f"http://127.0.0.1:{server.port}") == 200 and view.pose_index == 7
+    assert post(8, f"http://LOCALHOST:{server.port}") == 200 and view.pose_index == 8
+    assert post(9, None) == 200 and view.pose_index == 9
+    state = urllib.request.Request(f"{base}/pincal/state", headers={"Origin": "http://evil.example"})
+    assert json.loads(urllib.request.urlopen(state, timeout=10).read())["pose"] == 9  # a GET only reads
     view.show_pose(1)
 
 
