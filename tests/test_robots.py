@@ -3,6 +3,7 @@
 import logging
 import warnings
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -86,6 +87,36 @@ def test_load_robot_from_example_robot_data(name):
     model = load_robot(name)
     assert isinstance(model, pin.Model) and model.nq >= 6
     assert robot_urdf_path(name).is_file()
+
+
+@pytest.mark.parametrize("name", ["panda", "talos_arm", "solo8"])  # SRDF; rotor parameters; a free-flyer root
+def test_load_robot_builds_example_robot_datas_model_without_its_meshes(name):
+    """load_robot(name) equals example_robot_data.load(name).model field by field; robot_urdf_path is its URDF."""
+    import example_robot_data as erd
+
+    loader = erd.robots_loader.ROBOTS[name]()  # builds the robot with its meshes
+    expected, model = loader.robot.model, load_robot(name)
+    assert robot_urdf_path(name) == Path(loader.df_path)
+    assert (model.nq, model.nv, list(model.names)) == (expected.nq, expected.nv, list(expected.names))
+    assert [(f.name, f.parentJoint, f.parentFrame) for f in model.frames] == [
+        (f.name, f.parentJoint, f.parentFrame) for f in expected.frames
+    ]
+    for a, b in zip(model.frames, expected.frames, strict=True):
+        np.testing.assert_array_equal(a.placement.homogeneous, b.placement.homogeneous)
+    for a, b in zip(model.jointPlacements, expected.jointPlacements, strict=True):
+        np.testing.assert_array_equal(a.homogeneous, b.homogeneous)
+    for a, b in zip(model.inertias, expected.inertias, strict=True):
+        np.testing.assert_array_equal(a.toDynamicParameters(), b.toDynamicParameters())
+    for field in ("lowerPositionLimit", "upperPositionLimit", "velocityLimit", "effortLimit", "rotorInertia"):
+        np.testing.assert_array_equal(getattr(model, field), getattr(expected, field), err_msg=field)
+    np.testing.assert_array_equal(model.rotorGearRatio, expected.rotorGearRatio)
+    np.testing.assert_array_equal(model.armature, expected.armature)
+    references = [(e.key(), np.array(e.data())) for e in model.referenceConfigurations]
+    wanted = [(e.key(), np.array(e.data())) for e in expected.referenceConfigurations]
+    assert [k for k, _ in references] == [k for k, _ in wanted] and (name == "ur10" or references)
+    for (_, q), (_, q_expected) in zip(references, wanted, strict=True):
+        np.testing.assert_array_equal(q, q_expected)
+    assert name != "talos_arm" or np.abs(model.armature).max() > 0  # the rotor parameters were read
 
 
 def test_unknown_robot_lists_names():

@@ -64,16 +64,41 @@ def known_robots() -> list[str]:
     return sorted(PACKAGED_URDFS) + [n for n in _erd_names() if n not in PACKAGED_URDFS]
 
 
+def _erd_files(name: str) -> tuple[Path, Path | None] | None:
+    """The URDF (and SRDF) of an example-robot-data name, found without building the robot.
+
+    Building it (``example_robot_data.load``) also loads every visual and collision mesh, which
+    takes 0.5-1.2 s per robot; pincal needs the kinematic model only. None where the loader
+    class builds its robot its own way (an SDF file, or its own ``__init__``).
+
+    Raises:
+        RobotNotFound: the name is unknown.
+    """
+    import example_robot_data as erd
+
+    loaders = erd.robots_loader
+    if name not in loaders.ROBOTS:
+        raise RobotNotFound(name, known_robots())
+    cls = loaders.ROBOTS[name]
+    own_init = any("__init__" in vars(c) for c in cls.__mro__ if c not in (loaders.RobotLoader, object))
+    if not cls.urdf_filename or cls.sdf_filename or own_init:
+        return None
+    relative = os.path.join(cls.path, cls.urdf_subpath, cls.urdf_filename)
+    model_path = cls.model_path or loaders.getModelPath(relative)
+    srdf = Path(model_path, cls.path, cls.srdf_subpath, cls.srdf_filename) if cls.srdf_filename else None
+    return Path(model_path, relative), srdf
+
+
 def robot_urdf_path(name: str) -> Path:
     """Path of the URDF behind a robot name (packaged or from example-robot-data)."""
     if name in PACKAGED_URDFS:
         return urdf_dir() / PACKAGED_URDFS[name]
+    files = _erd_files(name)
+    if files is not None:
+        return files[0]
     import example_robot_data as erd
 
-    if name not in erd.robots_loader.ROBOTS:
-        raise RobotNotFound(name, known_robots())
-    loader = erd.robots_loader.ROBOTS[name]()
-    return Path(loader.df_path)
+    return Path(erd.robots_loader.ROBOTS[name]().df_path)
 
 
 def load_robot(name: str) -> pin.Model:
@@ -84,18 +109,39 @@ def load_robot(name: str) -> pin.Model:
             example-robot-data (``"ur5"``, ``"ur10"``, ``"panda"``, ...).
 
     Returns:
-        The ``pin.Model`` (fixed base).
+        The ``pin.Model`` (fixed base; example-robot-data's free-flyer robots keep their
+        free-flyer root), as ``example_robot_data.load(name).model`` builds it: its SRDF's
+        reference configurations and rotor parameters included, its meshes not loaded.
 
     Raises:
         RobotNotFound: the name is unknown; the message lists the valid names.
     """
     if name in PACKAGED_URDFS:
         return pin.buildModelFromUrdf(str(urdf_dir() / PACKAGED_URDFS[name]))
+    files = _erd_files(name)
+    if files is None:
+        import example_robot_data as erd
+
+        return erd.load(name).model
     import example_robot_data as erd
 
-    if name not in erd.robots_loader.ROBOTS:
-        raise RobotNotFound(name, known_robots())
-    return erd.load(name).model
+    urdf, srdf = files
+    cls = erd.robots_loader.ROBOTS[name]
+    if cls.free_flyer:
+        model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+    else:
+        model = pin.buildModelFromUrdf(str(urdf))
+    # What RobotLoader (example-robot-data 5.0.0) does to the model beyond parsing the URDF.
+    if srdf is not None:  # its readParamsFromSrdf
+        if cls.has_rotor_parameters:
+            pin.loadRotorParameters(model, str(srdf), False)
+        model.armature = model.rotorInertia * model.rotorGearRatio**2
+        pin.loadReferenceConfigurations(model, str(srdf), False)
+    if cls.free_flyer:  # its addFreeFlyerJointLimits
+        lower, upper = model.lowerPositionLimit, model.upperPositionLimit
+        lower[:7], upper[:7] = -1.0, 1.0
+        model.lowerPositionLimit, model.upperPositionLimit = lower, upper
+    return model
 
 
 def default_frames(name: str) -> RobotFrames | None:
