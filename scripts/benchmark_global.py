@@ -139,15 +139,15 @@ def part3(seeds: int, budget: tuple[int, int]):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=20)
-    parser.add_argument("--quick", action="store_true", help="fewer seeds and offsets (a smoke run)")
+    parser.add_argument("--seeds", type=int, default=None, help="hard truths per part (default: 20, 3 with --quick)")
+    parser.add_argument("--quick", action="store_true", help="fewer seeds and one offset (a smoke run)")
     args = parser.parse_args()
-    seeds = 3 if args.quick else args.seeds
+    seeds = args.seeds if args.seeds is not None else (3 if args.quick else 20)
     nominal = tx60()
     part1(nominal, seeds, 2.0, "Part 1")
     print()
     for offset in [5.0, 10.0, 20.0, 45.0][: 1 if args.quick else 4]:
-        part1(nominal, max(3, seeds // 2), offset, f"Part 2 (offsets {offset:g} deg)")
+        part1(nominal, seeds if args.quick else max(3, seeds // 2), offset, f"Part 2 (offsets {offset:g} deg)")
         print()
     part3(seeds, (10, 10) if args.quick else (30, 100))
 
