@@ -273,6 +273,7 @@ def test_view_of_a_data_set_against_a_robot(campaign, capsys):
 def test_demo_view_serves_the_written_folder(tmp_path, capsys):
     """`pincal demo --view --port P` serves on P the view of the folder it just wrote; SIGTERM stops it (exit 0)."""
     import signal
+    import sys
     import threading
     import time
     import urllib.request
@@ -285,8 +286,11 @@ def test_demo_view_serves_the_written_folder(tmp_path, capsys):
     main_thread = threading.main_thread().ident
     previous = signal.getsignal(signal.SIGTERM)
 
-    def visit() -> None:  # the browser: wait for the page, read it and the state, then stop the server
-        deadline = time.monotonic() + 180
+    def visit() -> None:  # a user: wait for the printed address, read the page and the state, stop the server
+        deadline = time.monotonic() + 120
+        printed = sys.stdout  # capsys's buffer (the server listens before the page has its title)
+        while time.monotonic() < deadline and base not in printed.getvalue():
+            time.sleep(0.2)
         while time.monotonic() < deadline and "page" not in seen:
             try:
                 seen["page"] = urllib.request.urlopen(base, timeout=5).read().decode()
