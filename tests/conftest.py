@@ -14,6 +14,52 @@ from pincal import PoeModel, load_robot
 from pincal.kinematics.robots import default_frames
 
 
+def _png_1x1() -> bytes:
+    """A valid 1 x 1 grey PNG (signature, IHDR, IDAT, IEND)."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    header = struct.pack(">IIBBBBB", 1, 1, 8, 0, 0, 0, 0)
+    pixels = zlib.compress(b"\x00\x80")  # one row: filter byte 0, one grey value
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", pixels) + chunk(b"IEND", b"")
+
+
+#: A placeholder for the PNG files of tests that do not look at the figures (see placeholder_pngs).
+PLACEHOLDER_PNG = _png_1x1()
+
+#: Test modules that look at the figures: there matplotlib draws them for real.
+REAL_PLOT_MODULES = {"test_plots.py", "test_browser.py"}
+
+
+@pytest.fixture(autouse=True)
+def placeholder_pngs(request, monkeypatch):
+    """Outside the tests that look at the figures, a figure is saved as a 1 x 1 placeholder PNG, not drawn.
+
+    pincal's plotting code still builds every figure (data, axes, labels) and writes every file
+    through its whole-or-nothing ``save_figure``; only matplotlib's drawing is skipped, some
+    0.4 s per figure and 2-3 s per result folder, a third of the suite's CPU time. The figures
+    are drawn for real in tests/test_plots.py (every kind), in the browser tests, in the
+    session's demo run and in fixtures of a wider scope (set up before this patch), and in
+    tests marked ``real_plots``.
+    """
+    if request.node.path.name in REAL_PLOT_MODULES or request.node.get_closest_marker("real_plots"):
+        return
+    import matplotlib.figure
+
+    def placeholder(self, fname, *args, **kwargs):
+        Path(fname).write_bytes(PLACEHOLDER_PNG)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", placeholder)
+
+
+def pytest_configure(config):
+    """Register the ``real_plots`` marker."""
+    config.addinivalue_line("markers", "real_plots: draw the figures for real (see conftest.placeholder_pngs)")
+
+
 @functools.cache
 def cached_model(name: str) -> pin.Model:
     """A robot's pin.Model, loaded once (callers must not modify it)."""

@@ -316,6 +316,21 @@ def test_demo_view_serves_the_written_folder(tmp_path, capsys):
     assert seen["state"]["caption"].startswith("pose 1 of 160 (identification)")
 
 
+@pytest.mark.real_plots
+def test_a_position_only_result_folder_gets_its_figures_drawn(tmp_path):
+    """Position-only rows, split: every figure of the folder is drawn (a real PNG of its size), not a placeholder."""
+    from matplotlib.image import imread
+
+    data, out = tmp_path / "p.csv", tmp_path / "out"
+    assert main(["simulate", "--poses", "30", "--position-only", "--out", str(data), "--quiet"]) == 0
+    argv = ["calibrate", "--data", str(data), "--split", "20", "--method", "lm", "--out", str(out), "--quiet"]
+    assert main(argv) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert len(report["files"]["plots"]) == 6 and report["identification"]["after"]["acae_deg"] is None
+    for name in report["files"]["plots"]:
+        assert imread(out / name).shape[0] > 200, name  # drawn, not a 1 x 1 placeholder
+
+
 def test_calibrate_tracker_frame_data_with_outliers(tmp_path):
     """--frame tracker estimates the registration; --outliers reject lists the gross rows."""
     from dataclasses import replace
