@@ -6,7 +6,7 @@ pincal.identification.pose_selection (O1 and O4) or at random; each set measured
 validated on 200 other random poses. Reported: the mean validation ACPE [mm] and the model's
 error against the noise-free truth over the workspace [mm].
 
-Usage: python scripts/benchmark_pose_selection.py [--ks 8,10,15,20,30,50]
+Usage: python scripts/benchmark_pose_selection.py [--ks 8,10,15,20,30,50] [--draws 5] [--candidates 2000]
 """
 
 from __future__ import annotations
@@ -52,12 +52,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ks", default="8,10,15,20,30,50")
     parser.add_argument("--draws", type=int, default=5)
+    parser.add_argument("--candidates", type=int, default=2000, help="candidate configurations (default: 2000)")
     args = parser.parse_args()
     nominal = tx60()
     truth = table2_truth(nominal)
     limits = np.radians(TX60_CAMPAIGN_JOINT_RANGE_DEG)
     rng = np.random.default_rng(0)
-    candidates = configurations_in_box(nominal, 2000, rng, TX60_CAMPAIGN_BOX, (-limits, limits))
+    candidates = configurations_in_box(nominal, args.candidates, rng, TX60_CAMPAIGN_BOX, (-limits, limits))
     valid = simulate_campaign(
         nominal, truth, 200, seed=99, noise=NOISE, workspace=TX60_CAMPAIGN_BOX, joint_bounds=(-limits, limits)
     ).measurements

@@ -28,7 +28,7 @@ def run_script(script: str, *args: str) -> str:
         ("benchmark.py", ["--busy", "--no-check", "--repeats", "1", "--sizes", "55"], "busy / quiet"),
         ("benchmark_global.py", ["--quick", "--seeds", "1"], "Part 3"),
         ("benchmark_peer.py", ["--seeds", "1"], "pincal lm, revolute"),
-        ("benchmark_pose_selection.py", ["--ks", "8", "--draws", "1"], "O1-sel"),
+        ("benchmark_pose_selection.py", ["--ks", "8", "--draws", "1", "--candidates", "300"], "O1-sel"),
         ("make_default_data.py", ["{tmp}/again.csv"], "simulated"),
         ("benchmark_compliance.py", ["--seeds", "1"], "SIMULATED: mean validation ACPE"),
     ],
