@@ -355,9 +355,10 @@ def test_calibrate_tracker_frame_data_with_outliers(tmp_path):
     np.testing.assert_allclose(report["tracker_from_base"], T_tb, atol=1e-3)
     # the noise floor: the truth (simulate's Table 2 errors) on the rows kept, in the base frame
     truth = table2_truth(poe)
-    rejected = {r["row"] for r in report["outliers"]["rejected"]}
-    kept = data.subset(np.array([row not in rejected for row in data.rows]))
-    assert len(kept) == 57
+    rejected = [r["index"] for r in report["outliers"]["rejected"]]  # rows of the file given, in order
+    kept = data.subset(np.setdiff1d(np.arange(len(data)), rejected))
+    gross = np.linalg.norm(lie.act(truth.forward(data.joints), np.zeros(3)) - data.positions, axis=1) > 1e-3
+    assert sorted(rejected) == np.flatnonzero(gross).tolist()  # the three 5 mm outliers simulate added
     floor = evaluate(truth, kept)
     assert report["identification"]["after"]["acpe_mm"] <= 1.05 * floor.acpe_mm
     from pincal.cli.view import scene_of_folder
