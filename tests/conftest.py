@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import functools
+from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -10,6 +12,52 @@ import pytest
 
 from pincal import PoeModel, load_robot
 from pincal.kinematics.robots import default_frames
+
+
+def _png_1x1() -> bytes:
+    """A valid 1 x 1 grey PNG (signature, IHDR, IDAT, IEND)."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    header = struct.pack(">IIBBBBB", 1, 1, 8, 0, 0, 0, 0)
+    pixels = zlib.compress(b"\x00\x80")  # one row: filter byte 0, one grey value
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", pixels) + chunk(b"IEND", b"")
+
+
+#: A placeholder for the PNG files of tests that do not look at the figures (see placeholder_pngs).
+PLACEHOLDER_PNG = _png_1x1()
+
+#: Test modules that look at the figures: there matplotlib draws them for real.
+REAL_PLOT_MODULES = {"test_plots.py", "test_browser.py"}
+
+
+@pytest.fixture(autouse=True)
+def placeholder_pngs(request, monkeypatch):
+    """Outside the tests that look at the figures, a figure is saved as a 1 x 1 placeholder PNG, not drawn.
+
+    pincal's plotting code still builds every figure (data, axes, labels) and writes every file
+    through its whole-or-nothing ``save_figure``; only matplotlib's drawing is skipped, some
+    0.4 s per figure and 2-3 s per result folder, a third of the suite's CPU time. The figures
+    are drawn for real in tests/test_plots.py (every kind), in the browser tests, in the
+    session's demo run and in fixtures of a wider scope (set up before this patch), and in
+    tests marked ``real_plots``.
+    """
+    if request.node.path.name in REAL_PLOT_MODULES or request.node.get_closest_marker("real_plots"):
+        return
+    import matplotlib.figure
+
+    def placeholder(self, fname, *args, **kwargs):
+        Path(fname).write_bytes(PLACEHOLDER_PNG)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", placeholder)
+
+
+def pytest_configure(config):
+    """Register the ``real_plots`` marker."""
+    config.addinivalue_line("markers", "real_plots: draw the figures for real (see conftest.placeholder_pngs)")
 
 
 @functools.cache
@@ -43,14 +91,45 @@ def tx60() -> PoeModel:
     return cached_poe("tx60")
 
 
+class DemoRun(NamedTuple):
+    """What `pincal demo` printed and the folder it wrote."""
+
+    folder: Path
+    out: str
+    err: str
+
+
 @pytest.fixture(scope="session")
-def demo_folder(tmp_path_factory):
-    """`pincal demo --out DIR --quiet`, run once for the whole test session (SIMULATED data)."""
+def demo_run(tmp_path_factory) -> DemoRun:
+    """`pincal demo` run once for the whole session exactly as the README gives it (SIMULATED data).
+
+    In an empty folder, without options: it writes ``pincal-demo/`` there; stdout (the table)
+    and stderr (progress bar, "wrote ...") are captured. The tests of the demo's output, of its
+    folder and the README's printed block all read this one run.
+    """
+    import contextlib
+    import io
+    import os
+
     from pincal.cli import main
 
-    out = tmp_path_factory.mktemp("demo") / "demo"
-    assert main(["demo", "--out", str(out), "--quiet"]) == 0
-    return out
+    where = tmp_path_factory.mktemp("demo")
+    out, err = io.StringIO(), io.StringIO()
+    before = os.getcwd()
+    os.chdir(where)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = main(["demo"])
+    finally:
+        os.chdir(before)
+    assert code == 0, err.getvalue()
+    return DemoRun(where / "pincal-demo", out.getvalue(), err.getvalue())
+
+
+@pytest.fixture(scope="session")
+def demo_folder(demo_run: DemoRun) -> Path:
+    """The folder `pincal demo` wrote (tests must not change it)."""
+    return demo_run.folder
 
 
 @pytest.fixture(scope="session")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import logging
 import shutil
 import warnings
 from pathlib import Path
@@ -247,7 +246,9 @@ def test_limits_document_themselves_and_refuse_bad_variables(monkeypatch):
 def test_a_urdf_with_a_dtd_exports_without_a_log_line(tmp_path, capfd):
     """A URDF with a DTD (an entity declared, none used) reads and exports with nothing on stderr."""
     urdf = tmp_path / "r.urdf"
-    text = chain_urdf(3).replace('<robot name="chain">', '<!DOCTYPE robot [<!ENTITY unused "1">]>\n<robot name="chain">')
+    text = chain_urdf(3).replace(
+        '<robot name="chain">', '<!DOCTYPE robot [<!ENTITY unused "1">]>\n<robot name="chain">'
+    )
     urdf.write_text(text)
     assert main(["info", "--urdf", str(urdf), "--tool-frame", "tool"]) == 0
     poe = pincal.PoeModel.from_pinocchio(pincal.load_urdf(urdf), "tool")

@@ -110,8 +110,9 @@ def test_pose_errors_read_on_log_axes_with_their_means(results, tmp_path, figure
     assert fig["legend_samples"] == 2 and fig["figure_legends"] == 0 and not any(fig["axis_legends"])
     means = [t for t in fig["texts"] if t.startswith("mean ")]
     assert len(means) == 4 and any(t.endswith(" mm") for t in means) and any(t.endswith(" deg") for t in means)
-    before, after = plots._before_after(result, result.validation)
-    assert f"mean {before[0].mean():.3g} mm" in means and f"mean {after[0].mean():.3g} mm" in means
+    before, after = result.validation_before, result.validation_after  # the report's figures, not the plot's helper
+    for stats in (before, after):
+        assert f"mean {stats.acpe_mm:.3g} mm" in means and f"mean {stats.acae_deg:.3g} deg" in means
     assert fig["xlabels"][-1] == "row of the validation set (1 to 50, in file order)"  # not the file's rows
     assert result.chosen == "lm-probe"  # the demo's pack keeps the probe: the legend names it
     assert "calibrated model (igwo+lm: its lm-probe estimate)" in fig["legend_labels"]
@@ -126,12 +127,16 @@ def test_histograms_bin_each_model_on_its_own_range(results, tmp_path, figures):
     assert fig["xlabels"] == ["position error [mm], log scale", "attitude error [deg], log scale"]
     assert fig["legend_samples"] == 2 and fig["figure_legends"] == 0 and not any(fig["axis_legends"])
     assert fig["stairs"] == [[15, 15], [15, 15]]  # one step patch of 15 bins per model and panel
-    before, after = plots._before_after(result, result.validation)
-    counts, _ = np.histogram(after[0], bins=np.geomspace(after[0].min() / 1.05, after[0].max() * 1.05, 16))
+    valid = result.validation  # the models' position errors [mm], computed here, not by the plot's helper
+    after = np.linalg.norm(result.model.forward(valid.joints)[:, :3, 3] - valid.positions, axis=1) * 1e3
+    before = np.linalg.norm(result.nominal.forward(valid.joints)[:, :3, 3] - valid.positions, axis=1) * 1e3
+    assert np.mean(after) == pytest.approx(result.validation_after.acpe_mm, rel=1e-9)
+    assert np.mean(before) == pytest.approx(result.validation_before.acpe_mm, rel=1e-9)
+    counts, _ = np.histogram(after, bins=np.geomspace(after.min() / 1.05, after.max() * 1.05, 16))
     assert np.count_nonzero(counts) >= 8
     # the means are in the titles, above the bars, not written over them
     assert not any(t.startswith("mean") for t in fig["texts"])
-    assert fig["titles"][0] == f"means (dashed): nominal {before[0].mean():.3g} mm, calibrated {after[0].mean():.3g} mm"
+    assert fig["titles"][0] == f"means (dashed): nominal {before.mean():.3g} mm, calibrated {after.mean():.3g} mm"
 
 
 def test_workspace_figure_plots_both_models_against_distance(results, tmp_path, figures):
