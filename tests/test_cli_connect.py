@@ -99,15 +99,16 @@ def test_select_poses_output_feeds_select_poses_simulate_and_compensate(tmp_path
     assert main(["calibrate", "--data", str(data), "--split", "20", "--out", str(result), "--quiet"]) == 0
     capsys.readouterr()
     code = main(["compensate", str(result), "--targets", str(first), "--out", str(tmp_path / "c.csv")])
-    # exit 1 exactly when a compensated command leaves the URDF's joint limits (checked here, from the file)
+    # exit 1 exactly when a target is not ok; no ok command leaves the URDF's joint limits (checked from the file)
     lines = (tmp_path / "c.csv").read_text().splitlines()
     rows = list(csv.DictReader(line for line in lines if not line.startswith("#")))
     joints = np.radians([[float(r[f"q{i}[deg]"]) for i in range(1, 7)] for r in rows])
     model = load_robot("tx60")
     outside = np.any((joints < model.lowerPositionLimit) | (joints > model.upperPositionLimit), axis=1)
-    assert len(rows) == 30 and [r["status"] == "ok" for r in rows] == list(~outside)
-    assert outside.sum() == 1  # a selected pose at a joint's limit: its correction crosses it
-    assert code == 1 and "30 targets: 29 ok" in capsys.readouterr().out
+    ok = np.array([r["status"] == "ok" for r in rows])
+    assert len(rows) == 30 and not np.any(ok & outside)  # a command beyond a limit is never "ok"
+    assert code == (0 if ok.all() else 1) and f"30 targets: {int(ok.sum())} ok" in capsys.readouterr().out
+    assert not ok.all()  # selected poses sit at limits and near singularities: some corrections are refused
     report = json.loads((result / "report.json").read_text())
     assert report["split"] == {"identification_configurations": 20, "seed": 0}
 

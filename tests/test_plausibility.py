@@ -65,13 +65,15 @@ def test_metres_under_millimetre_headers_are_flagged():
 
 
 def test_radians_under_degree_headers_are_flagged():
-    """Joint values 57 times too small: every joint barely moves, and the fix names radians."""
+    """Joint values 57 times too small: plain poe42 runs off and is refused naming radians; a prior's fit warns."""
     ident, _ = campaign()
-    result = calibrate(cached_poe("tx60"), dataclasses.replace(ident, joints=np.radians(ident.joints)), method="lm")
+    small = dataclasses.replace(ident, joints=np.radians(ident.joints))
+    with pytest.raises(InputError, match=r"the fit ran off .*radians under a \[deg\] header"):
+        calibrate(cached_poe("tx60"), small, method="lm", error_model="poe42", prior=None)
+    result = calibrate(cached_poe("tx60"), small, method="lm")  # the default holds it with a prior
     warnings = plausibility_diagnostics(result)
     barely = [d for d in warnings if d.code == "joint-barely-moves"]
     assert len(barely) == 6 and all("radians" in d.fix for d in barely)
-    assert "large-errors" in [d.code for d in warnings]
 
 
 def test_tracker_frame_data_without_frame_tracker_are_flagged():

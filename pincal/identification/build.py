@@ -20,6 +20,7 @@ from pincal.identification.metrics import ErrorStats, error_stats
 from pincal.identification.observability import observability_of_jacobian
 from pincal.identification.plausibility import plausibility_diagnostics
 from pincal.identification.preparation import PreparedProblem
+from pincal.identification.prior import ANGLE_RANGE_RAD, LENGTH_RANGE_M
 from pincal.identification.residuals import CalibrationProblem, HeldOutRows
 from pincal.identification.result import IdentificationResult, UrdfModel
 from pincal.identification.selection import ModelChoice
@@ -31,9 +32,6 @@ from pincal.kinematics.lie import Array
 from pincal.kinematics.nearest_urdf import nearest_urdf_model
 from pincal.kinematics.poe import PoeModel
 from pincal.measurements.sets import MeasurementSet
-
-#: A kinematic error beyond this [m or rad] is no calibration (a report refuses it too).
-MAX_KINEMATIC_ERROR = 10.0
 
 
 def align_gauge(problem: CalibrationProblem, p: Array, nominal: PoeModel) -> Array:
@@ -150,10 +148,12 @@ def build_result(
             free, staged.q, s.uncertainty_samples, rng=request.seed, jacobian=at_solution
         )
     p_final = align_gauge(problem, staged.parameters, prepared.nominal)
-    if not np.all(np.isfinite(p_final)) or not np.all(np.abs(problem.kinematic(p_final)) <= MAX_KINEMATIC_ERROR):
+    bound = np.where(np.array(problem.error_model.param_units) == "rad", ANGLE_RANGE_RAD[1], LENGTH_RANGE_M[1])
+    if not np.all(np.isfinite(p_final)) or not np.all(np.abs(problem.kinematic(p_final)) <= bound):
         raise InputError(
             f"{prepared.identification.source}: the fit ran off (kinematic errors not finite or beyond "
-            f"{MAX_KINEMATIC_ERROR:g} m / rad): check the data's units and frame, or give a prior"
+            f"{LENGTH_RANGE_M[1]:g} m / {ANGLE_RANGE_RAD[1]:g} rad): check the data's units (joint values in "
+            "radians under a [deg] header?) and frame, or give a prior"
         )
     p_start = cp.start
     ident_before = error_stats(*problem.errors(p_start))

@@ -39,6 +39,7 @@ from pincal.identification.cross_validation import (
 from pincal.identification.gwo import Progress
 from pincal.identification.plausibility import MINIMUM_RATIO, check_enough_configurations
 from pincal.identification.preparation import PreparedProblem, free_mask, registered_nominal
+from pincal.identification.prior import ANGLE_RANGE_RAD, LENGTH_RANGE_M
 from pincal.identification.residuals import CalibrationProblem
 from pincal.identification.settings import CalibrationRequest
 from pincal.kinematics.error_model import make_error_model
@@ -314,13 +315,15 @@ def choose_model(
         fits.update(fitted)
         scores.append(cross_validate(fitted[nominal], held_out, groups, s.lm))
     choosing = request.auto_model or request.auto_prior
+    # A fit that ran off (beyond any kinematic error a calibration gives) is scored, never chosen.
+    admissible = [x for x in scores if x.candidate.nominal or within_bounds(fits[x.candidate])]
     chosen_score = (
-        choose(scores, allow_nominal=choosing) if choosing else next(x for x in scores if not x.candidate.nominal)
+        choose(admissible, allow_nominal=choosing) if choosing else next(x for x in scores if not x.candidate.nominal)
     )
     chosen = chosen_score.candidate
     if request.compliance == "auto" and prepared.basis is not None:
         # The block is tried on every error model's rigid pick; the best is kept only if it pays.
-        fitted_scores = [x for x in scores if not x.candidate.nominal]
+        fitted_scores = [x for x in admissible if not x.candidate.nominal]
         trials = []
         for pick in path_picks(fitted_scores if choosing else [chosen_score]):
             base = pick.candidate
@@ -332,8 +335,9 @@ def choose_model(
             trials.append(cross_validate(fitted[trial], held_out, groups, s.lm))
             cv_problems = {**cv_problems, trial.key: cp}
         scores += trials
-        best_trial = min(trials, key=lambda x: x.cost_per_row)
-        if compliance_pays(chosen_score, best_trial):
+        kept = [x for x in trials if within_bounds(fits[x.candidate])]
+        best_trial = min(kept, key=lambda x: x.cost_per_row) if kept else None
+        if best_trial is not None and compliance_pays(chosen_score, best_trial):
             chosen, chosen_score = best_trial.candidate, best_trial
     selection = Selection(
         scores=tuple(scores),
@@ -362,6 +366,14 @@ def choose_model(
     urdf_fit = None if urdf is None else polished(refits[urdf][1], s.lm)
     everything = {**fits, **{c: f for c, (_, f) in refits.items()}}
     return ModelChoice(chosen, polished(fit, s.lm), full, selection, everything, tuple(warnings), urdf_fit)
+
+
+def within_bounds(fit: CandidateFit) -> bool:
+    """The fit's kinematic errors are finite and within what any calibration gives (1 km, 10 rad)."""
+    problem = fit.problem
+    kinematic = problem.kinematic(fit.parameters)
+    bound = np.where(np.array(problem.error_model.param_units) == "rad", ANGLE_RANGE_RAD[1], LENGTH_RANGE_M[1])
+    return bool(np.all(np.abs(kinematic) <= bound))  # NaN fails too
 
 
 def urdf_pick(scores: Sequence[CandidateScore], chosen: Candidate) -> Candidate | None:
