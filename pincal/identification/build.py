@@ -1,7 +1,9 @@
 """Steps 4 and 5 of a calibration: check the result, and build what :func:`pincal.calibrate` returns.
 
 :func:`align_gauge` re-expresses a solution whose base frame the data cannot fix (a tracker, a
-sensor on the hand) in the base frame nearest the nominal one; :func:`check_result` gathers the
+sensor on the hand, a touch probe) in the base frame nearest the nominal one, and one whose scale
+they cannot fix (pivots, planes) at the nominal model's scale (:mod:`pincal.identification.gauge`
+finds which); :func:`check_result` gathers the
 warnings (:mod:`pincal.identification.checks`); :func:`build_result` assembles the
 :class:`~pincal.identification.result.IdentificationResult` with the uncertainty, the errors
 before and after, and the plausibility checks (:mod:`pincal.identification.plausibility`).
@@ -15,6 +17,7 @@ import numpy as np
 
 from pincal.diagnostics import Diagnostic
 from pincal.identification import checks
+from pincal.identification.gauge import find_gauge, nearest_similarity, rescaled
 from pincal.identification.metrics import ErrorStats, error_stats
 from pincal.identification.observability import observability_of_jacobian
 from pincal.identification.plausibility import plausibility_diagnostics
@@ -31,16 +34,34 @@ from pincal.kinematics.nearest_urdf import nearest_urdf_model
 from pincal.kinematics.poe import PoeModel
 
 
-def align_gauge(problem: CalibrationProblem, p: Array, nominal: PoeModel) -> Array:
-    """The same predictions with the kinematics in the base frame closest to the nominal one (data without a base)."""
+def align_gauge(
+    problem: CalibrationProblem, p: Array, nominal: PoeModel, scale_free: bool = False
+) -> tuple[Array, float]:
+    """The same predictions with the kinematics in the base frame (and scale) closest to the nominal one.
+
+    Args:
+        problem: the problem ``p`` belongs to.
+        p: its parameters.
+        nominal: the nominal model.
+        scale_free: the data fix no scale (:class:`~pincal.identification.gauge.Gauge`): the
+            solution is first scaled by the factor of a similarity fit of its joint axes to the
+            nominal ones (the residuals then scale by it, as such data allow).
+
+    Returns:
+        The parameters and the scale factor applied (1 without ``scale_free``).
+    """
+    out, s = p.copy(), 1.0
+    if scale_free:
+        s, _ = nearest_similarity(problem.poe(p), nominal)
+        out[problem.kinematic_block] = problem.error_model.parameters_of(rescaled(problem.poe(p), s))
+        out[problem.nuisance_block] = problem.kind.rescale(problem.nuisance(p), s)
     if problem.kind.fixes_base:
-        return p
-    calibrated = problem.poe(p)
+        return out, s
+    calibrated = problem.poe(out)
     X = align_to_nominal(calibrated, nominal)
-    out = p.copy()
     out[problem.kinematic_block] = problem.error_model.parameters_of(rebase(calibrated, X))
-    out[problem.nuisance_block] = problem.kind.rebase(problem.nuisance(p), X)
-    return out
+    out[problem.nuisance_block] = problem.kind.rebase(problem.nuisance(out), X)
+    return out, s
 
 
 def urdf_kinematics(problem: CalibrationProblem, p: Array) -> Array | None:
@@ -104,13 +125,15 @@ def build_result(
         uncertainty = parameter_uncertainty(
             free, staged.q, s.uncertainty_samples, rng=request.seed, jacobian=at_solution
         )
-    p_final = align_gauge(problem, staged.parameters, prepared.nominal)
+    gauge = find_gauge(problem, staged.parameters)
+    p_final, scale = align_gauge(problem, staged.parameters, prepared.nominal, gauge.scale_free)
+    gauge = dataclasses.replace(gauge, scale=scale)
     p_start = cp.start
     ident_before = error_stats(*problem.errors(p_start))
     valid_before = None if validation is None else error_stats(*validation.errors(p_start))
     ident_after = error_stats(*problem.errors(p_final))
     valid_after = None if validation is None else error_stats(*validation.errors(p_final))
-    warnings = [*prepared.warnings, *choice.warnings]
+    warnings = [*prepared.warnings, *choice.warnings, *gauge.diagnostics()]
     warnings += check_result(
         choice, problem, p_final, (ident_before, valid_before), (ident_after, valid_after), uncertainty
     )
@@ -147,6 +170,8 @@ def build_result(
         warnings=tuple(dict.fromkeys(warnings)),
         selection=choice.selection,
         prior=None if choice.candidate.nominal else choice.candidate.prior,
+        gauge=gauge,
+        features=state.get("features"),  # type: ignore[arg-type]
     )
     extra = tuple(w for w in plausibility_diagnostics(result) if w not in result.warnings)
     return dataclasses.replace(result, warnings=result.warnings + extra) if extra else result

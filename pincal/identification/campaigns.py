@@ -127,7 +127,7 @@ def _truth(case: StressCase, nominal: PoeModel, seed: int) -> PoeModel:
 def _in_tracker(mset: MeasurementSet, X: Array) -> MeasurementSet:
     return MeasurementSet(
         mset.joints,
-        lie.act(X, mset.positions),
+        lie.act(X, mset.readings),
         None if mset.rotations is None else X[:3, :3] @ mset.rotations,
         targets=mset.targets,
         target_labels=mset.target_labels,
@@ -212,7 +212,7 @@ def validation_rms_mm(
         points = problem.kind.points(problem.nuisance(p))
         index = validation.target_index(result.target_labels)
         x = lie.act(problem.poe(p).forward(validation.joints), points[index])
-        kind = TrackerFrame(validation, points, False, result.target_labels, kabsch(x, validation.positions))
+        kind = TrackerFrame(validation, points, False, result.target_labels, kabsch(x, validation.readings))
         again = CalibrationProblem(result.error_model, kind, problem.weighting)
         q = np.zeros(again.n_params)
         q[again.kinematic_block] = kinematic

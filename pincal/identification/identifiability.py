@@ -2,15 +2,16 @@
 
 A pose set may leave parameters unobservable: the tool orientation with one reflector, the
 reflector point against the tool position, the base frame against an unknown tracker frame,
-or whatever a particular pose set cannot see. :func:`observable_parameters` finds them from the
-identification Jacobian with its columns scaled to unit norm: scanning the columns in a
-priority order (tracker, target points, then the kinematic parameters base to tool), a column
-is kept when its distance to the span of the kept ones exceeds ``tolerance``; the others are
-fixed at their start value (nominal) and named in the report. This is a QR factorisation of the
-columns taken in a chosen order (|R_jj| is that distance): the kept set is a maximal independent
-one, preferring the
-quantities a tracker campaign genuinely does not know (where the tracker stands, where the
-reflectors sit) over kinematic parameters that are redundant with them.
+the scale of data that hold no length (:mod:`pincal.identification.gauge`, which holds a
+parameter for each gauge the QR cannot see), or whatever a particular pose set cannot see.
+:func:`observable_parameters` finds them from the identification Jacobian with its columns
+scaled to unit norm: scanning the columns in a priority order (tracker, target points, then the
+kinematic parameters base to tool), a column is kept when its distance to the span of the kept
+ones exceeds ``tolerance``; the others are fixed at their start value (nominal) and named in the
+report. This is a QR factorisation of the columns taken in a chosen order (|R_jj| is that
+distance): the kept set is a maximal independent one, preferring the quantities a tracker
+campaign genuinely does not know (where the tracker stands, where the reflectors sit) over
+kinematic parameters that are redundant with them.
 
 :class:`FreeParameters` then presents the problem over the free parameters only, with the
 interface the optimizers expect (``fitness``, ``residuals``, ``jacobian``, ``cost``).
@@ -21,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from pincal.identification.gauge import pinned_parameters
 from pincal.identification.residuals import CalibrationProblem
 from pincal.kinematics.lie import Array
 from pincal.measurements.sets import MeasurementSet
@@ -59,13 +61,15 @@ def observable_parameters(
             unobservable.
         jacobian: the problem's Jacobian at ``p`` if already computed.
     """
+    p = problem.zero() if p is None else np.asarray(p, dtype=float)
     if jacobian is None:
-        p = problem.zero() if p is None else np.asarray(p, dtype=float)
         _, jacobian = problem.jacobian(p)
     J = jacobian
+    pinned = pinned_parameters(problem, p, J, tolerance)
     norms = np.linalg.norm(J, axis=0)
     scale = norms.max() if norms.size else 1.0
     order = priority_order(problem)
+    order = order[~np.isin(order, pinned)]  # held at their start: each fixes a gauge the QR cannot see
     seen = norms[order] > 1e-12 * scale  # columns the residuals do not see at all are fixed outright
     columns = order[seen]
     # Unpivoted QR in priority order: |R_jj| is the distance of unit column j to the span of

@@ -90,7 +90,7 @@ def pose_errors(
     labels = measurements.target_labels if target_labels is None else tuple(target_labels)
     index = measurements.target_index(labels)
     points = np.zeros((len(labels), 3)) if tool_points is None else np.asarray(tool_points, dtype=float)
-    dp = measurements.positions - act(T, points[index])
+    dp = measurements.readings - act(T, points[index])
     if measurements.rotations is None:
         return dp, None
     return dp, log3(measurements.rotations @ np.swapaxes(T[:, :3, :3], -1, -2))

@@ -131,6 +131,8 @@ def _n_free(result: Any) -> int:
 
 
 def _residuals_per_row(result: Any) -> int:
+    if not result.identification.has_readings and result.problem is not None:  # 3 on a point, 1 on a plane
+        return max(1, round(result.problem.n_residuals / max(len(result.identification), 1)))
     return 6 if result.identification.has_orientation else 3
 
 
@@ -195,11 +197,11 @@ def _large_errors(result: Any) -> list[Diagnostic]:
 
 
 def _scale_mismatch(result: Any) -> list[Diagnostic]:
-    """Measured points spread by a factor more (or less) than the nominal model predicts."""
-    if len(result.identification) < 3:
+    """Measured points spread by a factor more (or less) than the nominal model predicts (rows with readings)."""
+    if len(result.identification) < 3 or not result.identification.has_readings:
         return []
     predicted = _spread(_nominal_points(result))
-    measured = _spread(result.identification.positions)
+    measured = _spread(result.identification.readings)
     if not (predicted > 0 and math.isfinite(measured)):
         return []
     ratio = measured / predicted
@@ -228,9 +230,9 @@ def _other_frame(result: Any) -> list[Diagnostic]:
 
     before = result.identification_before.acpe_mm
     if result.frame != "base" or not before > MAX_LENGTH_ERROR_M * 1e3 or len(result.identification) < 3:
-        return []
+        return []  # (rows without a reading have their own frames: "probe", "ball-bar")
     nominal = _nominal_points(result)
-    measured = result.identification.positions
+    measured = result.identification.readings
     try:
         X = kabsch(nominal, measured)
     except InputError:

@@ -129,9 +129,16 @@ def data_warnings(identification: MeasurementSet, validation: MeasurementSet | N
 
 
 def _shared_rows(a: MeasurementSet, b: MeasurementSet) -> int:
-    """Rows of ``b`` whose joints and reading equal a row of ``a``."""
-    keys = {np.round(np.r_[q, y], 12).tobytes() for q, y in zip(a.joints, a.positions, strict=True)}
-    return sum(np.round(np.r_[q, y], 12).tobytes() in keys for q, y in zip(b.joints, b.positions, strict=True))
+    """Rows of ``b`` whose joints and reading (or, without readings, feature label) equal a row of ``a``."""
+
+    def keys(m: MeasurementSet) -> list[bytes]:
+        if m.positions is None:
+            labels = [m.target_labels[k] for k in np.asarray(m.targets).tolist()]
+            return [np.round(q, 12).tobytes() + label.encode() for q, label in zip(m.joints, labels, strict=True)]
+        return [np.round(np.r_[q, y], 12).tobytes() for q, y in zip(m.joints, m.positions, strict=True)]
+
+    seen = set(keys(a))
+    return sum(key in seen for key in keys(b))
 
 
 def prepare_problem(

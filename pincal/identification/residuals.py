@@ -298,6 +298,9 @@ class CalibrationProblem:
                 rows = Js if term.rows is None else Js[term.rows]
                 acc += np.einsum("mdk,mkb->mdb", term.G, rows)
             J[block.start : block.stop, self._chain_columns] = acc.reshape(-1, n_chain)
+        if lin.coupling is not None:  # a rank-one term that reads every row
+            u, v = lin.coupling
+            J[:, self._chain_columns] += np.outer(u, np.einsum("nk,nkb->b", v, Js))
         J[:, self.nuisance_block] = lin.nuisance
         J *= self.component_scales[:, None]
         return self.component_scales * lin.residuals, J

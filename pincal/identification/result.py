@@ -113,6 +113,10 @@ class IdentificationResult:
         warnings: what may be wrong with this result (:class:`~pincal.diagnostics.Diagnostic`).
         selection: the cross-validated comparison of error models and priors, or None.
         prior: the prior toward the nominal model of the fit, or None (plain least squares).
+        gauge: which directions (base frame, scale) the data leave unobservable and how they
+            were fixed (:class:`~pincal.identification.gauge.Gauge`), or None.
+        features: the fitted features of rows without a reading, by label (kind, geometry in the
+            base frame, radius or length, rows), or None.
     """
 
     model: PoeModel
@@ -145,6 +149,8 @@ class IdentificationResult:
     warnings: tuple[Diagnostic, ...] = ()
     selection: Any = None
     prior: Any = None
+    gauge: Any = None
+    features: dict[str, Any] | None = None
 
     # ------------------------------------------------------------------ layouts
     def paper_table(self) -> Array:
@@ -235,6 +241,8 @@ class IdentificationResult:
             "cross_validation": None if self.selection is None else self.selection.to_dict(),
             "warnings": [w.to_dict() for w in self.warnings],
             "compliance": _compliance_report(self.model),
+            "gauge": None if self.gauge is None else self.gauge.to_dict(),
+            "features": self.features,
         }
 
     def table(self) -> str:
@@ -270,6 +278,8 @@ class IdentificationResult:
             footer += f"\njoint compliance of {', '.join(self.model.compliance.compliant_joints)} ({_URDF_NOTE})"
         if self.selection is not None:
             footer += "\n" + self.cross_validation_text()
+        if self.gauge is not None and self.gauge.describe():
+            footer += "\n" + self.gauge.describe()
         text = format_table(headers, rows, title=title) + "\n" + footer
         if self.warnings:
             text += "\n" + format_warnings(self.warnings)

@@ -72,7 +72,7 @@ def point_estimates(
     X = np.eye(4) if tracker is None else np.asarray(tracker, dtype=float)
     T = nominal.forward(measurements.joints)
     R, p = T[:, :3, :3], T[:, :3, 3]
-    local = np.einsum("nji,nj->ni", R, (measurements.positions - X[:3, 3]) @ X[:3, :3] - p)
+    local = np.einsum("nji,nj->ni", R, (measurements.readings - X[:3, 3]) @ X[:3, :3] - p)
     index = measurements.target_index(labels)
     return np.array([local[index == k].mean(axis=0) if np.any(index == k) else np.zeros(3) for k in range(len(labels))])
 
@@ -103,7 +103,7 @@ def initial_registration(
     index = measurements.target_index(labels)
     points = np.zeros((len(labels), 3)) if tool_points is None else np.array(tool_points, dtype=float)
     T = nominal.forward(measurements.joints)
-    y, w = measurements.positions, measurements.weights
+    y, w = measurements.readings, measurements.weights
     X = np.eye(4)
     for _ in range(rounds if estimate_points else 1):
         X = kabsch(lie.act(T, points[index]), y, w)

@@ -11,7 +11,9 @@ weighting gives the true measurement sigmas). The predicted accuracy over the wo
 configurations drawn uniformly inside the range of the identification data's joint values:
 :math:`\Sigma_x = J_x C J_x^T`, reported as the RMS 3-D error :math:`\sqrt{\mathrm{tr}\,\Sigma_x}`
 (mean and 95th percentile over the configurations, mm). It is the error the calibrated model
-itself is expected to make because of measurement noise, not counting unmodelled effects.
+itself is expected to make because of measurement noise, not counting unmodelled effects. For
+data that fix no frame (a touch probe: :attr:`~pincal.identification.kinds.base.MeasurementKind.aligned`),
+it is stated after the best rigid alignment of the predicted points (and scale, without a length).
 """
 
 from __future__ import annotations
@@ -98,9 +100,11 @@ def parameter_uncertainty(
     if kind is None:
         return Uncertainty(std, float(np.sqrt(sigma0_sq)), dof, float("nan"), float("nan"), 0)
     workspace = CalibrationProblem(problem.error_model, kind, Weighting(), compliance=problem.compliance)
-    _, Jw = workspace.jacobian(free.expand(q))
+    r, Jw = workspace.jacobian(free.expand(q))
     s_p, _ = Weighting().scales
     Jf = (Jw[:, free.index] / s_p).reshape(n_workspace, 3, -1)
+    if kind.aligned:  # stated after the best rigid (and scale) alignment: those motions are not errors
+        Jf = _aligned(Jf, -r.reshape(n_workspace, 3) / s_p, "scale" in kind.aligned)
     trace = np.einsum("nib,bc,nic->n", Jf, cov, Jf)
     rms_mm = np.sqrt(np.clip(trace, 0.0, None)) * 1e3
     return Uncertainty(
@@ -111,3 +115,22 @@ def parameter_uncertainty(
         predicted_p95_mm=float(np.percentile(rms_mm, 95)),
         n_workspace=n_workspace,
     )
+
+
+def _aligned(Jf: Array, x: Array, scale: bool) -> Array:
+    r"""Sensitivities ``(N, 3, n)`` of points ``x`` ``(N, 3)`` less the part a rigid (and scale) alignment removes.
+
+    The fields of a small alignment are :math:`\delta x_j = a + \omega\times(x_j - \bar x)
+    (+\ s\,(x_j - \bar x))`; the columns are projected on their orthogonal complement in the
+    :math:`3N` stacked coordinates, so that :math:`\mathrm{tr}\,\Sigma` is the error left after
+    a least-squares alignment (to first order).
+    """
+    N = len(x)
+    c = x - x.mean(axis=0)
+    fields = [np.tile(np.eye(3)[k], N) for k in range(3)]
+    fields += [np.cross(np.eye(3)[k], c).reshape(-1) for k in range(3)]
+    if scale:
+        fields.append(c.reshape(-1))
+    F = np.array(fields).T  # (3N, 6 or 7)
+    flat = Jf.reshape(3 * N, -1)
+    return (flat - F @ np.linalg.lstsq(F, flat, rcond=None)[0]).reshape(Jf.shape)

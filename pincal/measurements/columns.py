@@ -25,6 +25,8 @@ from pincal.measurements.csv_format import (
 )
 
 _JOINT_INDEX = re.compile(r"q([1-9][0-9]*)")
+#: The columns of rows without a reading (docs/reference/csv-formats.md, "Touch probe and ball-bar files").
+_CONTACT = ("feature", "radius", "length")
 
 
 # ---------------------------------------------------------------------- reading
@@ -35,7 +37,7 @@ class _Column:
     header: str  # the header cell as written (stripped)
     name: str  # without the unit suffix
     unit: str | None
-    role: str  # "joint", "position", "quaternion", "rotvec", "target" or "weight"
+    role: str  # "joint", "position", "quaternion", "rotvec", "target", "weight"; "feature", "radius", "length"
     slot: int  # chain index (joint), axis (position, rotvec) or component (quaternion)
     scale: float = 1.0
 
@@ -57,9 +59,11 @@ def _parse_header(cells: list[str], poe: PoeModel, where: str, line: int) -> lis
     fixed |= {name: ("quaternion", k) for k, name in enumerate(_QUATERNION)}
     fixed |= {name: ("rotvec", k) for k, name in enumerate(_ROTVEC)}
     fixed |= {"target": ("target", 0), "weight": ("weight", 0)}
+    fixed |= {name: (name, 0) for name in _CONTACT}
     accepted = (
         f"accepted columns: q1..q{n} or {', '.join(poe.joint_names)}; x, y, z; qx, qy, qz, qw or rx, ry, rz; "
-        "target; weight; with an optional unit in brackets such as 'x[mm]'"
+        "target; weight; for rows without a reading feature, radius, length; with an optional unit in brackets "
+        "such as 'x[mm]'"
     )
 
     columns: list[_Column] = []
@@ -112,14 +116,7 @@ def _parse_header(cells: list[str], poe: PoeModel, where: str, line: int) -> lis
             + (f" ({detail})" if detail else ""),
             line=line,
         )
-    for name in _POSITION:
-        if name not in by_name:
-            raise DataError(
-                where,
-                f"required column missing; a file needs x, y, z and the joint columns {_joint_styles(poe)}",
-                line=line,
-                columns=name,
-            )
+    _check_readings_or_contacts(columns, by_name, poe, where, line)
     groups = {"quaternion": _QUATERNION, "rotvec": _ROTVEC}
     for role, names in groups.items():
         present = [c.header for c in _of_role(columns, role)]
@@ -141,14 +138,49 @@ def _parse_header(cells: list[str], poe: PoeModel, where: str, line: int) -> lis
     return [dataclasses.replace(c, scale=_unit_scale(c, poe, where, line)) for c in columns]
 
 
+def _check_readings_or_contacts(
+    columns: list[_Column], by_name: dict[str, str], poe: PoeModel, where: str, line: int
+) -> None:
+    """A file holds readings (``x, y, z``) or contacts (``feature``: rows without a reading), not both."""
+    readings = [c.header for c in columns if c.role in ("position", "quaternion", "rotvec")]
+    if "feature" in by_name:
+        if readings:
+            raise DataError(
+                where,
+                "readings (x, y, z, orientation) and a feature column: a file holds readings or rows without a "
+                "reading (touch probe, ball bar), not both",
+                line=line,
+                columns=(*readings, by_name["feature"]),
+            )
+        return
+    extra = [by_name[name] for name in ("radius", "length") if name in by_name]
+    if extra:
+        raise DataError(
+            where,
+            "radius and length describe the features of rows without a reading: add a 'feature' column "
+            "(point, sphere, plane or pair)",
+            line=line,
+            columns=extra,
+        )
+    for name in _POSITION:
+        if name not in by_name:
+            raise DataError(
+                where,
+                f"required column missing; a file needs x, y, z (or, for rows without a reading, a feature column) "
+                f"and the joint columns {_joint_styles(poe)}",
+                line=line,
+                columns=name,
+            )
+
+
 def _unit_scale(col: _Column, poe: PoeModel, where: str, line: int) -> float:
     """SI size of one unit of the column's declared unit (checked against what the column holds)."""
     if col.role == "joint":
         kind = poe.joint_kinds[col.slot]
         what = f"{kind} joint {poe.joint_names[col.slot]!r}"
         accepted, other = (ANGLE_UNITS, LENGTH_UNITS) if kind == REVOLUTE else (LENGTH_UNITS, ANGLE_UNITS)
-    elif col.role == "position":
-        what, accepted, other = "a position", LENGTH_UNITS, ANGLE_UNITS
+    elif col.role in ("position", "radius", "length"):
+        what, accepted, other = f"a {col.role}", LENGTH_UNITS, ANGLE_UNITS
     elif col.role == "rotvec":
         what, accepted, other = "a rotation vector", ANGLE_UNITS, LENGTH_UNITS
     else:

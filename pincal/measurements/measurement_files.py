@@ -10,6 +10,7 @@ columns in :mod:`pincal.measurements.columns`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import re
@@ -28,6 +29,7 @@ from pincal.measurements.columns import (
     _of_role,
     _parse_header,
 )
+from pincal.measurements.contact_files import ContactRows, contact_cells, contact_features, parse_feature_kind
 from pincal.measurements.csv_format import (
     _POSITION,
     _QUATERNION,
@@ -70,7 +72,9 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel, *, check_limi
     the header. Joint columns are ``q1..qn`` or the model's joint names, in any order; then
     ``x, y, z``, optionally ``qx, qy, qz, qw`` (unit quaternion, normalised on reading) or
     ``rx, ry, rz`` (rotation vector), ``target`` and ``weight``. A bracket suffix gives a
-    column's unit (``q1[deg]``, ``x[mm]``); no suffix means SI.
+    column's unit (``q1[deg]``, ``x[mm]``); no suffix means SI. Rows without a reading (touch
+    probe, ball bar) have ``feature`` (and ``radius``, ``length``) instead of ``x, y, z``
+    (:mod:`pincal.measurements.contact_files`).
 
     Args:
         path: the CSV file (UTF-8).
@@ -121,6 +125,8 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel, *, check_limi
     bounded = _bounded_joints(poe) if check_limits else [False] * n
     beyond: list[str] = []  # accepted values just beyond a limit, described
     quaternion_headers = [c.header for c in sorted(_of_role(columns, "quaternion"), key=lambda c: c.slot)]
+    kinds: list[str] = [""] * N
+    sizes = {"radius": np.full(N, np.nan), "length": np.full(N, np.nan)}
     seen: dict[tuple[float | str, ...], int] = {}
     for r, (line_no, text) in enumerate(data):
         cells = csv_cells(where, line_no, text)
@@ -137,6 +143,13 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel, *, check_limi
                 targets[r] = _parse_target(cell, where, line_no, col)
                 values.append(targets[r])
                 continue
+            if col.role == "feature":
+                kinds[r] = parse_feature_kind(cell, where, line_no, col.header)
+                values.append(kinds[r])
+                continue
+            if col.role in sizes and not cell:  # only the features that need one have a radius or length
+                values.append("")
+                continue
             value = _parse_cell(cell, where, line_no, col) * col.scale
             values.append(value)
             if col.role == "joint":
@@ -152,6 +165,8 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel, *, check_limi
                 quaternions[r, col.slot] = value
             elif col.role == "rotvec":
                 rotvecs[r, col.slot] = value
+            elif col.role in sizes:
+                sizes[col.role][r] = value
             else:  # weight
                 if value <= 0:
                     raise DataError(where, f"{cell!r}: expected a positive weight", line=line_no, columns=col.header)
@@ -191,6 +206,16 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel, *, check_limi
                 fix="check the encoder readings or widen the URDF limits; --no-limit-check turns the check off",
             ),
         )
+    source = f"simulated, read from {where}: {_SIMULATED_LABELS.sub('', simulated[0])}" if simulated else where
+    row_lines = np.array([line_no for line_no, _ in data], dtype=int)
+    if _of_role(columns, "feature"):
+        headers = {c.role: c.header for c in columns if c.role in ("feature", "target", "radius", "length")}
+        contacts = ContactRows(row_lines, targets, kinds, sizes["radius"], sizes["length"], headers)
+        features = contact_features(where, contacts, joints, weights)
+        contact_set = MeasurementSet.from_contacts(
+            joints, targets, features, weights=weights, joint_names=poe.joint_names, source=source, rows=row_lines
+        )
+        return dataclasses.replace(contact_set, warnings=warnings)
     return MeasurementSet(
         joints=joints,
         positions=positions,
@@ -198,8 +223,8 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel, *, check_limi
         targets=np.array(targets),
         weights=weights,
         joint_names=poe.joint_names,
-        source=f"simulated, read from {where}: {_SIMULATED_LABELS.sub('', simulated[0])}" if simulated else where,
-        rows=np.array([line_no for line_no, _ in data], dtype=int),
+        source=source,
+        rows=row_lines,
         warnings=warnings,
     )
 
@@ -269,7 +294,8 @@ def write_measurements(
 
     The header is ``q1..qn``, ``x, y, z``, then ``qx, qy, qz, qw`` or ``rx, ry, rz``, then
     ``target`` (the reflector labels, unless the set names none) and ``weight`` (only if a weight is not 1); columns
-    not in SI carry their unit (``q1[deg]``, ``x[mm]``). Numbers are written with ``repr``, so
+    not in SI carry their unit (``q1[deg]``, ``x[mm]``). Rows without a reading are written
+    with ``target, feature`` (and ``radius``, ``length``) instead of the reading. Numbers are written with ``repr``, so
     reading the file gives back the same values up to the unit conversion (~1e-16 relative).
     The file is written to a temporary file in the same folder, then renamed over ``path``:
     a failure never leaves a partial file.
@@ -308,9 +334,11 @@ def write_measurements(
     joint_units = [length_unit if kind == PRISMATIC else joint_unit for kind in kinds]
     header = [f"q{i + 1}{suffix(u)}" for i, u in enumerate(joint_units)]
     scales = [LENGTH_UNITS[u] if u in LENGTH_UNITS else ANGLE_UNITS[u] for u in joint_units]
-    header += [f"{c}{suffix(length_unit)}" for c in _POSITION]
-    scales += [LENGTH_UNITS[length_unit]] * 3
-    blocks = [mset.joints, mset.positions]
+    blocks = [mset.joints]
+    if mset.positions is not None:
+        header += [f"{c}{suffix(length_unit)}" for c in _POSITION]
+        scales += [LENGTH_UNITS[length_unit]] * 3
+        blocks.append(mset.positions)
     if mset.rotations is not None and orientation == "quaternion":
         header += list(_QUATERNION)
         scales += [1.0] * 4
@@ -321,7 +349,12 @@ def write_measurements(
         blocks.append(lie.log3(mset.rotations))
     values = np.concatenate(blocks, axis=1) / np.array(scales)
     cells = [[repr(float(v)) for v in row] for row in values]
-    if mset.target_labels != ("0",):
+    if mset.positions is None:
+        contact_header, contact_rows = contact_cells(mset, length_unit, LENGTH_UNITS[length_unit])
+        header += contact_header
+        for row, extra in zip(cells, contact_rows, strict=True):
+            row += extra
+    elif mset.target_labels != ("0",):
         header.append("target")
         for row, target in zip(cells, np.asarray(mset.targets).tolist(), strict=True):
             row.append(mset.target_labels[target])

@@ -3,9 +3,12 @@
 A :class:`MeasurementSet` holds ``N`` rows. Each row has the chain's joint values and either a
 full tool pose (position and orientation) or, for position-only data, a point; rows may name
 the reflector (``target``) they measured, so that one configuration can appear once per
-reflector. Everything is SI inside: joint values [rad or m], positions [m], rotations as
-matrices. :meth:`MeasurementSet.split` draws the identification/validation splits of the paper
-(110 of 160 configurations identify, the rest validate).
+reflector. Rows *without a reading* (a touch probe, a pointed tool, a ball bar) have no
+position at all (``positions is None``): their ``target`` names the feature the tool point
+touched, and ``features`` says what each feature is (:mod:`pincal.measurements.features`).
+Everything is SI inside: joint values [rad or m], positions [m], rotations as matrices.
+:meth:`MeasurementSet.split` draws the identification/validation splits of the paper (110 of
+160 configurations identify, the rest validate).
 
 The CSV format (docs, "Measurement files") lives in
 :mod:`pincal.measurements.measurement_files`; :mod:`pincal.measurements` exports both.
@@ -16,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -28,6 +30,8 @@ from pincal.diagnostics import Diagnostic
 from pincal.exceptions import InputError, ShapeError
 from pincal.kinematics import lie
 from pincal.kinematics.lie import Array
+from pincal.measurements.features import Feature, joined_units
+from pincal.measurements.labels import natural_key, target_indices
 
 __all__ = ["IDENTIFICATION_SHARE", "MeasurementSet"]
 
@@ -46,11 +50,13 @@ class MeasurementSet:
 
     Attributes:
         joints: ``(N, n)`` joint values [rad or m], chain order.
-        positions: ``(N, 3)`` measured tool origin (or reflector point) [m].
+        positions: ``(N, 3)`` measured tool origin (or reflector point) [m], or ``None`` for rows
+            without a reading (then ``features`` says what each row's tool point touched).
         rotations: ``(N, 3, 3)`` measured tool orientation, or ``None`` for position-only data.
-        targets: ``(N,)`` reflector of each row, as an index into ``target_labels``. Given without
-            ``target_labels``, the values themselves are the labels (any integers, gaps allowed,
-            or names such as ``"SMR1"``) and are replaced by indices into the sorted labels.
+        targets: ``(N,)`` reflector of each row (the feature, for rows without a reading), as an
+            index into ``target_labels``. Given without ``target_labels``, the values themselves
+            are the labels (any integers, gaps allowed, or names such as ``"SMR1"``) and are
+            replaced by indices into the sorted labels.
         weights: ``(N,)`` per-row weights multiplying the row's residual (1 by default).
         joint_names: the chain's joint names, in column order.
         source: where the rows came from (a file path, or a label starting with "simulated").
@@ -60,10 +66,13 @@ class MeasurementSet:
             order; ``("0",)`` for a set that names no reflector.
         warnings: what reading the set found suspect but accepted (e.g. joint values just
             outside the URDF limits); a calibration reports them.
+        features: for rows without a reading, the :class:`~pincal.measurements.features.Feature`
+            of each label of ``target_labels`` (in that order); empty for rows with readings.
+            :meth:`from_contacts` builds such a set from labels.
     """
 
     joints: Array
-    positions: Array
+    positions: Array | None
     rotations: Array | None = None
     targets: np.ndarray | None = None
     weights: Array | None = None
@@ -72,6 +81,51 @@ class MeasurementSet:
     rows: np.ndarray | None = None
     target_labels: tuple[str, ...] = ()
     warnings: tuple[Diagnostic, ...] = ()
+    features: tuple[Feature, ...] = ()
+
+    @classmethod
+    def from_contacts(
+        cls,
+        joints: ArrayLike,
+        targets: ArrayLike,
+        features: dict[str, Feature],
+        *,
+        weights: ArrayLike | None = None,
+        joint_names: Sequence[str] = (),
+        source: str = "in memory",
+        rows: ArrayLike | None = None,
+    ) -> MeasurementSet:
+        """Rows without a reading: at each row's joints the tool point touched the feature ``targets[j]``.
+
+        Args:
+            joints: ``(N, n)`` joint values [rad or m].
+            targets: ``(N,)`` each row's feature label (a key of ``features``).
+            features: the features by label.
+            weights: ``(N,)`` per-row weights, or None.
+            joint_names: the chain's joint names.
+            source: where the rows came from.
+            rows: ``(N,)`` file line numbers, or None.
+
+        Raises:
+            InputError: a row names a feature that ``features`` does not hold.
+        """
+        labels = [str(t) for t in np.asarray(targets).tolist()]
+        unknown = sorted(set(labels) - set(features))
+        if unknown:
+            raise InputError(f"{source}: rows touch feature(s) {', '.join(map(repr, unknown))} that are not described")
+        ordered = tuple(sorted(features, key=natural_key))
+        index = {label: k for k, label in enumerate(ordered)}
+        return cls(
+            joints=np.asarray(joints, dtype=float),
+            positions=None,
+            targets=np.array([index[label] for label in labels], dtype=int),
+            target_labels=ordered,
+            weights=None if weights is None else np.asarray(weights, dtype=float),
+            joint_names=tuple(joint_names),
+            source=source,
+            rows=None if rows is None else np.asarray(rows, dtype=int),
+            features=tuple(features[label] for label in ordered),
+        )
 
     @classmethod
     def from_poses(
@@ -120,13 +174,15 @@ class MeasurementSet:
         if joints.ndim != 2:
             raise ShapeError("joints", "(N, n)", joints.shape)
         N = len(joints)
-        positions = np.asarray(self.positions, dtype=float)
-        if positions.shape != (N, 3):
-            raise ShapeError("positions", f"({N}, 3)", positions.shape)
         _require_finite("joints", joints)
-        _require_finite(f"{self.source}: positions", positions, MAX_POSITION_M)
         object.__setattr__(self, "joints", joints)
-        object.__setattr__(self, "positions", positions)
+        if self.positions is not None:
+            positions = np.asarray(self.positions, dtype=float)
+            if positions.shape != (N, 3):
+                raise ShapeError("positions", f"({N}, 3)", positions.shape)
+            _require_finite(f"{self.source}: positions", positions, MAX_POSITION_M)
+            object.__setattr__(self, "positions", positions)
+        self._check_readings()
         if self.rotations is not None:
             rotations = np.asarray(self.rotations, dtype=float)
             if rotations.shape != (N, 3, 3):
@@ -134,9 +190,15 @@ class MeasurementSet:
             _require_finite("rotations", rotations)
             lie.check_rotations(rotations, f"{self.source}: rotations")
             object.__setattr__(self, "rotations", rotations)
-        targets, labels = _target_indices(self.targets, self.target_labels, N)
+        targets, labels = target_indices(self.targets, self.target_labels, N)
         object.__setattr__(self, "targets", targets)
         object.__setattr__(self, "target_labels", labels)
+        object.__setattr__(self, "features", tuple(self.features))
+        if self.positions is None and len(self.features) != len(labels):
+            raise InputError(
+                f"{self.source}: {len(self.features)} features for the {len(labels)} labels "
+                f"{', '.join(labels)} (one Feature per label, in label order; MeasurementSet.from_contacts)"
+            )
         object.__setattr__(self, "warnings", tuple(self.warnings))
         weights = np.ones(N) if self.weights is None else np.asarray(self.weights, dtype=float)
         if weights.shape != (N,):
@@ -160,6 +222,22 @@ class MeasurementSet:
     def has_orientation(self) -> bool:
         """True when every row carries a measured orientation (full pose)."""
         return self.rotations is not None
+
+    @property
+    def has_readings(self) -> bool:
+        """True when the rows carry readings (points or poses); False for touch-probe and ball-bar rows."""
+        return self.positions is not None
+
+    @property
+    def readings(self) -> Array:
+        """``(N, 3)`` the measured positions [m] (:attr:`positions`, for code that needs readings).
+
+        Raises:
+            InputError: rows without a reading (touch probe, ball bar) have none.
+        """
+        if self.positions is None:
+            raise InputError(f"{self.source}: rows without a reading (touch probe, ball bar) have no measured points")
+        return self.positions
 
     @property
     def n_targets(self) -> int:
@@ -211,6 +289,23 @@ class MeasurementSet:
         ids = self.configuration_ids
         return int(ids.max()) + 1 if len(ids) else 0
 
+    @functools.cached_property
+    def split_units(self) -> Array:
+        """``(N,)`` what :meth:`split` keeps together: the configuration, with a pair's two configurations joined.
+
+        Numbered 0, 1, ... in order of first appearance; equal to :attr:`configuration_ids` for
+        sets without ball-bar pairs (a pair split in two would leave each side one row short).
+        """
+        units = joined_units(self.configuration_ids, np.asarray(self.targets), self.features)
+        units.setflags(write=False)
+        return units
+
+    @property
+    def n_split_units(self) -> int:
+        """Number of :attr:`split_units` (the configurations, a pair's two counted once)."""
+        units = self.split_units
+        return int(units.max()) + 1 if len(units) else 0
+
     # ------------------------------------------------------------------ selection
     def subset(self, indices: ArrayLike) -> MeasurementSet:
         """The rows at ``indices`` (an index array or boolean mask), in that order."""
@@ -225,7 +320,7 @@ class MeasurementSet:
         return dataclasses.replace(
             self,
             joints=self.joints[idx],
-            positions=self.positions[idx],
+            positions=None if self.positions is None else self.positions[idx],
             rotations=None if self.rotations is None else self.rotations[idx],
             targets=targets[idx],
             weights=weights[idx],
@@ -236,7 +331,9 @@ class MeasurementSet:
         """A seeded random identification/validation split by configuration.
 
         The unit of splitting is the configuration: all rows measured at one set of joint
-        values (one row per reflector) go to the same side. Rows keep their order on each side.
+        values (one row per reflector) go to the same side, and so do the two configurations
+        of a ball-bar pair (:attr:`split_units`; they then count as one). Rows keep their order
+        on each side.
 
         Args:
             n_identification: number of *configurations* that identify; ``None`` takes
@@ -252,7 +349,7 @@ class MeasurementSet:
         """
         n_id = self._n_identification(n_identification)
         chosen = self._identification_configurations(n_id, seed)
-        mask = np.isin(self.configuration_ids, chosen)
+        mask = np.isin(self.split_units, chosen)
         return self.subset(mask), self.subset(~mask)
 
     def random_splits(
@@ -279,11 +376,11 @@ class MeasurementSet:
         if not _is_int(k) or k < 1:
             raise InputError(f"k = {k!r}: expected a positive integer number of splits")
         n_id = self._n_identification(n_identification)
-        n_possible = math.comb(self.n_configurations, n_id)
+        n_possible = math.comb(self.n_split_units, n_id)
         if k > n_possible:
             raise InputError(
                 f"k = {k} splits: only {n_possible} distinct splits of {n_id} identification configurations "
-                f"out of {self.n_configurations} exist"
+                f"out of {self.n_split_units} exist"
             )
         seen: set[tuple[int, ...]] = set()
         splits: list[tuple[MeasurementSet, MeasurementSet]] = []
@@ -295,25 +392,41 @@ class MeasurementSet:
             if key in seen:
                 continue
             seen.add(key)
-            mask = np.isin(self.configuration_ids, chosen)
+            mask = np.isin(self.split_units, chosen)
             splits.append((self.subset(mask), self.subset(~mask)))
         return splits
 
     def _n_identification(self, n_identification: int | None) -> int:
-        n_conf = self.n_configurations
+        n_conf = self.n_split_units
+        paired = " (a ball-bar pair's two counted once)" if n_conf != self.n_configurations else ""
         if n_conf < 2:
-            raise InputError(f"a split needs at least 2 configurations; the set has {n_conf} in {len(self)} rows")
+            raise InputError(
+                f"a split needs at least 2 configurations; the set has {n_conf}{paired} in {len(self)} rows"
+            )
         if n_identification is None:
             n_identification = round(n_conf * IDENTIFICATION_SHARE)
         if not _is_int(n_identification) or not 1 <= n_identification < n_conf:
             raise InputError(
                 f"n_identification = {n_identification!r}: expected an integer number of configurations in "
-                f"[1, {n_conf - 1}] (the set has {n_conf} configurations in {len(self)} rows)"
+                f"[1, {n_conf - 1}] (the set has {n_conf} configurations{paired} in {len(self)} rows)"
             )
         return int(n_identification)
 
+    def _check_readings(self) -> None:
+        """Rows have readings (positions) or features, never both."""
+        if self.positions is None:
+            if self.rotations is not None:
+                raise InputError(f"{self.source}: rotations without positions; rows without a reading have neither")
+            if not self.features:
+                raise InputError(
+                    f"{self.source}: no positions and no features; rows without a reading need the feature they "
+                    "touched (MeasurementSet.from_contacts)"
+                )
+        elif self.features:
+            raise InputError(f"{self.source}: features are for rows without a reading; these rows have positions")
+
     def _identification_configurations(self, n_identification: int, seed: int) -> Array:
-        order = np.random.default_rng(seed).permutation(self.n_configurations)
+        order = np.random.default_rng(seed).permutation(self.n_split_units)
         return np.sort(order[:n_identification])
 
 
@@ -336,47 +449,6 @@ def _as_matrices(poses: ArrayLike | Sequence[pin.SE3]) -> Array:
 
 def _is_int(value: object) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-
-
-def natural_key(label: str) -> tuple[tuple[int, int | str], ...]:
-    """Sort key that orders ``SMR2`` before ``SMR10`` and ``-1`` before ``2`` before ``10``."""
-    if re.fullmatch(r"-?\d+", label):
-        return ((0, int(label)),)
-    return tuple((0, int(part)) if part.isdigit() else (1, part) for part in re.split(r"(\d+)", label) if part)
-
-
-def _target_indices(targets: object, labels: tuple[str, ...], N: int) -> tuple[np.ndarray, tuple[str, ...]]:
-    """Dense indices into the labels, and the labels, of the ``targets`` argument of a set."""
-    if targets is None:
-        if labels and len(labels) != 1:
-            raise InputError(f"target_labels {labels!r} given without targets")
-        return np.zeros(N, dtype=int), tuple(labels) or ("0",)
-    values = np.asarray(targets)
-    if values.shape != (N,):
-        raise ShapeError("targets", f"({N},)", values.shape)
-    if labels:
-        labels = tuple(str(label) for label in labels)
-        if len(set(labels)) != len(labels):
-            raise InputError(f"target_labels {labels!r}: labels must be distinct")
-        if N and not np.issubdtype(values.dtype, np.integer):
-            raise InputError(f"with target_labels, targets are indices into them; got an array of dtype {values.dtype}")
-        if N and (values.min() < 0 or values.max() >= len(labels)):
-            k = int(np.flatnonzero((values < 0) | (values >= len(labels)))[0])
-            raise InputError(f"row {k}: target index {int(values[k])} outside the {len(labels)} target_labels")
-        return values.astype(int), labels
-    if N and values.dtype.kind == "f":
-        if not np.all(np.isfinite(values)) or not np.all(values == np.round(values)):
-            raise InputError("numeric targets must be integers (reflector labels such as 1, 2, 3)")
-        values = values.astype(np.int64)
-    if N and values.dtype.kind not in "iu" + "UO":
-        raise InputError(f"targets must be integers or names (reflector labels), got an array of dtype {values.dtype}")
-    text = [str(v).strip() for v in values.tolist()]
-    if any(not t for t in text):
-        k = next(i for i, t in enumerate(text) if not t)
-        raise InputError(f"row {k}: empty target label")
-    unique = tuple(sorted(set(text), key=natural_key)) or ("0",)
-    position = {label: k for k, label in enumerate(unique)}
-    return np.array([position[t] for t in text], dtype=int), unique
 
 
 def _require_finite(what: str, values: Array, bound: float = math.inf) -> None:

@@ -171,8 +171,14 @@ def build_scene(
         The scene.
     """
     sets = [("identification", identification)] + ([("validation", validation)] if validation is not None else [])
+    if any(not m.has_readings for _, m in sets):
+        raise InputError(
+            f"{identification.source}: the view draws measured points; rows without a reading (touch probe, ball "
+            "bar) have none, and drawing their features is not supported yet: report.json (features) and the "
+            "plots hold the calibration"
+        )
     joints = np.vstack([m.joints for _, m in sets])
-    positions = np.vstack([m.positions for _, m in sets])
+    positions = np.vstack([m.readings for _, m in sets])
     labels = identification.used_labels if target_labels is None else tuple(target_labels)
     targets = np.concatenate([m.target_index(labels) for _, m in sets])
     is_validation = np.concatenate([np.full(len(m), name == "validation") for name, m in sets])

@@ -2,7 +2,9 @@
 
 - :class:`BaseFrame` (``frame="base"``): tool points or poses measured in the robot's base frame;
 - :class:`TrackerFrame` (``frame="tracker"``): the same in a tracker's own frame, its placement
-  estimated.
+  estimated;
+- :class:`TouchProbe` (``frame="probe"``): rows without a reading, a tool point on fixed points,
+  spheres and planes and ball-bar pairs; :class:`BallBar` (``frame="ball-bar"``): pairs only.
 
 :func:`make_kind` builds the kind a ``frame`` names; a new kind is a new module here and a line
 in :data:`KINDS`.
@@ -13,21 +15,30 @@ from __future__ import annotations
 from typing import Any
 
 from pincal.exceptions import InputError
+from pincal.identification.kinds.ball_bar import BallBar
 from pincal.identification.kinds.base import ChainTerm, KindLayout, Linearisation, MeasurementKind, ResidualBlock
 from pincal.identification.kinds.fixed_frame import BaseFrame, TrackerFrame
+from pincal.identification.kinds.probe import TouchProbe
 from pincal.measurements.sets import MeasurementSet
 
 #: The kind of each ``frame``.
-KINDS: dict[str, type[MeasurementKind]] = {"base": BaseFrame, "tracker": TrackerFrame}
+KINDS: dict[str, type[MeasurementKind]] = {
+    "base": BaseFrame,
+    "tracker": TrackerFrame,
+    "probe": TouchProbe,
+    "ball-bar": BallBar,
+}
 
 __all__ = [
     "KINDS",
+    "BallBar",
     "BaseFrame",
     "ChainTerm",
     "KindLayout",
     "Linearisation",
     "MeasurementKind",
     "ResidualBlock",
+    "TouchProbe",
     "TrackerFrame",
     "make_kind",
 ]

@@ -17,7 +17,9 @@ probes. A kind provides:
   nuisance parameters;
 - the *gauge*: whether the data fix the base frame and the length scale (:attr:`fixes_base`,
   :attr:`fixes_scale`), and how the nuisance parameters change when the base frame is moved
-  (:meth:`rebase`), so that a solution can be re-expressed nearest the nominal base.
+  (:meth:`rebase`) or every length is scaled (:meth:`rescale`), so that a solution can be
+  re-expressed nearest the nominal base and scale (:mod:`pincal.identification.gauge` tests
+  both numerically).
 
 Residuals come in *items*: one per row for most kinds (a reflector reading, a pose), one per pair
 of rows for a ball bar. Item ``m`` owns the residual components
@@ -79,17 +81,21 @@ class ResidualBlock:
 
 @dataclass(frozen=True, eq=False)
 class Linearisation:
-    """The residuals of a kind at given tool poses and nuisance parameters, with their derivatives.
+    r"""The residuals of a kind at given tool poses and nuisance parameters, with their derivatives.
 
     Attributes:
         residuals: ``(R,)`` unweighted residual components [m or rad].
         blocks: the chain terms, block by block (together they cover every component).
         nuisance: ``(R, n_nu)`` derivative with respect to the nuisance parameters.
+        coupling: a rank-one dependence on every row's pose, or None: ``(u, v)`` with ``u``
+            ``(R,)`` and ``v`` ``(N, 6)`` adds :math:`u \sum_j v_j^T \xi_j` to the residuals'
+            change (a normalisation by a quantity of all rows, e.g. a touch probe's spread).
     """
 
     residuals: Array
     blocks: tuple[ResidualBlock, ...]
     nuisance: Array
+    coupling: tuple[Array, Array] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,8 +156,9 @@ class MeasurementKind(ABC):
     name: ClassVar[str]
     #: The data tell where the robot's base frame is (readings in a known frame).
     fixes_base: ClassVar[bool] = True
-    #: The data hold a length (a reading, a radius, a distance) and so fix the scale.
-    fixes_scale: ClassVar[bool] = True
+    #: The data hold a length (a reading, a radius, a distance) and so fix the scale (a kind may
+    #: set it per instance: a touch probe's spheres fix it, its planes do not).
+    fixes_scale: bool = True
 
     def __init__(self, measurements: MeasurementSet) -> None:
         self.measurements = measurements
@@ -255,6 +262,19 @@ class MeasurementKind(ABC):
         """
         raise NotImplementedError(f"{self.name} data fix the base frame")
 
+    def rescale(self, nu: Array, s: float) -> Array:
+        r"""Nuisance parameters that keep every residual's ratio when every length is scaled by ``s``.
+
+        The kinematics scaled by ``s`` (every twist's :math:`v`, the tool's translation) give tool
+        poses with positions :math:`s\,p_j`; the returned parameters scale the nuisance lengths
+        (a tool point, a feature's centre) so that, for data without a length of their own, the
+        residuals are :math:`s` times those of ``nu``.
+
+        Raises:
+            NotImplementedError: a kind whose data hold a length (a reading) has no such freedom.
+        """
+        raise NotImplementedError(f"{self.name} data fix the scale")
+
     def for_validation(self, measurements: MeasurementSet) -> MeasurementKind:
         """The kind on validation rows (default :meth:`with_measurements`; its nuisance layout may differ).
 
@@ -271,6 +291,11 @@ class MeasurementKind(ABC):
         part here with the model held fixed.
         """
         return nu
+
+    #: The motions of the whole workspace that :meth:`workspace`'s prediction is stated modulo:
+    #: ``"rigid"`` (the data fix no frame: the points are compared after a rigid alignment) and
+    #: ``"scale"`` (nor a length); empty when its points live in a frame the data fix.
+    aligned: tuple[str, ...] = ()
 
     def workspace(self, Q: Array) -> MeasurementKind | None:
         """The same kind (same nuisance layout) on position-only rows at configurations ``Q``, or None.

@@ -67,6 +67,11 @@ class BaseFrame(MeasurementKind):
         target_labels: tuple[str, ...] | None = None,
     ) -> None:
         super().__init__(measurements)
+        if not measurements.has_readings:
+            raise InputError(
+                f"{measurements.source}: rows without a reading (touch probe, ball bar) have no point to measure in "
+                f"the {self.name} frame: use frame 'probe' (--frame probe), or 'ball-bar' for pairs only"
+            )
         #: Labels of the targets whose points the parameters hold, in order.
         self.target_labels: tuple[str, ...] = (
             measurements.used_labels if target_labels is None else tuple(target_labels)
@@ -140,7 +145,7 @@ class BaseFrame(MeasurementKind):
         """``dp (..., N, 3)`` [m] and ``dphi (..., N, 3)`` [rad] (None without orientation)."""
         y, R = self._predict(T, np.asarray(nu, dtype=float))
         m = self.measurements
-        dp = m.positions - y
+        dp = m.readings - y
         if m.rotations is None:
             return dp, None
         return dp, lie.log3(m.rotations @ np.swapaxes(R, -1, -2))
@@ -159,7 +164,7 @@ class BaseFrame(MeasurementKind):
         """``s_p^2 |dp|^2 + s_phi^2 angle^2`` per row: only the angle of the attitude error (not its axis)."""
         y, R = self._predict(T, np.asarray(nu, dtype=float))
         m = self.measurements
-        dp = m.positions - y
+        dp = m.readings - y
         squares = scales[0] ** 2 * np.einsum("...i,...i->...", dp, dp)
         if m.rotations is None:
             return squares
