@@ -369,8 +369,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--frame",
         default="base",
         choices=FRAMES,
-        help="frame of the measurements: the robot's base frame, or the tracker's own (registration estimated) "
-        "(default: base)",
+        help="frame of the measurements: the robot's base frame, the tracker's own (registration estimated), "
+        "probe (rows without a reading: a tool point on points, spheres, planes and ball-bar pairs) or ball-bar "
+        "(pairs only; docs/guide/tracker-free.md) (default: base)",
     )
     cal.add_argument(
         "--tool-point",
@@ -379,7 +380,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="append",
         metavar=("X", "Y", "Z"),
         help="start value of a reflector's point in the tool frame [mm], once per reflector in the order of their "
-        "labels (1, 2, 3 or SMR1, SMR2, ...); default: a least-squares estimate on the nominal model",
+        "labels (1, 2, 3 or SMR1, SMR2, ...), or of the probe's tool point (once, --frame probe); default: a "
+        "least-squares estimate on the nominal model",
     )
     cal.add_argument(
         "--no-limit-check",

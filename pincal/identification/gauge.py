@@ -253,14 +253,13 @@ def pinned_parameters(problem: CalibrationProblem, p: Array, J: Array, tolerance
     return np.asarray(pivots[: int(hidden.sum())], dtype=int)
 
 
-def nearest_similarity(calibrated: PoeModel, nominal: PoeModel, reach: float = 0.1) -> tuple[float, Array]:
-    r"""Scale ``s`` and rigid ``X``, :math:`x \mapsto X (s x)`, bringing the calibrated joint axes nearest the nominal.
+def similarity_fit(A: ArrayLike, B: ArrayLike) -> tuple[float, Array]:
+    r"""Scale ``s`` and rigid ``X`` minimising :math:`\sum_i |b_i - X (s a_i)|^2` over points ``(M, 3)``.
 
-    Umeyama's similarity fit (IEEE PAMI 13(4), 1991, eqs. 40-42) of the points that pin down the
-    joint axes and the tool frame (:func:`~pincal.identification.tracker.align_to_nominal`'s).
+    Umeyama's closed form (IEEE PAMI 13(4), 1991, eqs. 40-42): the rotation of the SVD of the
+    cross-covariance, then :math:`s = \mathrm{tr}(\Sigma D) / \sigma_a^2`.
     """
-    A = _axis_points(calibrated, calibrated.calibrated_joint_frames(), reach)
-    B = _axis_points(nominal, nominal.joint_frames, reach)
+    A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
     ca, cb = A.mean(axis=0), B.mean(axis=0)
     U, S, Vt = np.linalg.svd((B - cb).T @ (A - ca) / len(A))
     D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
@@ -269,6 +268,17 @@ def nearest_similarity(calibrated: PoeModel, nominal: PoeModel, reach: float = 0
     X = np.eye(4)
     X[:3, :3], X[:3, 3] = R, cb - s * R @ ca
     return s, X
+
+
+def nearest_similarity(calibrated: PoeModel, nominal: PoeModel, reach: float = 0.1) -> tuple[float, Array]:
+    r"""Scale ``s`` and rigid ``X``, :math:`x \mapsto X (s x)`, bringing the calibrated joint axes nearest the nominal.
+
+    :func:`similarity_fit` of the points that pin down the joint axes and the tool frame
+    (:func:`~pincal.identification.tracker.align_to_nominal`'s).
+    """
+    A = _axis_points(calibrated, calibrated.calibrated_joint_frames(), reach)
+    B = _axis_points(nominal, nominal.joint_frames, reach)
+    return similarity_fit(A, B)
 
 
 def _short(directions: tuple[str, ...]) -> str:

@@ -76,6 +76,6 @@ def reject_outliers(
     rejected = [
         RejectedRow(int(measurements.rows[i]), int(i), float(np.linalg.norm(dp[m]) * 1e3), float(norms[m]))
         for m in np.flatnonzero(~keep_items)
-        for i in item_rows[m]
+        for i in np.unique(item_rows[m])  # a row once, even where an item repeats it (a point beside pairs)
     ]
     return rows_of(keep_items), rejected

@@ -59,9 +59,9 @@ MIN_PRISMATIC_RANGE_M = 10e-3
 PREDICTION_FACTOR = 2.0
 
 
-def minimum_rows(n_free_parameters: int, residuals_per_row: int, ratio: float = MINIMUM_RATIO) -> int:
-    """Rows (configurations) needed for ``ratio`` times as many residuals as free parameters."""
-    return max(1, math.ceil(ratio * n_free_parameters / max(residuals_per_row, 1)))
+def minimum_rows(n_free_parameters: int, residuals_per_row: float, ratio: float = MINIMUM_RATIO) -> int:
+    """Rows (configurations) needed for ``ratio`` times as many residuals as free parameters (a pair's row: 1/2)."""
+    return max(1, math.ceil(ratio * n_free_parameters / max(residuals_per_row, 1e-300)))
 
 
 def check_enough_configurations(
@@ -130,9 +130,9 @@ def _n_free(result: Any) -> int:
     return int(result.error_model.n_params)
 
 
-def _residuals_per_row(result: Any) -> int:
-    if not result.identification.has_readings and result.problem is not None:  # 3 on a point, 1 on a plane
-        return max(1, round(result.problem.n_residuals / max(len(result.identification), 1)))
+def _residuals_per_row(result: Any) -> float:
+    if not result.identification.has_readings and result.problem is not None:  # 3 on a point, 1 on a plane, 1/2 a pair
+        return result.problem.n_residuals / max(len(result.identification), 1)
     return 6 if result.identification.has_orientation else 3
 
 

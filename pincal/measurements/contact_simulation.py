@@ -169,11 +169,7 @@ def simulate_contacts(
     for kind in layouts:
         n = share - (share % 2 if kind == "pair" else 0)
         if kind == "pair":
-            Q_a, x_a = _configurations(truth, t, _reachable_points(truth, t, n // 2, rng, workspace), rng, workspace)
-            u = rng.normal(size=(n // 2, 3))
-            u /= np.linalg.norm(u, axis=1, keepdims=True)
-            target = x_a + length_m * u + rng.normal(scale=noise_m, size=(n // 2, 3))
-            Q_b, x_b = _configurations(truth, t, target, rng, workspace)
+            Q_a, x_a, Q_b, x_b = _pairs(truth, t, n // 2, length_m, noise_m, rng, workspace)
             for i in range(n // 2):
                 name = f"bar{i + 1}"
                 features[name] = Feature("pair", length_m=length_m)
@@ -183,8 +179,11 @@ def simulate_contacts(
             continue
         n_anchors = {"point": N_POINTS, "sphere": N_SPHERES, "plane": 1}.get(kind, 1)
         anchors = _reachable_points(truth, t, n_anchors, rng, workspace)
-        points, which = _feature_points(kind, n, rng, anchors, radius_m)
-        Q, x = _configurations(truth, t, points + rng.normal(scale=noise_m, size=points.shape), rng, workspace)
+        points, which = _feature_points(kind, 2 * n, rng, anchors, radius_m)  # twice: some are out of reach
+        Q, x, reached = _configurations(truth, t, points + rng.normal(scale=noise_m, size=points.shape), rng, workspace)
+        if len(reached) < n:
+            raise InputError(f"simulate_contacts: only {len(reached)} of the {n} {kind} rows could be reached")
+        Q, x, which = Q[reached[:n]], x[reached[:n]], which[reached[:n]]
         names = [f"{kind}{k + 1}" for k in which]
         for name in set(names):
             features[name] = Feature(kind, radius_m=radius_m if kind == "sphere" else None)
@@ -212,9 +211,9 @@ def simulate_contacts(
 
 
 def _configurations(
-    truth: PoeModel, tool_point: Array, targets: Array, rng: np.random.Generator, box: object, tries: int = 20
-) -> tuple[Array, Array]:
-    """Configurations reaching every target (redrawing the start where the solver fails) and the points reached."""
+    truth: PoeModel, tool_point: Array, targets: Array, rng: np.random.Generator, box: object, tries: int = 10
+) -> tuple[Array, Array, np.ndarray]:
+    """Configurations reaching the targets (the start redrawn where the solver fails), the points reached, which did."""
     Q = np.empty((len(targets), truth.n_joints))
     todo = np.arange(len(targets))
     for _ in range(tries):
@@ -223,5 +222,34 @@ def _configurations(
         Q[todo[ok]] = found[ok]
         todo = todo[~ok]
         if not todo.size:
-            return Q, lie.act(truth.forward(Q), np.broadcast_to(tool_point, (len(Q), 3)))
-    raise InputError(f"simulate_contacts: {todo.size} of {len(targets)} feature points could not be reached")
+            break
+    reached = np.setdiff1d(np.arange(len(targets)), todo)
+    return Q, lie.act(truth.forward(Q), np.broadcast_to(tool_point, (len(Q), 3))), reached
+
+
+def _pairs(
+    truth: PoeModel, t: Array, n: int, length: float, noise: float, rng: np.random.Generator, box: object
+) -> tuple[Array, Array, Array, Array]:
+    """``n`` ball-bar placements: a random configuration at one end, the other ``length`` away in a random direction.
+
+    The bar's ends are :math:`A = x_a - n_a` and :math:`B = A + L u`; the tool point at the second
+    end is :math:`B + n_b` (both ends carry the noise). Placements whose second end the truth
+    cannot reach are drawn again.
+    """
+    found: list[tuple[Array, Array, Array, Array]] = []
+    for _ in range(50):
+        k = n - len(found)
+        if k == 0:
+            break
+        Q_a = configurations_in_box(truth, k, rng, box)  # type: ignore[arg-type]
+        x_a = lie.act(truth.forward(Q_a), np.broadcast_to(t, (k, 3)))
+        u = rng.normal(size=(k, 3))
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        target = x_a - rng.normal(scale=noise, size=(k, 3)) + length * u + rng.normal(scale=noise, size=(k, 3))
+        Q_b, ok = reach(truth, t, target, configurations_in_box(truth, k, rng, box))  # type: ignore[arg-type]
+        x_b = lie.act(truth.forward(Q_b), np.broadcast_to(t, (k, 3)))
+        found += [(Q_a[i], x_a[i], Q_b[i], x_b[i]) for i in np.flatnonzero(ok)]
+    if len(found) < n:
+        raise InputError(f"simulate_contacts: only {len(found)} of {n} ball-bar placements could be reached")
+    Q_a, x_a, Q_b, x_b = (np.array(column) for column in zip(*found, strict=True))
+    return Q_a, x_a, Q_b, x_b

@@ -94,7 +94,8 @@ def plot_pose_errors(result: IdentificationResult, path: str | Path, which: str 
     before, after = _before_after(result, mset)
     rows = 2 if before[1] is not None else 1
     fig, axes = plt.subplots(rows, 1, figsize=(9, 2.9 * rows + 0.6), squeeze=False, layout="constrained")
-    index = np.arange(1, len(mset) + 1)
+    n_items = len(before[0])  # a row, or a ball-bar pair's two rows
+    index = np.arange(1, n_items + 1)
     for k, ax in enumerate(axes[:, 0]):
         ylabel, unit = _QUANTITIES[k]
         for errors, colour, marker, label in (
@@ -117,9 +118,9 @@ def plot_pose_errors(result: IdentificationResult, path: str | Path, which: str 
             )
         ax.set_yscale("log")
         ax.set_ylabel(ylabel + ", log scale")
-        ax.set_xlim(0, len(mset) + 1)
+        ax.set_xlim(0, n_items + 1)
         ax.grid(alpha=0.3, which="both")
-    axes[-1, 0].set_xlabel("pose (row of the measurement file)")
+    axes[-1, 0].set_xlabel("pose (row of the measurement file)" if n_items == len(mset) else "item (a row, or a pair)")
     axes[0, 0].set_title(f"Errors per pose, {_label(mset, name)}", fontsize=10)
     _legend_below(fig, axes[0, 0])
     return save_figure(fig, path)
@@ -178,6 +179,8 @@ def plot_workspace_errors(result: IdentificationResult, path: str | Path) -> Pat
     fig, ax = plt.subplots(figsize=(8, 4.2), layout="constrained")
     for name, mset in sets:
         distance = np.linalg.norm(result.model.forward(mset.joints)[:, :3, 3], axis=1)
+        items = result.problem.held_out(mset).target.kind.layout.item_rows[:, 0]  # a pair: at its first row
+        distance = distance[items]
         before, after = _before_after(result, mset)
         for errors, colour, model in (
             (before[0], NOMINAL_COLOUR, "nominal"),

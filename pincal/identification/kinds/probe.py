@@ -419,7 +419,10 @@ class TouchProbe(MeasurementKind):
         targets = np.asarray(self.measurements.targets)
         features = {}
         for k, (label, feature) in enumerate(self._features()):
-            entry: dict[str, Any] = {"kind": feature.kind, "n_rows": int(np.count_nonzero(targets == k))}
+            n_rows = int(np.count_nonzero(targets == k))
+            if not n_rows:  # a label of the file that these rows (a split's side) do not touch
+                continue
+            entry: dict[str, Any] = {"kind": feature.kind, "n_rows": n_rows}
             if feature.radius_m is not None:
                 entry["radius_m"] = feature.radius_m
             if feature.length_m is not None:
