@@ -12,7 +12,8 @@ reads an :class:`~pincal.identification.IdentificationResult` (nothing else) and
   model predicts at the same joints by a factor (1000: metres under ``[mm]``);
 - ``other-frame``: base-frame data that a rigid transform brings much closer to the nominal
   model (tracker-frame data without ``--frame tracker``);
-- ``heavy-tails``: rows whose weighted residual is far above the median (suggest ``--outliers reject``);
+- ``heavy-tails``: rows whose weighted residual is far above the median (suggest ``--outliers reject``;
+  the factor is :func:`tail_factor` of the items' dimension);
 - ``few-configurations``: fewer residuals than :data:`COMFORTABLE_RATIO` times the free
   parameters (below :data:`MINIMUM_RATIO` :func:`check_enough_configurations` refuses);
 - ``joint-barely-moves``: a joint whose range over the rows is below
@@ -29,6 +30,7 @@ import math
 from typing import Any
 
 import numpy as np
+import scipy.stats
 
 from pincal.diagnostics import Diagnostic
 from pincal.exceptions import InputError
@@ -144,6 +146,19 @@ def _nominal_points(result: Any) -> np.ndarray:
     targets = np.asarray(mset.targets, dtype=int)
     local = points[np.clip(targets, 0, len(points) - 1)] if len(points) else np.zeros((len(mset), 3))
     return np.einsum("nij,nj->ni", T[:, :3, :3], local) + T[:, :3, 3]
+
+
+def tail_factor(dimension: int) -> float:
+    """The heavy-tail factor for items of ``dimension`` components: :data:`HEAVY_TAIL_FACTOR` from 3 up.
+
+    Below 3 (a touch probe's distance to a plane or sphere, a ball-bar pair) the norm of Gaussian
+    noise spreads wider about its median; the factor then gives the same tail probability as
+    :data:`HEAVY_TAIL_FACTOR` does for a 3-component item (chi distributions): 10.6 for one.
+    """
+    if dimension >= 3:
+        return HEAVY_TAIL_FACTOR
+    tail = scipy.stats.chi(3).sf(HEAVY_TAIL_FACTOR * scipy.stats.chi(3).median())
+    return float(scipy.stats.chi(dimension).isf(tail) / scipy.stats.chi(dimension).median())
 
 
 def _count(n: int, noun: str) -> str:
@@ -263,7 +278,12 @@ def _heavy_tails(result: Any) -> list[Diagnostic]:
     median = float(np.median(norms))
     if not median > 0:
         return []
-    far = np.flatnonzero(norms > HEAVY_TAIL_FACTOR * median)
+    sizes = np.diff(result.problem.kind.layout.item_offsets)
+    far = np.zeros(len(norms), dtype=bool)
+    for d in np.unique(sizes):  # items of one dimension against their own median (a plane's 1, a pivot's 3)
+        group = sizes == d
+        far[group] = norms[group] > tail_factor(int(d)) * float(np.median(norms[group]))
+    far = np.flatnonzero(far)
     if far.size == 0:
         return []
     dp, _ = result.problem.errors(result.full_parameters)
@@ -281,7 +301,8 @@ def _heavy_tails(result: Any) -> list[Diagnostic]:
         Diagnostic(
             code="heavy-tails",
             message=(
-                f"{far.size} of {len(norms)} identification rows have residuals more than {HEAVY_TAIL_FACTOR:g} "
+                f"{far.size} of {len(norms)} identification rows have residuals more than "
+                f"{' or '.join(f'{tail_factor(int(d)):.3g}' for d in np.unique(sizes)[::-1])} "
                 "times the median: gross errors that pull the fit"
             ),
             evidence=f"median position error {float(np.median(pos_mm)):.3g} mm; {shown}{more}",

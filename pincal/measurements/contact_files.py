@@ -135,8 +135,7 @@ def _check_pair(where: str, rows: ContactRows, label: str, joints: np.ndarray, w
     if len(members) != 2:
         raise DataError(
             where,
-            f"pair {label!r} has {len(members)} row(s) (line(s) {', '.join(map(str, lines))}); a pair needs exactly "
-            "2: label each pair in the target column",
+            f"pair {label!r} has {_rows(lines)}; a pair needs exactly 2: label each pair in the target column",
             line=lines[min(2, len(lines) - 1)],
             columns=target,
         )
@@ -180,3 +179,10 @@ def contact_cells(mset: MeasurementSet, length_unit: str, scale: float) -> tuple
             row.append("" if value is None else repr(value / scale))
         cells.append(row)
     return header, cells
+
+
+def _rows(lines: list[int]) -> str:
+    """``1 row (line 8)`` or ``3 rows (lines 4, 7, 9)``."""
+    if len(lines) == 1:
+        return f"1 row (line {lines[0]})"
+    return f"{len(lines)} rows (lines {', '.join(map(str, lines))})"

@@ -37,6 +37,8 @@ N_POINTS = 3
 N_SPHERES = 2
 #: Side of the datum cube of a ``"plane"`` layout [m]; rows touch the middle 80 % of each face.
 CUBE_SIDE_M = 0.3
+#: Random configurations the solver starts from, and how many of the nearest it chooses among.
+POOL, NEAREST = 2048, 16
 #: The simulated tool point in the tool frame [m]: a 120 mm stylus, slightly off axis.
 DEFAULT_TOOL_POINT = (0.004, -0.006, 0.12)
 
@@ -179,11 +181,7 @@ def simulate_contacts(
             continue
         n_anchors = {"point": N_POINTS, "sphere": N_SPHERES, "plane": 1}.get(kind, 1)
         anchors = _reachable_points(truth, t, n_anchors, rng, workspace)
-        points, which = _feature_points(kind, 2 * n, rng, anchors, radius_m)  # twice: some are out of reach
-        Q, x, reached = _configurations(truth, t, points + rng.normal(scale=noise_m, size=points.shape), rng, workspace)
-        if len(reached) < n:
-            raise InputError(f"simulate_contacts: only {len(reached)} of the {n} {kind} rows could be reached")
-        Q, x, which = Q[reached[:n]], x[reached[:n]], which[reached[:n]]
+        Q, x, which = _feature_rows(truth, t, kind, n, rng, anchors, radius_m, noise_m, workspace)
         names = [f"{kind}{k + 1}" for k in which]
         for name in set(names):
             features[name] = Feature(kind, radius_m=radius_m if kind == "sphere" else None)
@@ -210,14 +208,51 @@ def simulate_contacts(
     return SimulatedContacts(mset, truth, t, np.array(truths), description)
 
 
+def _feature_rows(
+    truth: PoeModel,
+    t: Array,
+    kind: str,
+    n: int,
+    rng: np.random.Generator,
+    anchors: Array,
+    size: float,
+    noise: float,
+    box: object,
+) -> tuple[Array, Array, np.ndarray]:
+    """``n`` rows on the features of a layout: configurations, tool points reached and features (points redrawn)."""
+    Q, x, which = np.zeros((0, truth.n_joints)), np.zeros((0, 3)), np.zeros(0, dtype=int)
+    for _ in range(5):
+        missing = n - len(Q)
+        if missing <= 0:
+            return Q[:n], x[:n], which[:n]
+        points, features = _feature_points(kind, 2 * missing if len(Q) else missing, rng, anchors, size)
+        found, reached_points, reached = _configurations(
+            truth, t, points + rng.normal(scale=noise, size=points.shape), rng, box
+        )
+        Q = np.vstack([Q, found[reached]])
+        x = np.vstack([x, reached_points[reached]])
+        which = np.concatenate([which, features[reached]])
+    if len(Q) < n:
+        raise InputError(f"simulate_contacts: only {len(Q)} of the {n} {kind} rows could be reached")
+    return Q[:n], x[:n], which[:n]
+
+
 def _configurations(
     truth: PoeModel, tool_point: Array, targets: Array, rng: np.random.Generator, box: object, tries: int = 10
 ) -> tuple[Array, Array, np.ndarray]:
-    """Configurations reaching the targets (the start redrawn where the solver fails), the points reached, which did."""
+    """Configurations reaching the targets, the points reached, and which did.
+
+    Each try starts the solver at one of the :data:`NEAREST` random configurations (of a pool in
+    the workspace) whose tool point is nearest the target: the orientations vary as the pool's do.
+    """
+    pool = configurations_in_box(truth, max(POOL, 4 * len(targets)), rng, box)  # type: ignore[arg-type]
+    pool_points = lie.act(truth.forward(pool), np.broadcast_to(tool_point, (len(pool), 3)))
+    distance = np.linalg.norm(targets[:, None, :] - pool_points[None], axis=2)
+    nearest = np.argsort(distance, axis=1)[:, :NEAREST]
     Q = np.empty((len(targets), truth.n_joints))
     todo = np.arange(len(targets))
     for _ in range(tries):
-        start = configurations_in_box(truth, len(todo), rng, box)  # type: ignore[arg-type]
+        start = pool[nearest[todo, rng.integers(NEAREST, size=len(todo))]]
         found, ok = reach(truth, tool_point, targets[todo], start)
         Q[todo[ok]] = found[ok]
         todo = todo[~ok]
@@ -246,9 +281,8 @@ def _pairs(
         u = rng.normal(size=(k, 3))
         u /= np.linalg.norm(u, axis=1, keepdims=True)
         target = x_a - rng.normal(scale=noise, size=(k, 3)) + length * u + rng.normal(scale=noise, size=(k, 3))
-        Q_b, ok = reach(truth, t, target, configurations_in_box(truth, k, rng, box))  # type: ignore[arg-type]
-        x_b = lie.act(truth.forward(Q_b), np.broadcast_to(t, (k, 3)))
-        found += [(Q_a[i], x_a[i], Q_b[i], x_b[i]) for i in np.flatnonzero(ok)]
+        Q_b, x_b, ok = _configurations(truth, t, target, rng, box, tries=3)
+        found += [(Q_a[i], x_a[i], Q_b[i], x_b[i]) for i in ok]
     if len(found) < n:
         raise InputError(f"simulate_contacts: only {len(found)} of {n} ball-bar placements could be reached")
     Q_a, x_a, Q_b, x_b = (np.array(column) for column in zip(*found, strict=True))

@@ -255,7 +255,9 @@ class MeasurementKind(ABC):
 
         The kinematics re-expressed in a base moved by ``X`` (twists :math:`\mathrm{Ad}(X)\xi`,
         tool :math:`X g_{SH}`) give tool poses :math:`X T_j`; the returned parameters make the
-        residuals of those poses equal to the residuals of :math:`T_j` under ``nu``.
+        residuals of those poses equal to the residuals of :math:`T_j` under ``nu`` (up to the
+        rotation of a 3-component residual that lives in the base frame, such as a pivot's:
+        every item's length is kept).
 
         Raises:
             NotImplementedError: a kind whose data fix the base frame has no such freedom.

@@ -106,8 +106,8 @@ class TouchProbe(MeasurementKind):
         self.features = measurements.features
         self.fixes_scale = any(f.fixes_scale for f in self.features)
         self.start = start
-        geometry = start if start is not None else {label: _placeholder(f.kind) for label, f in self._features()}
-        self._lay_out(geometry)
+        given = start or {}
+        self._lay_out({label: given.get(label, _placeholder(f.kind)) for label, f in self._features()})
         self.nominal = nominal
         #: The nominal model's spread of the tool points [m] (data without a length), or None.
         self.spread0: float | None = None
@@ -163,8 +163,8 @@ class TouchProbe(MeasurementKind):
             if members.size != 2:
                 lines = ", ".join(str(int(line)) for line in np.asarray(self.measurements.rows)[members])
                 raise InputError(
-                    f"{self.measurements.source}: pair {self.labels[k]!r} has {members.size} row(s) (line(s) {lines}); "
-                    "a pair needs exactly 2"
+                    f"{self.measurements.source}: pair {self.labels[k]!r} has {members.size} of its 2 rows (lines "
+                    f"{lines}); a pair needs both"
                 )
             if np.array_equal(self.measurements.joints[members[0]], self.measurements.joints[members[1]]):
                 raise InputError(f"{self.measurements.source}: pair {self.labels[k]!r}: both rows at the same joints")
@@ -395,9 +395,10 @@ class TouchProbe(MeasurementKind):
         t, geometry = self.solution(nu)
         x = lie.act(T, np.broadcast_to(t, (len(T), 3)))
         targets = np.asarray(validation.measurements.targets)
+        seen = {self.labels[k] for k in np.unique(np.asarray(self.measurements.targets)).tolist()}
         out = {}
         for k, (label, feature) in enumerate(validation._features()):
-            if label in geometry or feature.kind == "pair":
+            if label in seen or feature.kind == "pair":
                 out[label] = geometry.get(label, _placeholder("pair"))
                 continue
             rows = np.flatnonzero(targets == k)
