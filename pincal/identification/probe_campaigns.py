@@ -81,7 +81,7 @@ def make_probe_campaign(
         joint_names=nominal.joint_names,
         source=f"simulated: tracker campaign at the poses of ({sim.description})",
     )
-    held_out = configurations_in_box(truth, n_held_out, rng, TX60_CAMPAIGN_BOX)
+    held_out = configurations_in_box(truth, n_held_out, np.random.default_rng(seed + 2000), TX60_CAMPAIGN_BOX)
     return ProbeCampaign(tuple(layouts), nominal, truth, sim.tool_point, sim.measurements, tracker, held_out)
 
 
