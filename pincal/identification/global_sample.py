@@ -5,8 +5,8 @@ cost grows with the poses (and faster than linearly once the pack's arrays leave
 while its job, finding the basin that Levenberg-Marquardt then refines, needs only enough
 configurations to tell basins apart. Above :data:`DEFAULT_GLOBAL_CONFIGURATIONS`
 configurations the fitness therefore runs on a seeded random sample of that many
-configurations (every row of a chosen configuration, so that every reflector of it stays),
-scaled to the whole set,
+configurations (every row of a chosen configuration, so that every reflector of it stays, and
+both configurations of a ball-bar pair), scaled to the whole set,
 
 .. math:: \tilde f(q) = \frac{N}{N_s} \sum_{j \in \text{sample}} |r_j(q)| \;(+\ \text{the prior rows}),
 
@@ -45,10 +45,10 @@ def sample_configurations(free: FreeParameters, max_configurations: int, seed: i
     if max_configurations < 1:
         raise ValueError(f"max_configurations = {max_configurations}: expected a positive number or None")
     measurements = free.problem.measurements
-    n_configurations = measurements.n_configurations
+    n_configurations = measurements.n_split_units  # a ball-bar pair's two configurations count as one
     size = min(max_configurations, n_configurations)
     chosen = np.random.default_rng(seed).choice(n_configurations, size=size, replace=False)
-    rows = np.isin(measurements.configuration_ids, chosen)
+    rows = np.isin(measurements.split_units, chosen)
     return FreeParameters(free.problem.with_measurements(measurements.subset(rows)), free.free, free.base)
 
 
@@ -66,7 +66,7 @@ def global_stage_fitness(
         ``free.fitness`` when there are at most ``max_configurations`` configurations;
         otherwise the scaled fitness of a sample (module docstring) and its size.
     """
-    n_configurations = free.problem.measurements.n_configurations
+    n_configurations = free.problem.measurements.n_split_units
     if max_configurations is None or n_configurations <= max_configurations:
         return free.fitness, None
     sampled = sample_configurations(free, max_configurations, seed)

@@ -36,6 +36,8 @@ class BallBar(TouchProbe):
         estimate_points: bool = True,
         start: dict[str, FeatureGeometry] | None = None,
         nominal: PoeModel | None = None,
+        *,
+        whole_pairs: bool = True,
     ) -> None:
         others = sorted({f.kind for f in measurements.features if f.kind != "pair"})
         if others:
@@ -43,7 +45,7 @@ class BallBar(TouchProbe):
                 f"{measurements.source}: frame 'ball-bar' takes pairs only; these rows also touch "
                 f"{', '.join(others)} features: use frame 'probe'"
             )
-        super().__init__(measurements, tool_points, estimate_points, start, nominal)
+        super().__init__(measurements, tool_points, estimate_points, start, nominal, whole_pairs=whole_pairs)
 
     def describe(self) -> str:
         """What the rows measure."""

@@ -72,6 +72,8 @@ class TouchProbe(MeasurementKind):
         start: the features' start geometry by label (:meth:`started` computes it), or None.
         nominal: the nominal model, whose spread of the tool points normalises the residuals of
             data without a length (module docstring); None: no normalisation.
+        whole_pairs: every pair must have both rows here (an error otherwise); False leaves out
+            a pair with one (:meth:`with_measurements`: the pipeline's samples of configurations).
     """
 
     name = "probe"
@@ -89,8 +91,11 @@ class TouchProbe(MeasurementKind):
         estimate_points: bool = True,
         start: dict[str, FeatureGeometry] | None = None,
         nominal: PoeModel | None = None,
+        *,
+        whole_pairs: bool = True,
     ) -> None:
         super().__init__(measurements)
+        self._whole_pairs = whole_pairs
         if measurements.has_readings:
             raise InputError(
                 f"{measurements.source}: frame {self.name!r} takes rows without a reading (a feature column); "
@@ -158,7 +163,7 @@ class TouchProbe(MeasurementKind):
             if feature.kind != "pair":
                 continue
             members = np.flatnonzero(targets == k)
-            if members.size == 0:
+            if members.size == 0 or (members.size == 1 and not self._whole_pairs):
                 continue
             if members.size != 2:
                 lines = ", ".join(str(int(line)) for line in np.asarray(self.measurements.rows)[members])
@@ -339,14 +344,21 @@ class TouchProbe(MeasurementKind):
         return Linearisation(k * raw, tuple(blocks), J, coupling)
 
     # ------------------------------------------------------------------ start, gauge, state
-    def _copy(self, measurements: MeasurementSet, start: dict[str, FeatureGeometry] | None) -> TouchProbe:
-        kind = type(self)(measurements, self.tool_point0, self.estimate_points, start, self.nominal)
+    def _copy(
+        self, measurements: MeasurementSet, start: dict[str, FeatureGeometry] | None, whole_pairs: bool = True
+    ) -> TouchProbe:
+        kind = type(self)(
+            measurements, self.tool_point0, self.estimate_points, start, self.nominal, whole_pairs=whole_pairs
+        )
         kind._points_given = self._points_given
         return kind
 
     def with_measurements(self, measurements: MeasurementSet) -> TouchProbe:
-        """The same tool point, feature starts and settings on other rows (their labels unchanged)."""
-        return self._copy(measurements, self.start)
+        """The same tool point, feature starts and settings on other rows (their labels unchanged).
+
+        A pair with one of its rows among them (a sample of configurations) is left out.
+        """
+        return self._copy(measurements, self.start, whole_pairs=False)
 
     def started(self, nominal: PoeModel) -> TouchProbe:
         """Closed-form starts on the nominal model: the tool point and the features (:mod:`.probe_start`)."""
