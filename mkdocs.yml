@@ -45,6 +45,7 @@ nav:
       - Robots and the embedded data: guide/robots-and-data.md
       - Measurement files: guide/measurement-files.md
       - Laser-tracker workflows: guide/tracker-workflows.md
+      - Calibration without a tracker: guide/tracker-free.md
       - Command line: guide/command-line.md
       - The calibrated robot out: guide/calibrated-robot-out.md
       - A calibrated robot in ROS: guide/ros.md

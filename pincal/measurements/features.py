@@ -27,7 +27,7 @@ import numpy as np
 
 from pincal.exceptions import InputError
 
-__all__ = ["FEATURE_KINDS", "MAX_FEATURE_LENGTH_M", "Feature", "joined_units"]
+__all__ = ["FEATURE_KINDS", "MAX_FEATURE_LENGTH_M", "Feature", "check_readings", "joined_units"]
 
 #: The kinds of feature a row without a reading can touch.
 FEATURE_KINDS = ("point", "sphere", "plane", "pair")
@@ -108,3 +108,21 @@ def joined_units(configuration_ids: np.ndarray, targets: np.ndarray, features: S
             parent[c] = joined[0]
     first: dict[int, int] = {}
     return np.array([first.setdefault(root(int(c)), len(first)) for c in ids], dtype=int)
+
+
+def check_readings(positions: object, rotations: object, features: Sequence[Feature], source: str) -> None:
+    """A set's rows have readings (positions) or features, never both; rotations need positions.
+
+    Raises:
+        InputError: what is missing or extra, naming the set's ``source``.
+    """
+    if positions is None:
+        if rotations is not None:
+            raise InputError(f"{source}: rotations without positions; rows without a reading have neither")
+        if not features:
+            raise InputError(
+                f"{source}: no positions and no features; rows without a reading need the feature they "
+                "touched (MeasurementSet.from_contacts)"
+            )
+    elif features:
+        raise InputError(f"{source}: features are for rows without a reading; these rows have positions")

@@ -30,7 +30,7 @@ from pincal.diagnostics import Diagnostic
 from pincal.exceptions import InputError, ShapeError
 from pincal.kinematics import lie
 from pincal.kinematics.lie import Array
-from pincal.measurements.features import Feature, joined_units
+from pincal.measurements.features import Feature, check_readings, joined_units
 from pincal.measurements.labels import natural_key, target_indices
 
 __all__ = ["IDENTIFICATION_SHARE", "MeasurementSet"]
@@ -182,7 +182,7 @@ class MeasurementSet:
                 raise ShapeError("positions", f"({N}, 3)", positions.shape)
             _require_finite(f"{self.source}: positions", positions, MAX_POSITION_M)
             object.__setattr__(self, "positions", positions)
-        self._check_readings()
+        check_readings(self.positions, self.rotations, self.features, self.source)
         if self.rotations is not None:
             rotations = np.asarray(self.rotations, dtype=float)
             if rotations.shape != (N, 3, 3):
@@ -411,19 +411,6 @@ class MeasurementSet:
                 f"[1, {n_conf - 1}] (the set has {n_conf} configurations{paired} in {len(self)} rows)"
             )
         return int(n_identification)
-
-    def _check_readings(self) -> None:
-        """Rows have readings (positions) or features, never both."""
-        if self.positions is None:
-            if self.rotations is not None:
-                raise InputError(f"{self.source}: rotations without positions; rows without a reading have neither")
-            if not self.features:
-                raise InputError(
-                    f"{self.source}: no positions and no features; rows without a reading need the feature they "
-                    "touched (MeasurementSet.from_contacts)"
-                )
-        elif self.features:
-            raise InputError(f"{self.source}: features are for rows without a reading; these rows have positions")
 
     def _identification_configurations(self, n_identification: int, seed: int) -> Array:
         order = np.random.default_rng(seed).permutation(self.n_split_units)

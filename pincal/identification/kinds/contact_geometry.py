@@ -174,3 +174,17 @@ def pivot_calibration(T: Array, feature_of_row: Array, n_features: int) -> tuple
             "(touch each point from 3 or more clearly different orientations)"
         )
     return solution[:3], solution[3:].reshape(n_features, 3)
+
+
+def spread(x: Array) -> Array:
+    """RMS distance ``(...)`` of points ``(..., N, 3)`` from their centroid [m] (invariant under rigid motions)."""
+    return np.sqrt(np.mean(np.sum((x - x.mean(axis=-2, keepdims=True)) ** 2, axis=-1), axis=-1))
+
+
+def placeholder(kind: str) -> FeatureGeometry:
+    """A feature's geometry before any fit (a kind's start replaces it): the origin, or the plane z = 0."""
+    if kind == "plane":
+        return FeatureGeometry("plane", normal=np.array([0.0, 0.0, 1.0]), offset=0.0)
+    if kind == "pair":
+        return FeatureGeometry("pair")
+    return FeatureGeometry(kind, centre=np.zeros(3))

@@ -43,6 +43,7 @@ the physical ones (unnormalised; :math:`S_0/S` is 1 within the model's scale cha
 
 from __future__ import annotations
 
+from collections import Counter
 from typing import Any
 
 import numpy as np
@@ -50,15 +51,20 @@ from numpy.typing import ArrayLike
 
 from pincal.exceptions import InputError
 from pincal.identification.kinds.base import ChainTerm, KindLayout, Linearisation, MeasurementKind, ResidualBlock
-from pincal.identification.kinds.contact_geometry import MIN_ROWS, FeatureGeometry, chart_of_plane, orthonormal_basis
-from pincal.identification.kinds.probe_start import fit_feature, start_geometry
+from pincal.identification.kinds.contact_geometry import (
+    MIN_ROWS,
+    FeatureGeometry,
+    chart_of_plane,
+    orthonormal_basis,
+    placeholder,
+    spread,
+)
+from pincal.identification.kinds.probe_start import fit_feature, pair_rows, start_geometry
 from pincal.identification.kinds.tool_point import ToolPointRows
 from pincal.kinematics import lie
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
 from pincal.measurements.sets import MeasurementSet
-
-_UNIT_Z = np.array([0.0, 0.0, 1.0])
 
 
 class TouchProbe(MeasurementKind):
@@ -112,12 +118,12 @@ class TouchProbe(MeasurementKind):
         self.fixes_scale = any(f.fixes_scale for f in self.features)
         self.start = start
         given = start or {}
-        self._lay_out({label: given.get(label, _placeholder(f.kind)) for label, f in self._features()})
+        self._lay_out({label: given.get(label, placeholder(f.kind)) for label, f in self._features()})
         self.nominal = nominal
         #: The nominal model's spread of the tool points [m] (data without a length), or None.
         self.spread0: float | None = None
         if nominal is not None and not self.fixes_scale and len(measurements) > 1:
-            self.spread0 = float(_spread(lie.act(nominal.forward(measurements.joints), t)))
+            self.spread0 = float(spread(lie.act(nominal.forward(measurements.joints), t)))
 
     def _features(self) -> list[tuple[str, Any]]:
         return list(zip(self.labels, self.features, strict=True))
@@ -153,29 +159,8 @@ class TouchProbe(MeasurementKind):
         self._sphere_centre = np.array([self._centre_of[label_of[j]] for j in self._rows["sphere"]], dtype=int)
         self._radius = np.array([self.features[targets[j]].radius_m for j in self._rows["sphere"]], dtype=float)
         self._plane = np.array([self._plane_of[label_of[j]] for j in self._rows["plane"]], dtype=int)
-        self._pairs, self._length = self._pair_rows(targets)
+        self._pairs, self._length = pair_rows(self.measurements, self._whole_pairs)
         self._layout = self._make_layout()
-
-    def _pair_rows(self, targets: np.ndarray) -> tuple[np.ndarray, Array]:
-        """``(P, 2)`` the two rows of each pair present, and their lengths [m]."""
-        pairs, lengths = [], []
-        for k, feature in enumerate(self.features):
-            if feature.kind != "pair":
-                continue
-            members = np.flatnonzero(targets == k)
-            if members.size == 0 or (members.size == 1 and not self._whole_pairs):
-                continue
-            if members.size != 2:
-                lines = ", ".join(str(int(line)) for line in np.asarray(self.measurements.rows)[members])
-                raise InputError(
-                    f"{self.measurements.source}: pair {self.labels[k]!r} has {members.size} of its 2 rows (lines "
-                    f"{lines}); a pair needs both"
-                )
-            if np.array_equal(self.measurements.joints[members[0]], self.measurements.joints[members[1]]):
-                raise InputError(f"{self.measurements.source}: pair {self.labels[k]!r}: both rows at the same joints")
-            pairs.append(members)
-            lengths.append(feature.length_m)
-        return np.array(pairs, dtype=int).reshape(-1, 2), np.array(lengths, dtype=float)
 
     def _make_layout(self) -> KindLayout:
         point, single = self._rows["point"], np.r_[self._rows["sphere"], self._rows["plane"]]
@@ -242,7 +227,7 @@ class TouchProbe(MeasurementKind):
     def _placeholder_or_start(self, label: str) -> FeatureGeometry:
         if self.start is not None and label in self.start:
             return self.start[label]
-        return _placeholder(self.features[self.labels.index(label)].kind)
+        return placeholder(self.features[self.labels.index(label)].kind)
 
     # ------------------------------------------------------------------ residuals
     def _parts(self, T: Array, nu: Array, normalise: bool = True) -> tuple[list[Array], list[Array]]:
@@ -262,7 +247,7 @@ class TouchProbe(MeasurementKind):
         r_pair = self._length - length
         residuals = [r_point.reshape(r_point.shape[:-2] + (-1,)), r_sphere, r_plane, r_pair]
         if self.spread0 is not None and normalise:
-            factor = (self.spread0 / _spread(x))[..., None]
+            factor = (self.spread0 / spread(x))[..., None]
             residuals = [factor * r for r in residuals]
         errors = [
             r_point,
@@ -307,7 +292,7 @@ class TouchProbe(MeasurementKind):
         raw = np.concatenate(self._parts(T, nu, normalise=False)[0])
         k, coupling = 1.0, None
         if self.spread0 is not None:  # the normalisation (module docstring)
-            S = float(_spread(x))
+            S = float(spread(x))
             k = self.spread0 / S
             centred = (x - x.mean(axis=0)) / (len(x) * S)
             coupling = (-(k / S) * raw, np.einsum("ni,nij->nj", centred, move))
@@ -396,7 +381,7 @@ class TouchProbe(MeasurementKind):
                 )
         start = self.start or {}
         geometry = {
-            label: start.get(label, _placeholder(f.kind))
+            label: start.get(label, placeholder(f.kind))
             for label, f in zip(measurements.target_labels, measurements.features, strict=True)
         }
         return self._copy(measurements, geometry)
@@ -411,7 +396,7 @@ class TouchProbe(MeasurementKind):
         out = {}
         for k, (label, feature) in enumerate(validation._features()):
             if label in seen or feature.kind == "pair":
-                out[label] = geometry.get(label, _placeholder("pair"))
+                out[label] = geometry.get(label, placeholder("pair"))
                 continue
             rows = np.flatnonzero(targets == k)
             if len(rows) < MIN_ROWS[feature.kind]:
@@ -429,38 +414,21 @@ class TouchProbe(MeasurementKind):
     def state(self, nu: Array) -> dict[str, Any]:
         """``tool_points`` ``(1, 3)`` [m], ``target_labels`` (``("tool point",)``), ``features`` by label."""
         t, geometry = self.solution(nu)
-        targets = np.asarray(self.measurements.targets)
-        features = {}
-        for k, (label, feature) in enumerate(self._features()):
-            n_rows = int(np.count_nonzero(targets == k))
-            if not n_rows:  # a label of the file that these rows (a split's side) do not touch
-                continue
-            entry: dict[str, Any] = {"kind": feature.kind, "n_rows": n_rows}
-            if feature.radius_m is not None:
-                entry["radius_m"] = feature.radius_m
-            if feature.length_m is not None:
-                entry["length_m"] = feature.length_m
-            features[label] = {**entry, **geometry[label].to_dict()}
+        counts = np.bincount(np.asarray(self.measurements.targets), minlength=len(self.labels))
+        features = {  # the labels these rows touch (a split's side may miss some of the file's)
+            label: {"kind": f.kind, "n_rows": int(n), **_sizes(f), **geometry[label].to_dict()}
+            for label, f, n in zip(self.labels, self.features, counts, strict=True)
+            if n
+        }
         return {"tool_points": t[None, :], "target_labels": ("tool point",), "features": features}
 
     def describe(self) -> str:
         """What the rows touch."""
-        counts: dict[str, int] = {}
-        for feature in self.features:
-            counts[feature.kind] = counts.get(feature.kind, 0) + 1
+        counts = Counter(feature.kind for feature in self.features)
         shown = ", ".join(f"{n} {kind}{'s' if n > 1 else ''}" for kind, n in counts.items())
         return f"a tool point touching fixed features ({shown}), no readings"
 
 
-def _spread(x: Array) -> Array:
-    """RMS distance ``(...)`` of points ``(..., N, 3)`` from their centroid [m] (invariant under rigid motions)."""
-    return np.sqrt(np.mean(np.sum((x - x.mean(axis=-2, keepdims=True)) ** 2, axis=-1), axis=-1))
-
-
-def _placeholder(kind: str) -> FeatureGeometry:
-    """A start geometry before any fit (replaced by :meth:`TouchProbe.started` or :meth:`TouchProbe.carry`)."""
-    if kind == "plane":
-        return FeatureGeometry("plane", normal=_UNIT_Z, offset=0.0)
-    if kind == "pair":
-        return FeatureGeometry("pair")
-    return FeatureGeometry(kind, centre=np.zeros(3))
+def _sizes(feature: Any) -> dict[str, float]:
+    """A feature's given ``radius_m`` or ``length_m``."""
+    return {k: v for k, v in (("radius_m", feature.radius_m), ("length_m", feature.length_m)) if v is not None}

@@ -142,3 +142,32 @@ def start_geometry(
                 break
             t = step
     return t, fit_features(T, t, mset)
+
+
+def pair_rows(mset: MeasurementSet, whole: bool = True) -> tuple[np.ndarray, Array]:
+    """``(P, 2)`` the two rows of each pair the rows hold, and the pairs' lengths ``(P,)`` [m].
+
+    Args:
+        mset: rows without a reading.
+        whole: a pair with one row here is an error (else it is left out: a sample of configurations).
+
+    Raises:
+        InputError: a pair with other than two rows (one, with ``whole``), or both at the same joints.
+    """
+    targets = np.asarray(mset.targets)
+    pairs, lengths = [], []
+    for k, feature in enumerate(mset.features):
+        members = np.flatnonzero(targets == k)
+        if feature.kind != "pair" or members.size == 0 or (members.size == 1 and not whole):
+            continue
+        label = mset.target_labels[k]
+        if members.size != 2:
+            lines = ", ".join(str(int(line)) for line in np.asarray(mset.rows)[members])
+            raise InputError(
+                f"{mset.source}: pair {label!r} has {members.size} of its 2 rows (lines {lines}); a pair needs both"
+            )
+        if np.array_equal(mset.joints[members[0]], mset.joints[members[1]]):
+            raise InputError(f"{mset.source}: pair {label!r}: both rows at the same joints")
+        pairs.append(members)
+        lengths.append(feature.length_m)
+    return np.array(pairs, dtype=int).reshape(-1, 2), np.array(lengths, dtype=float)
