@@ -98,3 +98,28 @@ def test_similarity_fit_recovers_scale_and_pose():
     s, Y = similarity_fit(A, lie.act(X, 1.3 * A))
     assert s == pytest.approx(1.3, rel=1e-12)
     np.testing.assert_allclose(Y, X, atol=1e-12)
+
+
+def test_distances_are_judged_by_their_own_tail(tx60):
+    """Gaussian plane and pair residuals raise no heavy-tails; a 1 mm gross error in a pair is found and rejected."""
+    import dataclasses
+
+    from pincal.identification.plausibility import tail_factor
+
+    assert tail_factor(3) == 5.0 and tail_factor(6) == 5.0 and 10.5 < tail_factor(1) < 10.7
+    mset = campaign(tx60, ("plane", "pair"), 200).measurements
+    fixed = {"prior": None, "compliance": None}
+    clean = calibrate(tx60, mset, "lm", "revolute", frame="probe", **fixed)
+    assert "heavy-tails" not in [w.code for w in clean.warnings]
+    joints = mset.joints.copy()
+    pair_row = int(np.flatnonzero(np.asarray(mset.targets) == mset.target_labels.index("bar1"))[0])
+    joints[pair_row, 1] += 0.004  # joint 2 by 4 mrad: the tool point moves a few mm
+    bad = dataclasses.replace(mset, joints=joints)
+    warned = calibrate(tx60, bad, "lm", "revolute", frame="probe", **fixed)
+    heavy = next(w for w in warned.warnings if w.code == "heavy-tails")
+    assert f"line {int(mset.rows[pair_row])} " in heavy.evidence and "10.6" in heavy.message
+    rejected = [
+        r.index for r in calibrate(tx60, bad, "lm", "revolute", frame="probe", outliers="reject", **fixed).rejected
+    ]
+    pair = np.flatnonzero(np.asarray(mset.targets) == mset.targets[pair_row])
+    assert set(pair) <= set(rejected) and len(rejected) == len(set(rejected))  # both rows, each once
