@@ -72,6 +72,8 @@ def test_pivot_only_calibration_warns_about_the_scale_and_does_not_collapse(tx60
     warning = next(w for w in result.warnings if w.code == "scale-unobservable")
     assert "ball-bar length" in warning.fix and "sphere" in warning.fix
     assert 0.005 < result.identification_after.rms_mm < 0.03  # the noise is 0.01 mm per axis: no collapse
+    # the predicted accuracy is stated after aligning the base frame and scale the data cannot fix
+    assert result.uncertainty.predicted_mean_mm < 0.05
     report = result.report()
     assert report["gauge"]["unobservable"] == list(DIRECTIONS) and "scale" in report["gauge"]["fixed_by"]
     assert "nor the scale" in result.table() and "base frame (translation x, y, z, rotation x, y, z)" in result.table()

@@ -3,9 +3,12 @@
 The second stage of pincal's flow: it builds on the kinematics and never imports identification,
 output, view or the command line. :class:`MeasurementSet` lives in :mod:`.sets`, the CSV format
 in :mod:`.measurement_files`, the configurations format in :mod:`.configurations`, the simulator
-in :mod:`.simulation` and the embedded SIMULATED data in :mod:`.datasets`.
+in :mod:`.simulation` and the embedded SIMULATED data in :mod:`.datasets`. Rows without a reading
+(touch probe, ball bar) name the :class:`~pincal.measurements.features.Feature` they touched
+(:mod:`.features`, :mod:`.contact_files`, :mod:`.contact_simulation`).
 """
 
+from pincal.measurements.features import Feature
 from pincal.measurements.measurement_files import (
     ANGLE_UNITS,
     JOINT_LIMIT_TOL,
@@ -28,6 +31,7 @@ __all__ = [
     "LENGTH_UNITS",
     "QUATERNION_NORM_TOL",
     "DataError",
+    "Feature",
     "MeasurementSet",
     "csv_cells",
     "matrix_to_quaternion",
