@@ -8,13 +8,13 @@ residual of a tracker, a sensor on the hand or a touch probe; scaling every leng
 :meth:`~pincal.identification.kinds.base.MeasurementKind.rescale`) scales the residuals of data
 that hold no length (pivots, planes) by :math:`s`, so that the fit could shrink the robot.
 
-:func:`gauge_directions` computes the seven candidate directions :math:`g_i = dp/d\epsilon_i` by
-central differences (base translation and rotation along each axis: :math:`X = \exp(\epsilon e_i)`;
+:func:`survey` computes the seven candidate directions :math:`g_i = dp/d\epsilon_i` by central
+differences of exact moves (base translation and rotation along each axis: :math:`X = \exp(\epsilon e_i)`;
 the scale: :math:`s = 1 + \epsilon`). A direction is *unobservable* when moving the solution
 along it keeps what the gauge keeps: every item's cost :math:`|r_m|^2` for a base motion (the
 residual itself may turn: a pivot's 3-component residual lives in the base frame), one common
 factor of it for the scale (:math:`s^2`, or 1 for residuals normalised by the robot's size).
-:func:`gauge_misses` measures it on exact moves of the solution, relative to the size
+:func:`survey` measures it on those moves of the solution, relative to the size
 :math:`|D g|` of the direction (:math:`D` the column norms, as the identifiability scan scales
 them), and :func:`find_gauge` calls a direction unobservable below :data:`GAUGE_TOLERANCE`. A
 kind that fixes the base or the scale (data in a known frame, readings that are lengths) has no
@@ -55,9 +55,7 @@ DIRECTIONS = (
 )
 #: A direction whose Jacobian miss (module docstring) is below this is unobservable.
 GAUGE_TOLERANCE = 1e-6
-#: Central-difference step of the directions [m, rad, or relative scale].
-_STEP = 1e-6
-#: Step of the (exact) moves that test them.
+#: Step of the (exact) moves that form and test the directions [m, rad, or relative scale].
 _TEST_STEP = 1e-2
 
 
@@ -97,43 +95,65 @@ def _or_held(move: Callable[[], Array], nu: Array) -> Array:
         return nu
 
 
+@dataclass(frozen=True, eq=False)
+class Survey:
+    """The candidate directions at one parameter vector, each moved along exactly (:func:`survey`).
+
+    Attributes:
+        directions: ``(7, B)`` :math:`g_i`, central differences of the exact moves (rows of NaN
+            where a direction cannot be formed: an error model that cannot hold the moved robot).
+        misses: ``(7,)`` the relative miss of each (module docstring; inf where not formed).
+        turns: ``(7,)`` how much the residual *vector* changes along each, relative to the
+            direction's size: zero for a tracker's base motion, the residual's size for a pivot's
+            (its residual turns with the base) or for a scale.
+    """
+
+    directions: Array
+    misses: Array
+    turns: Array
+
+
+def survey(problem: CalibrationProblem, p: ArrayLike, J: Array) -> Survey:
+    r"""Move the solution by :math:`\pm` :data:`_TEST_STEP` along each candidate direction (exact moves) and test it.
+
+    Every item's weighted cost :math:`c_m = |r_m|^2` must stay (a base motion; a 3-component
+    residual in the base frame may turn, its length may not) or change by one common factor (the
+    scale: :math:`s^2` for residuals that scale with the robot, 1 for those normalised by its
+    size). The miss is :math:`\sqrt{\sum_m |\Delta c_m|} / (\epsilon\,|D g|)`: for a direction
+    the data see, about :math:`|J g| / |D g|` or more; :math:`g` is the central difference of the
+    two moves (second-order accurate: its size and the pinned parameters need no more).
+    """
+    p = np.asarray(p, dtype=float)
+    r0 = problem.weighted(p)
+    cost0 = np.add.reduceat(r0 * r0, problem.kind.layout.item_offsets[:-1])
+    norms = np.linalg.norm(J, axis=0)
+    G = np.full((len(DIRECTIONS), problem.n_params), np.nan)
+    misses, turns = np.full(len(DIRECTIONS), np.inf), np.full(len(DIRECTIONS), np.inf)
+    for i in range(len(DIRECTIONS)):
+        plus, minus = _moved(problem, p, i, _TEST_STEP), _moved(problem, p, i, -_TEST_STEP)
+        if plus is None or minus is None:
+            continue
+        G[i] = (plus - minus) / (2 * _TEST_STEP)
+        size = float(np.linalg.norm(norms * G[i]))
+        if not size > 0:
+            continue
+        change, turn = 0.0, 0.0
+        for moved in (plus, minus):
+            r = problem.weighted(moved)
+            cost = np.add.reduceat(r * r, problem.kind.layout.item_offsets[:-1])
+            factor = float(cost.sum() / max(cost0.sum(), 1e-300)) if DIRECTIONS[i] == "scale" else 1.0
+            change += float(np.sum(np.abs(cost - factor * cost0)))
+            turn += float(np.linalg.norm(r - r0))
+        misses[i] = np.sqrt(change) / (_TEST_STEP * size)
+        turns[i] = turn / (2 * _TEST_STEP * size)
+    return Survey(G, misses, turns)
+
+
 def gauge_directions(problem: CalibrationProblem, p: ArrayLike) -> Array:
     """``(7, B)``: the candidate directions :data:`DIRECTIONS` at ``p`` (rows of NaN where one cannot be formed)."""
     p = np.asarray(p, dtype=float)
-    G = np.full((len(DIRECTIONS), problem.n_params), np.nan)
-    for i in range(len(DIRECTIONS)):
-        plus, minus = _moved(problem, p, i, _STEP), _moved(problem, p, i, -_STEP)
-        if plus is not None and minus is not None:
-            G[i] = (plus - minus) / (2 * _STEP)
-    return G
-
-
-def gauge_misses(problem: CalibrationProblem, p: Array, G: Array, J: Array) -> Array:
-    r"""``(7,)`` relative miss of each direction (module docstring; inf where one cannot be formed).
-
-    The test is on the solution moved by a finite :data:`_TEST_STEP` along each direction (the
-    moves are exact): every item's weighted cost :math:`c_m = |r_m|^2` must stay (a base motion;
-    a 3-component residual in the base frame may turn, its length may not) or change by one
-    common factor (the scale: :math:`s^2` for residuals that scale with the robot, 1 for those
-    normalised by its size). The miss is :math:`\sqrt{\sum_m |\Delta c_m|} / (\epsilon\,|D g|)`:
-    for a direction the data see, about :math:`|J g| / |D g|` or more.
-    """
-    p = np.asarray(p, dtype=float)
-    cost0 = problem.item_norms(p) ** 2
-    size = np.linalg.norm(np.linalg.norm(J, axis=0) * np.nan_to_num(G), axis=1)
-    misses = np.full(len(G), np.inf)
-    for i in range(len(G)):
-        change = 0.0
-        for epsilon in (_TEST_STEP, -_TEST_STEP):
-            moved = _moved(problem, p, i, epsilon)
-            if moved is None or not size[i] > 0:
-                change = np.inf
-                break
-            cost = problem.item_norms(moved) ** 2
-            factor = float(cost.sum() / max(cost0.sum(), 1e-300)) if DIRECTIONS[i] == "scale" else 1.0
-            change += float(np.sum(np.abs(cost - factor * cost0)))
-        misses[i] = np.sqrt(change) / (_TEST_STEP * size[i])
-    return misses
+    _, J = problem.jacobian(p)
+    return survey(problem, p, J).directions
 
 
 @dataclass(frozen=True)
@@ -213,7 +233,7 @@ def find_gauge(problem: CalibrationProblem, p: ArrayLike, jacobian: tuple[Array,
     """The gauge of a problem at ``p`` (``jacobian``: its ``(r, J)`` there, if computed)."""
     p = np.asarray(p, dtype=float)
     _, J = problem.jacobian(p) if jacobian is None else jacobian
-    misses = gauge_misses(problem, p, gauge_directions(problem, p), J)
+    misses = survey(problem, p, J).misses
     unobservable = tuple(d for d, m in zip(DIRECTIONS, misses, strict=True) if m < GAUGE_TOLERANCE)
     return Gauge(dict(zip(DIRECTIONS, misses.tolist(), strict=True)), unobservable)
 
@@ -234,23 +254,33 @@ def pinned_parameters(problem: CalibrationProblem, p: Array, J: Array, tolerance
         problem: the calibration problem.
         p: where to look.
         J: its Jacobian there.
-        tolerance: the scan's tolerance (below it, :math:`|J g| / |D g|` counts as zero).
+        tolerance: the scan's tolerance (a direction that turns the residuals less is left to the QR).
 
     Returns:
         The indices of the parameters to hold (empty when every gauge is left to the QR).
     """
-    G = gauge_directions(problem, p)
-    unobservable = gauge_misses(problem, p, G, J) < GAUGE_TOLERANCE
-    norms = np.linalg.norm(J, axis=0)
-    seen = np.linalg.norm(np.nan_to_num(G) @ J.T, axis=1) / np.maximum(
-        np.linalg.norm(norms * np.nan_to_num(G), axis=1), 1e-300
-    )
-    hidden = unobservable & ((np.array(DIRECTIONS) == "scale") | (seen > tolerance))
+    if not _follows(problem, p):  # nothing follows a base move or a scale: any gauge has J g = 0, the QR's
+        return np.zeros(0, dtype=int)
+    found = survey(problem, p, J)
+    unobservable = found.misses < GAUGE_TOLERANCE
+    hidden = unobservable & ((np.array(DIRECTIONS) == "scale") | (found.turns > tolerance))
     if not hidden.any():
         return np.zeros(0, dtype=int)
-    weights = (norms * G[hidden])[:, problem.kinematic_block]
+    weights = (np.linalg.norm(J, axis=0) * found.directions[hidden])[:, problem.kinematic_block]
     _, _, pivots = scipy.linalg.qr(weights, pivoting=True, mode="economic")
     return np.asarray(pivots[: int(hidden.sum())], dtype=int)
+
+
+def _follows(problem: CalibrationProblem, p: Array) -> bool:
+    """The kind's nuisance follows a base move or a scale (it has :meth:`rebase` or :meth:`rescale`)."""
+    nu = problem.nuisance(p)
+    for move in (lambda: problem.kind.rebase(nu, np.eye(4)), lambda: problem.kind.rescale(nu, 1.0)):
+        try:
+            move()
+            return True
+        except NotImplementedError:
+            continue
+    return False
 
 
 def similarity_fit(A: ArrayLike, B: ArrayLike) -> tuple[float, Array]:
