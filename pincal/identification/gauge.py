@@ -33,7 +33,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import ArrayLike
 
 from pincal.diagnostics import Diagnostic
@@ -266,6 +265,8 @@ def pinned_parameters(problem: CalibrationProblem, p: Array, J: Array, tolerance
     hidden = unobservable & ((np.array(DIRECTIONS) == "scale") | (found.turns > tolerance))
     if not hidden.any():
         return np.zeros(0, dtype=int)
+    import scipy.linalg  # here, not at import: `import pincal` leaves scipy.linalg unloaded (tests/test_threads.py)
+
     weights = (np.linalg.norm(J, axis=0) * found.directions[hidden])[:, problem.kinematic_block]
     _, _, pivots = scipy.linalg.qr(weights, pivoting=True, mode="economic")
     return np.asarray(pivots[: int(hidden.sum())], dtype=int)

@@ -30,7 +30,6 @@ import math
 from typing import Any
 
 import numpy as np
-import scipy.stats
 
 from pincal.diagnostics import Diagnostic
 from pincal.exceptions import InputError
@@ -157,6 +156,8 @@ def tail_factor(dimension: int) -> float:
     """
     if dimension >= 3:
         return HEAVY_TAIL_FACTOR
+    import scipy.stats  # here, not at import: `import pincal` leaves scipy.linalg unloaded (tests/test_threads.py)
+
     tail = scipy.stats.chi(3).sf(HEAVY_TAIL_FACTOR * scipy.stats.chi(3).median())
     return float(scipy.stats.chi(dimension).isf(tail) / scipy.stats.chi(dimension).median())
 
