@@ -9,12 +9,13 @@ residual of a tracker, a sensor on the hand or a touch probe; scaling every leng
 that hold no length (pivots, planes) by :math:`s`, so that the fit could shrink the robot.
 
 :func:`survey` computes the seven candidate directions :math:`g_i = dp/d\epsilon_i` by central
-differences of exact moves (base translation and rotation along each axis: :math:`X = \exp(\epsilon e_i)`;
+differences (base translation and rotation along each axis: :math:`X = \exp(\epsilon e_i)`;
 the scale: :math:`s = 1 + \epsilon`). A direction is *unobservable* when moving the solution
 along it keeps what the gauge keeps: every item's cost :math:`|r_m|^2` for a base motion (the
 residual itself may turn: a pivot's 3-component residual lives in the base frame), one common
-factor of it for the scale (:math:`s^2`, or 1 for residuals normalised by the robot's size).
-:func:`survey` measures it on those moves of the solution, relative to the size
+factor of it for the scale (:math:`s^2`, or 1 for residuals normalised by the robot's size), or
+when the Jacobian does not see it at all. :func:`survey` measures it on exact moves of the
+solution, relative to the size
 :math:`|D g|` of the direction (:math:`D` the column norms, as the identifiability scan scales
 them), and :func:`find_gauge` calls a direction unobservable below :data:`GAUGE_TOLERANCE`. A
 kind that fixes the base or the scale (data in a known frame, readings that are lengths) has no
@@ -54,7 +55,9 @@ DIRECTIONS = (
 )
 #: A direction whose Jacobian miss (module docstring) is below this is unobservable.
 GAUGE_TOLERANCE = 1e-6
-#: Step of the (exact) moves that form and test the directions [m, rad, or relative scale].
+#: Central-difference step of the directions [m, rad, or relative scale].
+_STEP = 1e-6
+#: Step of the (exact) moves that test them.
 _TEST_STEP = 1e-2
 
 
@@ -67,10 +70,15 @@ def rescaled(poe: PoeModel, s: float) -> PoeModel:
     return poe.replace_kinematics(twists, tool)
 
 
-def _moved(problem: CalibrationProblem, p: Array, direction: int, epsilon: float) -> Array | None:
-    """The parameters of the solution moved along one candidate direction, or None where it cannot be."""
+def _moved(
+    problem: CalibrationProblem, p: Array, direction: int, epsilon: float, poe: PoeModel | None = None
+) -> Array | None:
+    """The parameters of the solution moved along one candidate direction, or None where it cannot be.
+
+    ``poe``: the rigid model of ``p`` if already built (a survey moves it 14 times).
+    """
     em, kind = problem.error_model, problem.kind
-    poe = em.poe(problem.kinematic(p))
+    poe = em.poe(problem.kinematic(p)) if poe is None else poe
     nu = problem.nuisance(p)
     out = p.copy()
     try:
@@ -96,15 +104,14 @@ def _or_held(move: Callable[[], Array], nu: Array) -> Array:
 
 @dataclass(frozen=True, eq=False)
 class Survey:
-    """The candidate directions at one parameter vector, each moved along exactly (:func:`survey`).
+    """The candidate directions at one parameter vector and how the data see each (:func:`survey`).
 
     Attributes:
-        directions: ``(7, B)`` :math:`g_i`, central differences of the exact moves (rows of NaN
-            where a direction cannot be formed: an error model that cannot hold the moved robot).
+        directions: ``(7, B)`` :math:`g_i` (rows of NaN where a direction cannot be formed: an
+            error model that cannot hold the moved robot).
         misses: ``(7,)`` the relative miss of each (module docstring; inf where not formed).
-        turns: ``(7,)`` how much the residual *vector* changes along each, relative to the
-            direction's size: zero for a tracker's base motion, the residual's size for a pivot's
-            (its residual turns with the base) or for a scale.
+        turns: ``(7,)`` :math:`|J g| / |D g|`: zero for a tracker's base motion, about the
+            residuals' size for a pivot's (its residual turns with the base) or for a scale.
     """
 
     directions: Array
@@ -113,38 +120,47 @@ class Survey:
 
 
 def survey(problem: CalibrationProblem, p: ArrayLike, J: Array) -> Survey:
-    r"""Move the solution by :math:`\pm` :data:`_TEST_STEP` along each candidate direction (exact moves) and test it.
+    r"""Form each candidate direction, then test those the Jacobian sees on exact moves of the solution.
 
-    Every item's weighted cost :math:`c_m = |r_m|^2` must stay (a base motion; a 3-component
-    residual in the base frame may turn, its length may not) or change by one common factor (the
-    scale: :math:`s^2` for residuals that scale with the robot, 1 for those normalised by its
-    size). The miss is :math:`\sqrt{\sum_m |\Delta c_m|} / (\epsilon\,|D g|)`: for a direction
-    the data see, about :math:`|J g| / |D g|` or more; :math:`g` is the central difference of the
-    two moves (second-order accurate: its size and the pinned parameters need no more).
+    :math:`g` is the central difference of moves by :math:`\pm` :data:`_STEP`. A direction with
+    :math:`|J g| / |D g|` below :data:`GAUGE_TOLERANCE` is unobservable already (a tracker's base
+    motion). The others are moved by :math:`\pm` :data:`_TEST_STEP`, exactly: every item's
+    weighted cost :math:`c_m = |r_m|^2` must stay (a base motion; a 3-component residual in the
+    base frame may turn, its length may not) or change by one common factor (the scale:
+    :math:`s^2` for residuals that scale with the robot, 1 for those normalised by its size). The
+    miss is :math:`\sqrt{\sum_m |\Delta c_m|} / (\epsilon\,|D g|)`: for a direction the data
+    see, about :math:`|J g| / |D g|` or more.
     """
     p = np.asarray(p, dtype=float)
-    r0 = problem.weighted(p)
-    cost0 = np.add.reduceat(r0 * r0, problem.kind.layout.item_offsets[:-1])
     norms = np.linalg.norm(J, axis=0)
     G = np.full((len(DIRECTIONS), problem.n_params), np.nan)
     misses, turns = np.full(len(DIRECTIONS), np.inf), np.full(len(DIRECTIONS), np.inf)
+    cost0: Array | None = None
+    poe = problem.error_model.poe(problem.kinematic(p))
     for i in range(len(DIRECTIONS)):
-        plus, minus = _moved(problem, p, i, _TEST_STEP), _moved(problem, p, i, -_TEST_STEP)
+        plus, minus = _moved(problem, p, i, _STEP, poe), _moved(problem, p, i, -_STEP, poe)
         if plus is None or minus is None:
             continue
-        G[i] = (plus - minus) / (2 * _TEST_STEP)
+        G[i] = (plus - minus) / (2 * _STEP)
         size = float(np.linalg.norm(norms * G[i]))
         if not size > 0:
             continue
-        change, turn = 0.0, 0.0
-        for moved in (plus, minus):
-            r = problem.weighted(moved)
-            cost = np.add.reduceat(r * r, problem.kind.layout.item_offsets[:-1])
+        turns[i] = float(np.linalg.norm(J @ G[i])) / size
+        if turns[i] < GAUGE_TOLERANCE:
+            misses[i] = turns[i]
+            continue
+        if cost0 is None:
+            cost0 = problem.item_norms(p) ** 2
+        change = 0.0
+        for epsilon in (_TEST_STEP, -_TEST_STEP):
+            moved = _moved(problem, p, i, epsilon, poe)
+            if moved is None:
+                change = np.inf
+                break
+            cost = problem.item_norms(moved) ** 2
             factor = float(cost.sum() / max(cost0.sum(), 1e-300)) if DIRECTIONS[i] == "scale" else 1.0
             change += float(np.sum(np.abs(cost - factor * cost0)))
-            turn += float(np.linalg.norm(r - r0))
         misses[i] = np.sqrt(change) / (_TEST_STEP * size)
-        turns[i] = turn / (2 * _TEST_STEP * size)
     return Survey(G, misses, turns)
 
 
@@ -160,7 +176,8 @@ class Gauge:
     """Which directions the data leave unobservable, and how the result fixed them.
 
     Attributes:
-        misses: per direction of :data:`DIRECTIONS`, the relative miss (module docstring).
+        misses: per direction of :data:`DIRECTIONS`, the relative miss (module docstring); empty
+            when not surveyed (a kind whose data fix the base frame and the scale).
         unobservable: the directions whose miss is below :data:`GAUGE_TOLERANCE`.
         scale: the factor the result was scaled by to match the nominal model (1 when the scale
             is observed).
@@ -229,8 +246,14 @@ class Gauge:
 
 
 def find_gauge(problem: CalibrationProblem, p: ArrayLike, jacobian: tuple[Array, Array] | None = None) -> Gauge:
-    """The gauge of a problem at ``p`` (``jacobian``: its ``(r, J)`` there, if computed)."""
+    """The gauge of a problem at ``p`` (``jacobian``: its ``(r, J)`` there, if computed).
+
+    A kind whose nuisance follows neither a base move nor a scale (readings in the robot's base
+    frame) is not surveyed: its data fix both, and :attr:`Gauge.misses` is empty.
+    """
     p = np.asarray(p, dtype=float)
+    if not _follows(problem, p):  # readings in a known frame that are lengths: nothing to test
+        return Gauge({}, ())
     _, J = problem.jacobian(p) if jacobian is None else jacobian
     misses = survey(problem, p, J).misses
     unobservable = tuple(d for d, m in zip(DIRECTIONS, misses, strict=True) if m < GAUGE_TOLERANCE)
