@@ -21,6 +21,7 @@ SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
         ("reproduce_paper.py", ["--out", "{tmp}"], "IGWO+LM validation ACPE / noise floor"),
         ("make_default_data.py", ["{tmp}/again.csv"], "simulated"),
         ("benchmark_compliance.py", ["--seeds", "1"], "SIMULATED: mean validation ACPE"),
+        ("benchmark_probes.py", ["--quick", "--layouts", "point"], "touch probe / ball bar vs tracker"),
         ("ros_round_trip.py", ["--xacro", "../tests/data/ur_like/urdf/ur_like.urdf.xacro", "--poses", "30"], "tool0"),
     ],
 )
