@@ -240,9 +240,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if previous:  # a second run of the README's install line: replace only a result the demo wrote, untouched
         why = demo_result_problem(Path(args.out))
         if why:
-            raise InputError(
-                f"{args.out}: exists and is not an untouched result of pincal demo ({why}); choose another --out"
-            )
+            raise InputError(f"{args.out}: exists, not an untouched pincal demo result ({why}); use another --out")
         args.force = True
     check_output_folder(args.out, args.force)  # refuse before printing anything
     if previous:
@@ -400,8 +398,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--frame",
         default="base",
         choices=FRAMES,
-        help="frame of the measurements: the robot's base frame, the tracker's own (registration estimated), or "
-        "hand: fixed targets read by a sensor on the tool (its mounting and the targets estimated) (default: base)",
+        help="base frame; tracker's own (registration estimated); hand: a sensor on the tool reads fixed targets; "
+        "probe: rows without a reading (a tool point on points, spheres, planes, ball-bar pairs); ball-bar: pairs "
+        "only; docs/guide/tracker-free.md (default: base)",
     )
     add_sensor_pose_argument(cal, "with --frame hand, start value of the mounting (default: estimated from the rows)")
     cal.add_argument(
@@ -411,7 +410,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="append",
         metavar=("X", "Y", "Z"),
         help="start value of a reflector's point in the tool frame [mm], once per reflector in the order of their "
-        "labels (1, 2, 3 or SMR1, SMR2, ...); default: a least-squares estimate on the nominal model",
+        "labels (1, 2, 3 or SMR1, SMR2, ...), or of the probe's tool point (once, --frame probe); default: a "
+        "least-squares estimate on the nominal model",
     )
     cal.add_argument(
         "--no-limit-check",

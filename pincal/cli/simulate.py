@@ -2,7 +2,10 @@
 
 ``--frame base`` (default): tool poses or points in the base frame, as a tracker would give them
 after registration; ``--frame hand``: a sensor on the tool reading fixed targets
-(:mod:`pincal.measurements.hand_simulation`).
+(:mod:`pincal.measurements.hand_simulation`). With ``--probe point|sphere|plane`` and/or
+``--ball-bar L`` the rows have no reading: a touch probe's or a ball bar's
+(:mod:`pincal.measurements.contact_simulation`), on a truth whose joint placements are moved
+(``--truth random``, their default).
 """
 
 from __future__ import annotations
@@ -54,6 +57,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.outliers < 0:
         raise InputError(f"--outliers {args.outliers}: must be zero or positive")
     poe, label = poe_from_arguments(args)
+    if args.probe or args.ball_bar is not None:
+        if args.frame == "hand":
+            raise InputError("--probe and --ball-bar write rows without a reading: drop --frame hand")
+        truth, truth_text = _truth(args, poe, args.truth or "random")
+        return _write_contacts(args, poe, label, truth, truth_text, out)
     if args.frame == "hand":
         return _simulate_hand(args, poe, label, out)
     if args.sensor_pose is not None:
@@ -210,6 +218,54 @@ def _simulate_hand(args: argparse.Namespace, poe: Any, label: str, out: Any) -> 
     return 0
 
 
+def _write_contacts(args: argparse.Namespace, poe: Any, label: str, truth: Any, truth_text: str, out: Any) -> int:
+    """``--probe`` / ``--ball-bar``: rows without a reading (module docstring)."""
+    import numpy as np
+
+    from pincal.measurements.contact_simulation import DEFAULT_TOOL_POINT, simulate_contacts
+    from pincal.measurements.measurement_files import write_measurements
+    from pincal.measurements.simulation import TX60_CAMPAIGN_BOX
+
+    for option, given in (("configurations", args.configurations), ("position-only", args.position_only)):
+        if given:
+            raise InputError(f"--probe and --ball-bar take no --{option} (the configurations follow from the features)")
+    if args.outliers:
+        raise InputError("--probe and --ball-bar take no --outliers")
+    if args.sensor_pose is not None:
+        raise InputError("--sensor-pose describes a sensor on the hand: --probe and --ball-bar take a --tool-point")
+    layouts = list(dict.fromkeys(args.probe or [])) + (["pair"] if args.ball_bar is not None else [])
+    box = workspace_from_arguments(args)
+    is_tx60 = not args.urdf and label == "tx60"
+    tool = np.array(args.tool_point, dtype=float) * 1e-3 if args.tool_point else np.array(DEFAULT_TOOL_POINT)
+    campaign = simulate_contacts(
+        poe,
+        truth,
+        layouts,
+        n_rows=args.poses or 160,
+        seed=args.seed,
+        noise_m=args.noise_mm * 1e-3,
+        tool_point=tool,
+        radius_m=args.radius * 1e-3,
+        length_m=(args.ball_bar or 300.0) * 1e-3,
+        workspace=box if box is not None else (TX60_CAMPAIGN_BOX if is_tx60 else None),
+        label=f"written by pincal simulate for {label}",
+    )
+    comment = "\n".join(
+        [
+            f"simulated data, not real measurements: {campaign.description.removeprefix('simulated: ')}",
+            f"robot: {label}, chain {poe.base_frame} -> {poe.tool_frame}; features in the base frame {poe.base_frame}",
+            f"truth: {truth_text}",
+            "columns: joints [deg], the feature touched (target, feature), radius and length [mm]; no readings; "
+            "calibrate with --frame probe (or ball-bar)",
+        ]
+    )
+    write_measurements(
+        out, campaign.measurements, joint_unit="deg", length_unit="mm", comment=comment, joint_kinds=poe.joint_kinds
+    )
+    _info(args, f"wrote {out}: {len(campaign.measurements)} simulated rows without readings ({campaign.description})")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``simulate``."""
     sim = sub.add_parser("simulate", help="write a SIMULATED measurement campaign as CSV")
@@ -251,10 +307,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--truth",
         choices=TRUTHS,
         help="errors of the simulated robot: the paper's Table 2 (the TX60's own errors; its default), random "
-        "(the default for any other robot and with --frame hand: every joint placement, its zero offset "
-        "included, moved by up to --error-mm and --error-mrad per axis, as a real arm is off; a URDF holds it), "
-        "or twists (random errors of every twist coordinate, joint gains and pitches included, which no URDF "
-        "holds)",
+        "(the default for any other robot, with --frame hand, --probe and --ball-bar: every joint placement, "
+        "its zero offset included, moved by up to --error-mm and --error-mrad per axis, as a real arm is off; a URDF "
+        "holds it), or twists (random errors of every twist coordinate, joint gains and pitches included, which no "
+        "URDF holds)",
     )
     mm, mrad, deg = bounded_value(0, 1e3, "mm"), bounded_value(0, 1e3, "mrad"), bounded_value(0, 180, "deg")
     sim.add_argument("--error-mm", type=mm, default=1.0, help="bound of random length errors [mm] (default: 1)")
@@ -263,6 +319,32 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--noise-mm", type=mm, default=0.01, help="tracker (or sensor) noise per axis [mm] (default: 0.01)"
     )
     sim.add_argument("--noise-deg", type=deg, default=0.003, help="orientation noise per axis [deg] (default: 0.003)")
+    sim.add_argument(
+        "--probe",
+        nargs="+",
+        choices=("point", "sphere", "plane"),
+        help="rows without a reading: a touch probe on fixed points, spheres or a datum cube's planes (one or more; "
+        "docs/guide/tracker-free.md)",
+    )
+    sim.add_argument(
+        "--ball-bar",
+        type=bounded_value(1, 1e4, "mm"),
+        metavar="L",
+        help="rows without a reading: ball-bar pairs of length L [mm]",
+    )
+    sim.add_argument(
+        "--radius",
+        type=bounded_value(1, 1e3, "mm"),
+        default=25.0,
+        help="the spheres' radius for --probe sphere [mm] (default: 25)",
+    )
+    sim.add_argument(
+        "--tool-point",
+        nargs=3,
+        type=bounded_value(-1e4, 1e4, "mm"),
+        metavar=("X", "Y", "Z"),
+        help="with --probe or --ball-bar, the tool point in the tool frame [mm] (default: 4 -6 120, a 120 mm stylus)",
+    )
     sim.add_argument("--position-only", action="store_true", help="positions only (no orientation columns)")
     sim.add_argument("--outliers", type=int, default=0, help="rows given a gross 5 mm error (default: 0)")
     sim.add_argument("--force", action="store_true", help="replace an existing file")

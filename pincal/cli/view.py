@@ -51,10 +51,13 @@ def scene_of_folder(
         print(note, file=sys.stderr)
     frame = loaded.report.get("frame", "base")
     if frame not in DRAWN_FRAMES:
+        if frame in ("probe", "ball-bar"):
+            what, held = "of rows without a reading (touch probe, ball bar) is not supported yet", "features"
+        else:
+            what, held = "draws rows measured in the base or a tracker's frame only", "kind_state"
         raise InputError(
-            f"{loaded.path}: a calibration of frame {frame!r}; the view draws rows measured in the base or a tracker's "
-            "frame only: the folder's plots and report.json (kind_state: the fitted sensor mounting and targets) "
-            "hold this result"
+            f"{loaded.path}: a calibration of frame {frame!r}; the view {what}: the folder's plots and report.json "
+            f"({held}) hold this result"
         )
     root = loaded.path.parent
     if data is not None:

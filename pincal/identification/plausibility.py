@@ -14,7 +14,8 @@ reads an :class:`~pincal.identification.IdentificationResult` (nothing else) and
   reading fixed targets (their spread is the sensor's field of view);
 - ``other-frame``: base-frame data that a rigid transform brings much closer to the nominal
   model (tracker-frame data without ``--frame tracker``);
-- ``heavy-tails``: rows whose weighted residual is far above the median (suggest ``--outliers reject``);
+- ``heavy-tails``: rows whose weighted residual is far above the median (suggest ``--outliers reject``;
+  the factor is :func:`tail_factor` of the items' dimension);
 - ``few-configurations``: fewer residuals than :data:`COMFORTABLE_RATIO` times the free
   parameters (below :data:`MINIMUM_RATIO` :func:`check_enough_configurations` refuses);
 - ``joint-barely-moves``: a joint whose range over the rows is below
@@ -61,9 +62,9 @@ MIN_PRISMATIC_RANGE_M = 10e-3
 PREDICTION_FACTOR = 2.0
 
 
-def minimum_rows(n_free_parameters: int, residuals_per_row: int, ratio: float = MINIMUM_RATIO) -> int:
-    """Rows (configurations) needed for ``ratio`` times as many residuals as free parameters."""
-    return max(1, math.ceil(ratio * n_free_parameters / max(residuals_per_row, 1)))
+def minimum_rows(n_free_parameters: int, residuals_per_row: float, ratio: float = MINIMUM_RATIO) -> int:
+    """Rows (configurations) needed for ``ratio`` times as many residuals as free parameters (a pair's row: 1/2)."""
+    return max(1, math.ceil(ratio * n_free_parameters / max(residuals_per_row, 1e-300)))
 
 
 def check_enough_configurations(
@@ -140,7 +141,9 @@ def _n_free(result: Any) -> int:
     return int(result.error_model.n_params)
 
 
-def _residuals_per_row(result: Any) -> int:
+def _residuals_per_row(result: Any) -> float:
+    if not result.identification.has_readings and result.problem is not None:  # 3 on a point, 1 on a plane, 1/2 a pair
+        return result.problem.n_residuals / max(len(result.identification), 1)
     return 6 if result.identification.has_orientation else 3
 
 
@@ -152,6 +155,21 @@ def _nominal_points(result: Any) -> np.ndarray:
     targets = np.asarray(mset.targets, dtype=int)
     local = points[np.clip(targets, 0, len(points) - 1)] if len(points) else np.zeros((len(mset), 3))
     return np.einsum("nij,nj->ni", T[:, :3, :3], local) + T[:, :3, 3]
+
+
+def tail_factor(dimension: int) -> float:
+    """The heavy-tail factor for items of ``dimension`` components: :data:`HEAVY_TAIL_FACTOR` from 3 up.
+
+    Below 3 (a touch probe's distance to a plane or sphere, a ball-bar pair) the norm of Gaussian
+    noise spreads wider about its median; the factor then gives the same tail probability as
+    :data:`HEAVY_TAIL_FACTOR` does for a 3-component item (chi distributions): 10.6 for one.
+    """
+    if dimension >= 3:
+        return HEAVY_TAIL_FACTOR
+    import scipy.stats  # here, not at import: `import pincal` leaves scipy.linalg unloaded (tests/test_threads.py)
+
+    tail = scipy.stats.chi(3).sf(HEAVY_TAIL_FACTOR * scipy.stats.chi(3).median())
+    return float(scipy.stats.chi(dimension).isf(tail) / scipy.stats.chi(dimension).median())
 
 
 def _count(n: int, noun: str) -> str:
@@ -209,7 +227,7 @@ def _scale_mismatch(result: Any) -> list[Diagnostic]:
     if len(result.identification) < 3 or not reads_tool_points(result):
         return []
     predicted = _spread(_nominal_points(result))
-    measured = _spread(result.identification.positions)
+    measured = _spread(result.identification.readings)
     if not (predicted > 0 and math.isfinite(measured)):
         return []
     ratio = measured / predicted
@@ -238,9 +256,9 @@ def _other_frame(result: Any) -> list[Diagnostic]:
 
     before = result.identification_before.acpe_mm
     if result.frame != "base" or not before > MAX_LENGTH_ERROR_M * 1e3 or len(result.identification) < 3:
-        return []
+        return []  # (rows without a reading have their own frames: "probe", "ball-bar")
     nominal = _nominal_points(result)
-    measured = result.identification.positions
+    measured = result.identification.readings
     try:
         X = kabsch(nominal, measured)
     except InputError:
@@ -271,7 +289,12 @@ def _heavy_tails(result: Any) -> list[Diagnostic]:
     median = float(np.median(norms))
     if not median > 0:
         return []
-    far = np.flatnonzero(norms > HEAVY_TAIL_FACTOR * median)
+    sizes = np.diff(result.problem.kind.layout.item_offsets)
+    far = np.zeros(len(norms), dtype=bool)
+    for d in np.unique(sizes):  # items of one dimension against their own median (a plane's 1, a pivot's 3)
+        group = sizes == d
+        far[group] = norms[group] > tail_factor(int(d)) * float(np.median(norms[group]))
+    far = np.flatnonzero(far)
     if far.size == 0:
         return []
     dp, _ = result.problem.errors(result.full_parameters)
@@ -289,7 +312,8 @@ def _heavy_tails(result: Any) -> list[Diagnostic]:
         Diagnostic(
             code="heavy-tails",
             message=(
-                f"{far.size} of {len(norms)} identification rows have residuals more than {HEAVY_TAIL_FACTOR:g} "
+                f"{far.size} of {len(norms)} identification rows have residuals more than "
+                f"{' or '.join(f'{tail_factor(int(d)):.3g}' for d in np.unique(sizes)[::-1])} "
                 "times the median: gross errors that pull the fit"
             ),
             evidence=f"median position error {float(np.median(pos_mm)):.3g} mm; {shown}{more}",

@@ -178,6 +178,10 @@ class IdentificationResult:
         kind_state: the measurement kind's fitted quantities by name (``MeasurementKind.state``,
             SI: a tracker frame, reflector points, a sensor's mounting, fixed targets); empty
             when unknown.
+        gauge: which directions (base frame, scale) the data leave unobservable and how they
+            were fixed (:class:`~pincal.identification.gauge.Gauge`), or None.
+        features: the fitted features of rows without a reading, by label (kind, geometry in the
+            base frame, radius or length, rows), or None.
     """
 
     model: PoeModel
@@ -212,6 +216,8 @@ class IdentificationResult:
     prior: Any = None
     urdf: UrdfModel | None = None
     kind_state: dict[str, Any] = field(default_factory=dict)
+    gauge: Any = None
+    features: dict[str, Any] | None = None
 
     # ------------------------------------------------------------------ layouts
     def paper_table(self) -> Array:
@@ -302,6 +308,8 @@ class IdentificationResult:
             "warnings": [w.to_dict() for w in self.warnings],
             "compliance": _compliance_report(self.model),
             "urdf": None if self.urdf is None else self.urdf.to_dict(),
+            "gauge": None if self.gauge is None else self.gauge.to_dict(),
+            "features": self.features,
         }
 
     def _uncertainty_report(self) -> dict[str, Any] | None:
@@ -359,6 +367,8 @@ class IdentificationResult:
             after = self.validation_after if self.validation_after is not None else self.identification_after
             before = self.validation_before if self.validation_before is not None else self.identification_before
             footer += "\n" + self.urdf.summary(after, before, where)
+        if self.gauge is not None and self.gauge.describe():
+            footer += "\n" + self.gauge.describe()
         text = format_table(headers, rows, title=title) + "\n" + footer
         if self.warnings:
             text += "\n" + format_warnings(self.warnings)

@@ -108,7 +108,8 @@ def _pose_errors_figure(
     rows = 2 if before[1] is not None else 1
     layout = FixedLayout(9.0, 2.6 * rows + 1.35, rows=rows, left=0.95, right=1.35, top=0.4, bottom=0.95, hgap=0.3)
     fig, axes = layout.figure()
-    index = np.arange(1, len(mset) + 1)
+    n_items = len(before[0])  # a row, or a ball-bar pair's two rows
+    index = np.arange(1, n_items + 1)
     for k, ax in enumerate(axes[:, 0]):
         ylabel, unit = _QUANTITIES[k]
         shown = []
@@ -123,13 +124,14 @@ def _pose_errors_figure(
                     fontsize=8, color=colour)  # fmt: skip
         log_ticks(ax, "y", np.concatenate(shown))
         ax.set_ylabel(ylabel + ", log scale")
-        ax.set_xlim(0, len(mset) + 1)
+        ax.set_xlim(0, n_items + 1)
         ax.xaxis.set_major_locator(MaxNLocator(integer=True, nbins=6))
         ax.grid(alpha=0.3, axis="y")
         place_labels(fig, ax)
         if k < rows - 1:
             ax.tick_params(labelbottom=False)
-    axes[-1, 0].set_xlabel(f"row of the {name} set (1 to {len(mset)}, in file order)")
+    what = "row" if n_items == len(mset) else "item (a row, or a ball-bar pair)"
+    axes[-1, 0].set_xlabel(f"{what} of the {name} set (1 to {n_items}, in file order)")
     axes_title(axes[0, 0], f"Errors per pose, {_label(mset, name)}", fontsize=10)
     legend_below(fig, _pose_styles(result))
     return save_figure(fig, path)
@@ -217,6 +219,8 @@ def _workspace_figure(
     shown, entries = [], []
     for name, mset, (before, after) in sets:
         distance = np.linalg.norm(result.model.forward(mset.joints)[:, :3, 3], axis=1)
+        items = result.problem.held_out(mset).target.kind.layout.item_rows[:, 0]  # a pair: at its first row
+        distance = distance[items]
         for errors, colour, model in (
             (before[0], NOMINAL_COLOUR, "nominal"),
             (after[0], CALIBRATED_COLOUR, "calibrated"),

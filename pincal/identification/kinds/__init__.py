@@ -4,7 +4,9 @@
 - :class:`TrackerFrame` (``frame="tracker"``): the same in a tracker's own frame, its placement
   estimated;
 - :class:`HandSensor` (``frame="hand"``): fixed targets read by a sensor on the tool, its
-  mounting and the targets estimated.
+  mounting and the targets estimated;
+- :class:`TouchProbe` (``frame="probe"``): rows without a reading, a tool point on fixed points,
+  spheres and planes and ball-bar pairs; :class:`BallBar` (``frame="ball-bar"``): pairs only.
 
 :func:`make_kind` builds the kind a ``frame`` names; a new kind is a new module here and a line
 in :data:`KINDS`.
@@ -15,16 +17,25 @@ from __future__ import annotations
 from typing import Any
 
 from pincal.exceptions import InputError
+from pincal.identification.kinds.ball_bar import BallBar
 from pincal.identification.kinds.base import ChainTerm, KindLayout, Linearisation, MeasurementKind, ResidualBlock
 from pincal.identification.kinds.fixed_frame import BaseFrame, TrackerFrame
 from pincal.identification.kinds.hand import HandSensor
+from pincal.identification.kinds.probe import TouchProbe
 from pincal.measurements.sets import MeasurementSet
 
 #: The kind of each ``frame``.
-KINDS: dict[str, type[MeasurementKind]] = {"base": BaseFrame, "tracker": TrackerFrame, "hand": HandSensor}
+KINDS: dict[str, type[MeasurementKind]] = {
+    "base": BaseFrame,
+    "tracker": TrackerFrame,
+    "hand": HandSensor,
+    "probe": TouchProbe,
+    "ball-bar": BallBar,
+}
 
 __all__ = [
     "KINDS",
+    "BallBar",
     "BaseFrame",
     "ChainTerm",
     "HandSensor",
@@ -32,6 +43,7 @@ __all__ = [
     "Linearisation",
     "MeasurementKind",
     "ResidualBlock",
+    "TouchProbe",
     "TrackerFrame",
     "make_kind",
 ]

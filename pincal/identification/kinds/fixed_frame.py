@@ -70,6 +70,11 @@ class BaseFrame(MeasurementKind):
         target_labels: tuple[str, ...] | None = None,
     ) -> None:
         super().__init__(measurements)
+        if not measurements.has_readings:
+            raise InputError(
+                f"{measurements.source}: rows without a reading (touch probe, ball bar) have no point to measure in "
+                f"the {self.name} frame: use frame 'probe' (--frame probe), or 'ball-bar' for pairs only"
+            )
         #: Labels of the targets whose points the parameters hold, in order.
         self.target_labels: tuple[str, ...] = (
             measurements.used_labels if target_labels is None else tuple(target_labels)
@@ -150,7 +155,7 @@ class BaseFrame(MeasurementKind):
         """``dp (..., N, 3)`` [m] and ``dphi (..., N, 3)`` [rad] (None without orientation)."""
         y, R = self._predict(T, np.asarray(nu, dtype=float))
         m = self.measurements
-        dp = m.positions - y
+        dp = m.readings - y
         if m.rotations is None:
             return dp, None
         return dp, lie.log3(m.rotations @ np.swapaxes(R, -1, -2))
@@ -177,7 +182,7 @@ class BaseFrame(MeasurementKind):
             y = [Xs[a][0] * y[0] + Xs[a][1] * y[1] + Xs[a][2] * y[2] + Xs[a][3] for a in range(3)]
             R = [[Xs[a][0] * R[0][b] + Xs[a][1] * R[1][b] + Xs[a][2] * R[2][b] for b in range(3)] for a in range(3)]
         m = self.measurements
-        position = np.sqrt(sum((m.positions[:, a] - y[a]) ** 2 for a in range(3)))
+        position = np.sqrt(sum((m.readings[:, a] - y[a]) ** 2 for a in range(3)))
         if m.rotations is None:
             return position, None
         Rm = self._rotations_soa
