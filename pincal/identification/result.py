@@ -275,6 +275,7 @@ class IdentificationResult:
             "observability": self.observability.to_dict(),
             "frame": self.frame,
             "kind_state": json_ready(self.kind_state),
+            "kind_state_nominal": json_ready(self._nominal_kind_state()),
             "fixed_parameters": list(self.fixed_parameters),
             "target_labels": list(self.target_labels),
             "target_points_m": None if self.tool_points is None else self.tool_points.tolist(),
@@ -303,6 +304,12 @@ class IdentificationResult:
             "compliance": _compliance_report(self.model),
             "urdf": None if self.urdf is None else self.urdf.to_dict(),
         }
+
+    def _nominal_kind_state(self) -> dict[str, Any] | None:
+        """The kind's quantities fitted with the nominal kinematics (the "before" model), or None when unknown."""
+        if self.problem is None or self.nominal_parameters is None:
+            return None
+        return self.problem.state(self.nominal_parameters)
 
     def _uncertainty_report(self) -> dict[str, Any] | None:
         """The report's ``"uncertainty"``: the parameters' standard deviations, or what a kept nominal model is."""

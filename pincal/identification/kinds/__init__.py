@@ -6,6 +6,9 @@
 - :class:`HandSensor` (``frame="hand"``): fixed targets read by a sensor on the tool, its
   mounting and the targets estimated.
 
+Each also says what the view draws (:class:`Drawing`, :mod:`.drawing`) and gives simulated rows
+at candidate configurations for choosing poses (:class:`CandidateRows`).
+
 :func:`make_kind` builds the kind a ``frame`` names; a new kind is a new module here and a line
 in :data:`KINDS`.
 """
@@ -15,7 +18,15 @@ from __future__ import annotations
 from typing import Any
 
 from pincal.exceptions import InputError
-from pincal.identification.kinds.base import ChainTerm, KindLayout, Linearisation, MeasurementKind, ResidualBlock
+from pincal.identification.kinds.base import (
+    CandidateRows,
+    ChainTerm,
+    KindLayout,
+    Linearisation,
+    MeasurementKind,
+    ResidualBlock,
+)
+from pincal.identification.kinds.drawing import Drawing, Feature
 from pincal.identification.kinds.fixed_frame import BaseFrame, TrackerFrame
 from pincal.identification.kinds.hand import HandSensor
 from pincal.measurements.sets import MeasurementSet
@@ -26,7 +37,10 @@ KINDS: dict[str, type[MeasurementKind]] = {"base": BaseFrame, "tracker": Tracker
 __all__ = [
     "KINDS",
     "BaseFrame",
+    "CandidateRows",
     "ChainTerm",
+    "Drawing",
+    "Feature",
     "HandSensor",
     "KindLayout",
     "Linearisation",

@@ -17,7 +17,13 @@ probes. A kind provides:
   nuisance parameters;
 - the *gauge*: whether the data fix the base frame and the length scale (:attr:`fixes_base`,
   :attr:`fixes_scale`), and how the nuisance parameters change when the base frame is moved
-  (:meth:`rebase`), so that a solution can be re-expressed nearest the nominal base.
+  (:meth:`rebase`), so that a solution can be re-expressed nearest the nominal base;
+- what the view draws (:meth:`drawing`: fixed features, predicted and expected points,
+  :mod:`.drawing`) and the kind rebuilt from its fitted quantities (:meth:`from_state`, the
+  inverse of :meth:`state`: a result folder's ``report.json`` ``kind_state``);
+- for choosing poses, noise-free rows at candidate configurations (:meth:`candidate_rows`) and,
+  where random configurations would not do (a sensor must see its target), candidates of its own
+  (:meth:`candidate_configurations`).
 
 Residuals come in *items*: one per row for most kinds (a reflector reading, a pose), one per pair
 of rows for a ball bar. Item ``m`` owns the residual components
@@ -28,16 +34,18 @@ holds out items together with every other item that reads one of their configura
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
 
 from pincal.exceptions import InputError
+from pincal.identification.kinds.drawing import Drawing
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
 from pincal.measurements.sets import MeasurementSet
+from pincal.measurements.simulation import configurations_in_box
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,6 +145,39 @@ class KindLayout:
             component_angles=np.tile(np.asarray(angles, dtype=bool), n_rows),
             item_weights=np.ones(n_rows) if weights is None else np.asarray(weights, dtype=float),
         )
+
+
+def state_array(state: Mapping[str, Any], key: str, shape: tuple[int, ...]) -> Array:
+    """``state[key]`` as a float array of ``shape`` (-1: any length), checked (:meth:`MeasurementKind.from_state`).
+
+    Raises:
+        InputError: missing, not numbers, not finite or of another shape (``kind_state.<key>`` named).
+    """
+    if key not in state or state[key] is None:
+        raise InputError(f"kind_state.{key}: missing")
+    try:
+        array = np.array(state[key], dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"kind_state.{key}: expected numbers ({exc})") from exc
+    fits = array.ndim == len(shape) and all(s in (-1, a) for s, a in zip(shape, array.shape, strict=True))
+    if not fits or not np.all(np.isfinite(array)):
+        wanted = "(" + ", ".join("K" if s == -1 else str(s) for s in shape) + ")"
+        raise InputError(f"kind_state.{key}: expected finite numbers of shape {wanted}, got {array.shape}")
+    return array
+
+
+@dataclass(frozen=True, eq=False)
+class CandidateRows:
+    """Noise-free rows of a kind at candidate configurations, predicted by the nominal model (SIMULATED).
+
+    Attributes:
+        kind: the kind on those rows; its zero nuisance vector is the simulated truth (a started kind).
+        item_candidate: ``(M,)`` the candidate configuration (index into those given) each item
+            belongs to; a candidate no item belongs to is one the kind cannot measure there.
+    """
+
+    kind: MeasurementKind
+    item_candidate: np.ndarray
 
 
 class MeasurementKind(ABC):
@@ -297,3 +338,79 @@ class MeasurementKind(ABC):
     def describe(self) -> str:
         """One line: what the rows measure."""
         return self.name
+
+    # ------------------------------------------------------------------ drawing
+    @classmethod
+    def from_state(cls, measurements: MeasurementSet, state: Mapping[str, Any]) -> MeasurementKind:
+        """The kind on ``measurements`` whose zero nuisance vector holds ``state`` (the inverse of :meth:`state`).
+
+        ``state`` as :meth:`state` returns it, or as ``report.json`` ``kind_state`` holds it
+        (lists for arrays): the view draws a result folder's rows with it.
+
+        Raises:
+            InputError: a quantity missing or of the wrong shape (named).
+            NotImplementedError: a kind that cannot be rebuilt yet.
+        """
+        raise NotImplementedError(f"frame {cls.name!r} cannot be rebuilt from its fitted quantities yet")
+
+    def drawing(self, T: Array, nu: Array) -> Drawing:
+        """What the rows look like at tool poses ``(N, 4, 4)`` and nuisance ``(n_nu,)`` (:mod:`.drawing`, base frame).
+
+        Raises:
+            NotImplementedError: a kind the view cannot draw yet.
+        """
+        raise NotImplementedError(f"frame {self.name!r} has no drawing yet")
+
+    # ------------------------------------------------------------------ choosing poses
+    @classmethod
+    def candidate_options(cls) -> tuple[str, ...]:
+        """The options of :meth:`candidate_rows` and :meth:`candidate_configurations` this kind takes."""
+        return ()
+
+    @classmethod
+    def candidate_settings(cls, **options: Any) -> dict[str, Any]:
+        """The options this kind takes (:meth:`candidate_options`); the others must be None (or False).
+
+        Raises:
+            InputError: an option this kind does not take.
+        """
+        taken = cls.candidate_options()
+        extra = [n for n, v in options.items() if n not in taken and v is not None and v is not False]
+        if extra:
+            raise InputError(
+                f"frame {cls.name!r} plans with no {', '.join(extra)} (it takes {', '.join(taken) or 'none'})"
+            )
+        return {name: value for name, value in options.items() if name in taken}
+
+    @classmethod
+    def candidate_rows(cls, nominal: PoeModel, Q: Array, **options: Any) -> CandidateRows:
+        """Noise-free rows at candidate configurations ``Q`` ``(M, n)``, as the nominal model predicts them.
+
+        Options as :meth:`candidate_options` names them (e.g. the targets a sensor must see).
+
+        Raises:
+            NotImplementedError: a kind that cannot plan poses yet.
+        """
+        raise NotImplementedError(f"frame {cls.name!r} cannot choose poses yet")
+
+    @classmethod
+    def candidate_configurations(
+        cls,
+        nominal: PoeModel,
+        n: int,
+        rng: np.random.Generator,
+        workspace: tuple[Array, Array] | None = None,
+        joint_bounds: tuple[Array, Array] | None = None,
+        **options: Any,
+    ) -> Array:
+        """``(n, n_joints)`` candidate configurations; default random inside the joint limits and the workspace box.
+
+        Args:
+            nominal: the nominal model.
+            n: how many.
+            rng: the random generator.
+            workspace: ``(lower, upper)`` box [m] of the tool origin in the base frame, or None.
+            joint_bounds: ``(lower, upper)`` joint ranges, or None for the model's limits.
+            **options: as :meth:`candidate_rows`.
+        """
+        return configurations_in_box(nominal, n, rng, workspace, joint_bounds)

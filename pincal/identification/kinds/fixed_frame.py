@@ -22,6 +22,7 @@ and :math:`d\,\delta\phi = -J_r^{-1}(\delta\phi) R_X\, d\omega`.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -29,7 +30,16 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from pincal.exceptions import InputError
-from pincal.identification.kinds.base import ChainTerm, KindLayout, Linearisation, MeasurementKind, ResidualBlock
+from pincal.identification.kinds.base import (
+    CandidateRows,
+    ChainTerm,
+    KindLayout,
+    Linearisation,
+    MeasurementKind,
+    ResidualBlock,
+    state_array,
+)
+from pincal.identification.kinds.drawing import Drawing
 from pincal.identification.tracker import initial_registration, point_estimates
 from pincal.kinematics import lie
 from pincal.kinematics.lie import Array
@@ -239,6 +249,74 @@ class BaseFrame(MeasurementKind):
         what = "poses" if self.measurements.has_orientation else "points"
         return f"tool {what} measured in the robot's base frame"
 
+    # ------------------------------------------------------------------ drawing, choosing poses
+    @classmethod
+    def from_state(cls, measurements: MeasurementSet, state: Mapping[str, Any]) -> BaseFrame:
+        """The kind with the state's ``tool_points`` (not estimated; missing: the tool origin) and ``target_labels``."""
+        labels = tuple(str(label) for label in state.get("target_labels") or measurements.used_labels)
+        points = np.zeros((len(labels), 3))
+        if state.get("tool_points") is not None:
+            points = state_array(state, "tool_points", (len(labels), 3))
+        return cls._on_rows(measurements, points, False, labels, state)
+
+    @classmethod
+    def _on_rows(
+        cls,
+        measurements: MeasurementSet,
+        points: Array,
+        estimate: bool,
+        labels: tuple[str, ...] | None,
+        state: Mapping[str, Any],
+    ) -> BaseFrame:
+        return BaseFrame(measurements, points, estimate, labels)
+
+    def drawing(self, T: Array, nu: Array) -> Drawing:
+        """Each row's predicted tool point against its measured point, both in the base frame (no fixed feature)."""
+        nu = np.asarray(nu, dtype=float)
+        predicted = lie.act(T, self.points(nu)[self._targets])
+        X = self.frame(nu)
+        measured = self.measurements.positions
+        if X is not None:
+            measured = lie.act(lie.inverse(X), measured)
+        return Drawing(predicted, measured, np.arange(len(self.measurements)))
+
+    @classmethod
+    def candidate_options(cls) -> tuple[str, ...]:
+        """``orientation`` (full poses, default True) and ``tool_points`` (``(K, 3)`` [m], default the tool origin)."""
+        return ("orientation", "tool_points")
+
+    @classmethod
+    def candidate_rows(
+        cls,
+        nominal: PoeModel,
+        Q: Array,
+        orientation: bool | None = True,
+        tool_points: ArrayLike | None = None,
+        **others: Any,
+    ) -> CandidateRows:
+        """One row per candidate and reflector, as the nominal model predicts it.
+
+        As :func:`pincal.calibrate` does, position-only rows estimate the reflector points.
+        ``others`` must be None (:meth:`candidate_settings`).
+        """
+        cls.candidate_settings(**others)
+        orientation = orientation is not False
+        points = np.zeros((1, 3)) if tool_points is None else np.asarray(tool_points, dtype=float).reshape(-1, 3)
+        K = len(points)
+        T = np.repeat(nominal.forward(Q), K, axis=0)
+        targets = np.tile(np.arange(K), len(Q))
+        positions = lie.act(T, points[targets])
+        mset = MeasurementSet(
+            np.repeat(Q, K, axis=0),
+            positions,
+            T[:, :3, :3] if orientation else None,
+            targets=targets,
+            joint_names=nominal.joint_names,
+            source="simulated: noise-free readings of the nominal model at candidate configurations",
+        )
+        kind = cls._on_rows(mset, points, not orientation, None, {"tracker": np.eye(4)})
+        return CandidateRows(kind, np.repeat(np.arange(len(Q)), K))
+
 
 class TrackerFrame(BaseFrame):
     """Tool points (and orientations) measured in a tracker's own frame, whose placement is estimated.
@@ -322,3 +400,15 @@ class TrackerFrame(BaseFrame):
         """What the rows measure."""
         what = "poses" if self.measurements.has_orientation else "points"
         return f"tool {what} measured in a tracker's frame (its placement estimated)"
+
+    @classmethod
+    def _on_rows(
+        cls,
+        measurements: MeasurementSet,
+        points: Array,
+        estimate: bool,
+        labels: tuple[str, ...] | None,
+        state: Mapping[str, Any],
+    ) -> TrackerFrame:
+        """The kind with the state's ``tracker`` (4x4 tracker-from-base) as its registered start."""
+        return TrackerFrame(measurements, points, estimate, labels, state_array(state, "tracker", (4, 4)))

@@ -35,6 +35,7 @@ mounting a place first, so that the tool transform stays nominal and the mountin
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -43,7 +44,17 @@ from numpy.typing import ArrayLike
 
 from pincal.exceptions import InputError
 from pincal.identification.hand_eye import hand_eye_start, target_means
-from pincal.identification.kinds.base import ChainTerm, KindLayout, Linearisation, MeasurementKind, ResidualBlock
+from pincal.identification.kinds.base import (
+    CandidateRows,
+    ChainTerm,
+    KindLayout,
+    Linearisation,
+    MeasurementKind,
+    ResidualBlock,
+    state_array,
+)
+from pincal.identification.kinds.drawing import Drawing, Feature
+from pincal.identification.sensor_poses import candidate_readings, plan_sensor_views
 from pincal.kinematics import lie
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
@@ -346,3 +357,77 @@ class HandSensor(MeasurementKind):
         """What the rows measure."""
         what = "poses" if self.measurements.has_orientation else "positions"
         return f"fixed targets' {what} read by a sensor on the tool (its mounting and the targets estimated)"
+
+    # ------------------------------------------------------------------ drawing, choosing poses
+    @classmethod
+    def from_state(cls, measurements: MeasurementSet, state: Mapping[str, Any]) -> HandSensor:
+        """The kind started at the state's ``sensor_pose``, ``target_positions`` (and ``target_rotations``)."""
+        labels = tuple(str(label) for label in state.get("target_labels") or measurements.used_labels)
+        targets = np.tile(np.eye(4), (len(labels), 1, 1))
+        targets[:, :3, 3] = state_array(state, "target_positions", (len(labels), 3))
+        rotations = state.get("target_rotations") is not None
+        if rotations:
+            targets[:, :3, :3] = state_array(state, "target_rotations", (len(labels), 3, 3))
+        mount = state_array(state, "sensor_pose", (4, 4))
+        return cls(measurements, mount, labels, targets, rotations)
+
+    def drawing(self, T: Array, nu: Array) -> Drawing:
+        """Where the model puts each reading, :math:`S_j y_j`, against its target's centre; the targets as points."""
+        nu = np.asarray(nu, dtype=float)
+        predicted = lie.act(T @ self.mount(nu), self.measurements.positions)
+        centres = self.target_positions(nu)
+        features = tuple(Feature(label, "point", centres[k]) for k, label in enumerate(self.target_labels))
+        return Drawing(
+            predicted,
+            centres[self._index],
+            np.arange(len(self.measurements)),
+            features,
+            self._index.copy(),
+            expected_label="target",
+            expected_name="target centre (fitted)",
+            predicted_name="predicted target position (the reading placed by the model)",
+        )
+
+    @classmethod
+    def candidate_options(cls) -> tuple[str, ...]:
+        """``targets`` ``(K, 3)`` [m] (base frame), ``sensor_pose`` (4x4 [m]), ``range_m`` [m], ``orientation``."""
+        return ("targets", "sensor_pose", "range_m", "orientation")
+
+    @classmethod
+    def candidate_rows(
+        cls,
+        nominal: PoeModel,
+        Q: Array,
+        targets: ArrayLike | None = None,
+        sensor_pose: ArrayLike | pin.SE3 | None = None,
+        range_m: float | None = None,
+        orientation: bool | None = True,
+        **others: Any,
+    ) -> CandidateRows:
+        """A row per candidate and target it sees (:func:`~pincal.identification.sensor_poses.candidate_readings`).
+
+        ``others`` must be None (:meth:`candidate_settings`).
+        """
+        cls.candidate_settings(**others)
+        mount = np.eye(4) if sensor_pose is None else as_transform(sensor_pose)
+        rows, poses, candidate = candidate_readings(nominal, Q, targets, mount, range_m, orientation is not False)
+        return CandidateRows(cls(rows, mount, rows.target_labels, poses, orientation is not False), candidate)
+
+    @classmethod
+    def candidate_configurations(
+        cls,
+        nominal: PoeModel,
+        n: int,
+        rng: np.random.Generator,
+        workspace: tuple[Array, Array] | None = None,
+        joint_bounds: tuple[Array, Array] | None = None,
+        targets: ArrayLike | None = None,
+        sensor_pose: ArrayLike | pin.SE3 | None = None,
+        range_m: float | None = None,
+        orientation: bool | None = True,
+        **others: Any,
+    ) -> Array:
+        """Views of the targets from every side the arm reaches (:mod:`pincal.identification.sensor_poses`)."""
+        cls.candidate_settings(**others)
+        mount = np.eye(4) if sensor_pose is None else as_transform(sensor_pose)
+        return plan_sensor_views(nominal, targets, mount, n, rng, range_m, workspace, joint_bounds)

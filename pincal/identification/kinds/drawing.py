@@ -1,0 +1,172 @@
+r"""What a kind's rows look like: fixed features and, per item, predicted points against expected ones.
+
+:meth:`MeasurementKind.drawing <pincal.identification.kinds.base.MeasurementKind.drawing>` turns
+tool poses and nuisance parameters into a :class:`Drawing`, in the robot's base frame [m]:
+
+- the *fixed features* the rows measure (:class:`Feature`): a point (a target a sensor reads, a
+  pivot a probe touches), a sphere of known radius, a plane (with the extent to draw it over);
+  none for rows measured in a fixed frame;
+- per item one or more *predicted points* (where the model puts the tool point, or the reading)
+  and, for each, where the measurement says it should be (*expected*): the measured point; the
+  target's centre; the nearest point of a sphere or a plane. The distance between the two is the
+  item's position error (the length of :meth:`MeasurementKind.errors`' vector).
+
+The view (:mod:`pincal.view`) and the plots draw any kind from its drawing alone, without asking
+which kind it is; :meth:`Drawing.feature_rms_m` is the spread of the predicted points about each
+feature. :func:`model_drawing` draws one model's identification and validation rows together.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from pincal.kinematics import lie
+from pincal.kinematics.lie import Array
+from pincal.kinematics.poe import PoeModel
+from pincal.measurements.sets import MeasurementSet
+
+if TYPE_CHECKING:  # the kinds import this module for the hook's return type
+    from pincal.identification.kinds.base import MeasurementKind
+
+#: The shapes a :class:`Feature` can have.
+SHAPES = ("point", "sphere", "plane")
+
+
+@dataclass(frozen=True, eq=False)
+class Feature:
+    """A fixed feature the rows measure, in the frame of the drawing [m].
+
+    Attributes:
+        label: the rows' label of it (their ``target`` column).
+        shape: ``"point"``, ``"sphere"`` or ``"plane"``.
+        centre: ``(3,)`` the point, the sphere's centre, or the centre of the plane's drawn square [m].
+        radius: the sphere's radius [m]; 0 for a point or a plane.
+        normal: ``(3,)`` the plane's unit normal; zeros for a point or a sphere.
+        extent: half the side of the plane's drawn square [m]; 0 for a point or a sphere.
+    """
+
+    label: str
+    shape: str
+    centre: Array
+    radius: float = 0.0
+    normal: Array = field(default_factory=lambda: np.zeros(3))
+    extent: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.shape not in SHAPES:
+            raise ValueError(f"feature {self.label!r}: shape {self.shape!r} is not one of {', '.join(SHAPES)}")
+
+    def moved(self, X: Array) -> Feature:
+        """The feature in another frame: ``X`` ``(4, 4)`` maps this frame's points to the other's."""
+        return replace(self, centre=lie.act(X, self.centre), normal=X[:3, :3] @ self.normal)
+
+
+@dataclass(frozen=True, eq=False)
+class Drawing:
+    """Fixed features and the predicted and expected points of every item, in the frame of the drawing [m].
+
+    Attributes:
+        predicted: ``(P, 3)`` where the model puts each point (a tool point, a reading) [m].
+        expected: ``(P, 3)`` where the measurement says it should be [m].
+        rows: ``(P,)`` the row each point belongs to (its configuration).
+        features: the fixed features (empty for rows measured in a fixed frame).
+        feature_of: ``(P,)`` index into ``features`` of each point's feature, -1 for none.
+        expected_label: a short label of the expected points (``"measured"``, ``"target"``).
+        expected_name: what the expected points are, for legends (``"measured point"``).
+        predicted_name: what the predicted points are, for legends.
+    """
+
+    predicted: Array
+    expected: Array
+    rows: np.ndarray
+    features: tuple[Feature, ...] = ()
+    feature_of: np.ndarray | None = None
+    expected_label: str = "measured"
+    expected_name: str = "measured point"
+    predicted_name: str = "the model's prediction"
+
+    def __post_init__(self) -> None:
+        if self.feature_of is None:
+            object.__setattr__(self, "feature_of", np.full(len(self.predicted), -1, dtype=int))
+
+    @property
+    def n_points(self) -> int:
+        """Number of drawn points (one per row for the kinds whose items read one row)."""
+        return len(self.predicted)
+
+    @property
+    def features_of(self) -> np.ndarray:
+        """``(P,)`` the feature index of each point (-1 for none)."""
+        assert self.feature_of is not None
+        return self.feature_of
+
+    def errors_m(self) -> Array:
+        """``(P,)`` distance of each predicted point to where it should be [m]."""
+        return np.linalg.norm(self.predicted - self.expected, axis=1)
+
+    def feature_rms_m(self) -> Array:
+        """``(F,)`` per feature, the RMS distance of its predicted points to where they should be [m] (nan: none)."""
+        errors = self.errors_m()
+        out = np.full(len(self.features), np.nan)
+        for f in range(len(self.features)):
+            mine = errors[self.features_of == f]
+            if len(mine):
+                out[f] = float(np.sqrt(np.mean(mine**2)))
+        return out
+
+    def moved(self, X: Array) -> Drawing:
+        """The drawing in another frame: ``X`` ``(4, 4)`` maps this frame's points to the other's."""
+        return replace(
+            self,
+            predicted=lie.act(X, self.predicted),
+            expected=lie.act(X, self.expected),
+            features=tuple(f.moved(X) for f in self.features),
+        )
+
+    def joined(self, other: Drawing, row_offset: int) -> Drawing:
+        """This drawing and ``other`` (whose rows follow, from ``row_offset``); features merged by label."""
+        labels = [f.label for f in self.features]
+        features = list(self.features)
+        index = np.empty(len(other.features), dtype=int)
+        for k, feature in enumerate(other.features):
+            if feature.label not in labels:
+                labels.append(feature.label)
+                features.append(feature)
+            index[k] = labels.index(feature.label)
+        theirs = np.full(other.n_points, -1, dtype=int)
+        marked = other.features_of >= 0
+        theirs[marked] = index[other.features_of[marked]]
+        return replace(
+            self,
+            predicted=np.vstack([self.predicted, other.predicted]),
+            expected=np.vstack([self.expected, other.expected]),
+            rows=np.concatenate([self.rows, np.asarray(other.rows) + row_offset]),
+            features=tuple(features),
+            feature_of=np.concatenate([self.features_of, theirs]).astype(int),
+        )
+
+
+def model_drawing(kind: MeasurementKind, nu: Array, poe: PoeModel, validation: MeasurementSet | None = None) -> Drawing:
+    """One model's drawing of a kind's rows and, after them, of validation rows.
+
+    The validation rows are drawn as a calibration predicts them
+    (:class:`~pincal.identification.residuals.HeldOutRows`): the kind on those rows
+    (:meth:`~pincal.identification.kinds.base.MeasurementKind.for_validation`), its nuisance
+    carried over, what the identification never saw (a new target) fitted with the model held.
+
+    Args:
+        kind: the kind on the identification rows.
+        nu: its nuisance parameters (this model's fit; zeros for a kind made by ``from_state``).
+        poe: the model (``poe.forward`` of the rows' joints gives their tool poses).
+        validation: validation rows, or None.
+    """
+    rows = kind.measurements
+    drawing = kind.drawing(poe.forward(rows.joints), nu)
+    if validation is None:
+        return drawing
+    held = kind.for_validation(validation)
+    T = poe.forward(validation.joints)
+    return drawing.joined(held.drawing(T, kind.carry(nu, T, held)), len(rows))

@@ -1,0 +1,195 @@
+"""The kinds' hooks for the view and pose selection: drawings, rebuilding from the fitted state, candidate rows."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pincal import lie
+from pincal.exceptions import InputError
+from pincal.identification.kinds import KINDS, Drawing, Feature, HandSensor
+from pincal.identification.kinds.drawing import model_drawing
+from pincal.identification.result import json_ready
+from pincal.identification.sensor_poses import plan_sensor_views
+from pincal.measurements.simulation import random_truth
+
+MOUNT = lie.exp6(np.array([0.01, -0.02, 0.12, 0.2, -0.1, 1.5]))
+TARGETS = np.array([[0.35, 0.2, 0.1], [0.1, -0.4, 0.3]])
+
+#: Planning options of every kind (a kind added to KINDS must add its own here).
+OPTIONS = {
+    "base": {"tool_points": [[0.0, 0.0, 0.0], [0.03, 0.01, 0.05]]},
+    "tracker": {"orientation": False},
+    "hand": {"targets": TARGETS, "sensor_pose": MOUNT, "range_m": 0.05, "orientation": False},
+}
+
+
+@pytest.fixture(scope="module")
+def candidates():
+    """Views of two targets planned for a TX60 (nominal model)."""
+    from conftest import cached_poe
+
+    poe = cached_poe("tx60")
+    Q = HandSensor.candidate_configurations(
+        poe, 24, np.random.default_rng(0), targets=TARGETS, sensor_pose=MOUNT, range_m=0.03
+    )
+    return poe, Q
+
+
+def test_every_kind_has_planning_options_here():
+    """The table above names every kind, so that a new kind's hooks are tested too."""
+    assert set(OPTIONS) == set(KINDS)
+
+
+@pytest.mark.parametrize("frame", sorted(KINDS))
+def test_candidate_rows_are_the_nominal_models_readings(frame, candidates):
+    """Noise-free candidate rows have zero residuals at the kind's zero nuisance (the nominal model's truth)."""
+    poe, Q = candidates
+    rows = KINDS[frame].candidate_rows(poe, Q, **OPTIONS[frame])
+    kind = rows.kind
+    T = poe.forward(kind.measurements.joints)
+    np.testing.assert_allclose(kind.residuals(T, np.zeros(kind.n_params)), 0.0, atol=1e-12)
+    assert kind.measurements.is_simulated
+    items = kind.layout.item_rows[:, 0]
+    np.testing.assert_allclose(kind.measurements.joints[items], Q[rows.item_candidate], atol=0)
+
+
+@pytest.mark.parametrize("frame", sorted(KINDS))
+def test_from_state_rebuilds_the_kind_from_its_fitted_state(frame, candidates):
+    """from_state(state(nu)), also through JSON (report.json), predicts at zero nuisance what the kind does at nu."""
+    poe, Q = candidates
+    kind = KINDS[frame].candidate_rows(poe, Q, **OPTIONS[frame]).kind
+    nu = np.random.default_rng(1).normal(scale=1e-3, size=kind.n_params)
+    T = random_truth(poe, 2)[0].forward(kind.measurements.joints)
+    state = json.loads(json.dumps(json_ready(kind.state(nu))))
+    again = KINDS[frame].from_state(kind.measurements, state)
+    np.testing.assert_allclose(again.residuals(T, np.zeros(again.n_params)), kind.residuals(T, nu), atol=1e-12)
+
+
+@pytest.mark.parametrize("frame", sorted(KINDS))
+def test_drawing_distances_are_the_position_errors(frame, candidates):
+    """Each drawn point's predicted-to-expected distance is its item's position error; features hold their points."""
+    poe, Q = candidates
+    kind = KINDS[frame].candidate_rows(poe, Q, **OPTIONS[frame]).kind
+    nu = np.random.default_rng(3).normal(scale=1e-3, size=kind.n_params)
+    T = random_truth(poe, 4)[0].forward(kind.measurements.joints)
+    drawing = kind.drawing(T, nu)
+    dp, _ = kind.errors(T, nu)
+    assert drawing.n_points == len(dp) and np.all(drawing.errors_m() > 0)
+    np.testing.assert_allclose(drawing.errors_m(), np.linalg.norm(dp, axis=1), rtol=1e-12)
+    np.testing.assert_array_equal(drawing.rows, kind.layout.item_rows[:, 0])
+    for f, feature in enumerate(drawing.features):
+        np.testing.assert_allclose(
+            drawing.expected[drawing.features_of == f],
+            feature.centre[None].repeat(int(np.sum(drawing.features_of == f)), axis=0),
+            atol=1e-12,
+        )
+
+
+def test_hand_drawing_places_each_reading_and_draws_the_targets(candidates):
+    """Hand sensor: predicted = S_j y_j in the base frame, expected = its target's centre; the targets are points."""
+    poe, Q = candidates
+    kind = HandSensor.candidate_rows(poe, Q, **OPTIONS["hand"]).kind
+    nu = np.random.default_rng(5).normal(scale=1e-3, size=kind.n_params)
+    T = random_truth(poe, 6)[0].forward(kind.measurements.joints)
+    drawing = kind.drawing(T, nu)
+    S = T @ kind.mount(nu)
+    y = kind.measurements.positions
+    np.testing.assert_allclose(drawing.predicted, np.einsum("nij,nj->ni", S[:, :3, :3], y) + S[:, :3, 3], atol=1e-15)
+    centres = kind.target_positions(nu)
+    np.testing.assert_allclose(drawing.expected, centres[kind.measurements.targets], atol=0)
+    assert [(f.label, f.shape) for f in drawing.features] == [("T1", "point"), ("T2", "point")]
+    np.testing.assert_allclose(np.array([f.centre for f in drawing.features]), centres, atol=0)
+    np.testing.assert_allclose(drawing.predicted - drawing.expected, kind.errors(T, nu)[0], atol=1e-15)
+    assert drawing.expected_label == "target"
+
+
+def test_hand_candidates_see_their_targets_from_varied_sides(candidates):
+    """Planned views put a target within range of the sensor's origin, inside the limits, from many directions."""
+    poe, Q = candidates
+    assert len(Q) == 24 and np.all((Q >= poe.lower) & (Q <= poe.upper))
+    S = poe.forward(Q) @ MOUNT
+    which = np.arange(24) % 2  # the targets in turn
+    local = lie.act(lie.inverse(S), TARGETS[which])
+    assert np.linalg.norm(local, axis=1).max() <= 0.03 + 1e-9
+    view = S[:, :3, 2]  # the sensor's z axis in the base frame
+    for k in range(2):
+        axes = view[which == k]
+        assert np.linalg.norm(axes.mean(axis=0)) < 0.8  # not all from one side: unit vectors spread out
+    rows = HandSensor.candidate_rows(poe, Q, targets=TARGETS, sensor_pose=MOUNT, range_m=0.03)
+    seen = np.linalg.norm(lie.act(lie.inverse(S)[:, None], TARGETS[None]), axis=2) <= 0.03
+    assert len(rows.item_candidate) == seen.sum()  # a row per candidate and target in range, no more
+    box = (np.array([-1.0, -1.0, 0.15]), np.array([1.0, 1.0, 1.0]))  # about half the views put the tool lower
+    high = plan_sensor_views(poe, TARGETS[:1], MOUNT, 6, np.random.default_rng(7), 0.03, workspace=box)
+    assert len(high) == 6 and np.all(poe.forward(high)[:, 2, 3] >= 0.15)
+
+
+def test_hand_candidate_rows_refuse_what_they_cannot_use(candidates):
+    """No targets, a target out of every view, or an option the kind does not take: one clear error each."""
+    poe, Q = candidates
+    with pytest.raises(InputError, match="give each one's position in the base frame"):
+        HandSensor.candidate_rows(poe, Q)
+    with pytest.raises(InputError, match="none of the 24 candidates puts a target within 1 mm"):
+        HandSensor.candidate_rows(poe, Q, targets=[[3.0, 0.0, 0.0]], range_m=0.001)
+    with pytest.raises(InputError, match="frame 'hand' plans with no tool_points"):
+        HandSensor.candidate_rows(poe, Q, targets=TARGETS, tool_points=[[0, 0, 0]])
+    with pytest.raises(InputError, match="no configuration within the joint limits puts the sensor within 20 mm"):
+        plan_sensor_views(poe, [[5.0, 0.0, 0.0]], MOUNT, 3, np.random.default_rng(0))
+
+
+def test_from_state_names_what_is_missing(candidates):
+    """A kind_state without the targets, or with a wrongly shaped mounting, is refused naming the entry."""
+    poe, Q = candidates
+    kind = HandSensor.candidate_rows(poe, Q, **OPTIONS["hand"]).kind
+    state = json_ready(kind.state(np.zeros(kind.n_params)))
+    with pytest.raises(InputError, match=r"kind_state.target_positions: missing"):
+        HandSensor.from_state(kind.measurements, {**state, "target_positions": None})
+    with pytest.raises(InputError, match=r"kind_state.sensor_pose: expected finite numbers of shape \(4, 4\)"):
+        HandSensor.from_state(kind.measurements, {**state, "sensor_pose": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]})
+
+
+def test_validation_rows_of_a_new_target_draw_it_refitted(candidates):
+    """model_drawing: validation rows of a target identification never saw add it, at the mean of their placements."""
+    poe, Q = candidates
+    kind = HandSensor.candidate_rows(poe, Q, **OPTIONS["hand"]).kind
+    m = kind.measurements
+    first, second = np.flatnonzero(m.targets == 0), np.flatnonzero(m.targets == 1)
+    ident = HandSensor(m.subset(first), MOUNT, ("T1",), kind.targets0[:1], False)
+    truth = random_truth(poe, 8)[0]
+    drawing = model_drawing(ident, np.zeros(ident.n_params), truth, m.subset(second))
+    assert [f.label for f in drawing.features] == ["T1", "T2"]
+    new = drawing.features_of == 1
+    assert new.sum() == len(second) and np.all(drawing.rows[new] >= len(first))
+    np.testing.assert_allclose(drawing.features[1].centre, drawing.predicted[new].mean(axis=0), atol=1e-12)
+    rms = drawing.feature_rms_m()
+    np.testing.assert_allclose(
+        rms[1], np.sqrt(np.mean(np.sum((drawing.predicted[new] - drawing.features[1].centre) ** 2, axis=1)))
+    )
+
+
+def test_drawings_join_by_label_and_move_rigidly():
+    """Drawing.joined merges features by label and renumbers them; moved carries points, centres and normals."""
+    a = Drawing(
+        np.zeros((2, 3)), np.ones((2, 3)), np.arange(2), (Feature("A", "point", np.zeros(3)),), np.array([0, -1])
+    )
+    plane = Feature("P", "plane", np.ones(3), normal=np.array([0.0, 0.0, 1.0]), extent=0.1)
+    b = Drawing(
+        np.zeros((3, 3)),
+        np.ones((3, 3)),
+        np.arange(3),
+        (plane, Feature("A", "point", np.zeros(3))),
+        np.array([1, 0, -1]),
+    )
+    c = a.joined(b, 2)
+    assert [f.label for f in c.features] == ["A", "P"]
+    np.testing.assert_array_equal(c.features_of, [0, -1, 0, 1, -1])
+    np.testing.assert_array_equal(c.rows, [0, 1, 2, 3, 4])
+    X = lie.exp6(np.array([0.1, 0.2, 0.3, 0.0, 0.0, np.pi / 2]))
+    moved = c.moved(X)
+    np.testing.assert_allclose(moved.features[1].normal, [0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(moved.expected, lie.act(X, c.expected), atol=1e-15)
+    np.testing.assert_allclose(moved.features[1].centre, lie.act(X, np.ones(3)), atol=1e-15)
+    with pytest.raises(ValueError, match="shape 'cube'"):
+        Feature("C", "cube", np.zeros(3))
