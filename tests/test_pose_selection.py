@@ -55,3 +55,97 @@ def test_select_poses_command(tmp_path, capsys):
     assert "O1" in capsys.readouterr().out
     assert main(["select-poses", "tx60", "--n-candidates", "300", "--k", "10", "--out", str(out)]) == 2
     assert "exists" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------- a sensor on the hand
+HAND_MOUNT = np.eye(4)
+HAND_MOUNT[2, 3] = 0.12  # the sensor 120 mm along the flange's z axis
+HAND_TARGET = np.array([[0.35, 0.2, 0.1]])  # base frame [m]
+HAND_OPTIONS = dict(frame="hand", targets=HAND_TARGET, sensor_pose=HAND_MOUNT, range_m=0.02, orientation=False)
+
+
+@pytest.fixture(scope="module")
+def hand_candidates(tx60_module):
+    """150 views of one target planned for a TX60 (uniform orientations, readings within 20 mm)."""
+    from pincal.identification.kinds import HandSensor
+
+    rng = np.random.default_rng(1)
+    return HandSensor.candidate_configurations(
+        tx60_module, 150, rng, **{k: v for k, v in HAND_OPTIONS.items() if k != "frame"}
+    )
+
+
+def test_selected_hand_poses_calibrate_better_than_random_ones(tx60_module, hand_candidates):
+    """SIMULATED TX60, a sensor on the hand, 20 of 150 views: the O1 choice calibrates better than random sets do."""
+    from conftest import cached_model
+
+    from pincal import PoeModel, calibrate, lie
+    from pincal.identification.hand_campaigns import aligned_rms_mm
+    from pincal.measurements.sets import MeasurementSet
+    from pincal.measurements.simulation import perturb_joint_placements
+
+    poe, Q = tx60_module, hand_candidates
+    truth = PoeModel.from_pinocchio(perturb_joint_placements(cached_model("tx60"), 1), poe.tool_frame, poe.base_frame)
+    true_mount = HAND_MOUNT @ lie.exp6(np.array([1e-3, -1e-3, 2e-3, 0.01, -0.01, 0.02]))
+    sel = select_poses(poe, Q, 20, error_model="revolute", **HAND_OPTIONS)
+    assert sel.n_measurable == len(Q) and sel.observability.O1 > sel.random_observability.O1
+    held = np.setdiff1d(np.arange(len(Q)), sel.indices)[::3]
+    true_points = (truth.forward(Q[held]) @ true_mount)[:, :3, 3]
+
+    def held_out_mm(chosen):
+        """RMS over two noise draws of the calibrated sensor origin's error on held-out views, rigidly aligned [mm]."""
+        errors = []
+        for draw in range(2):
+            readings = lie.act(lie.inverse(truth.forward(Q[chosen]) @ true_mount), HAND_TARGET[[0] * len(chosen)])
+            noise = np.random.default_rng(50 + draw).normal(scale=1e-5, size=readings.shape)  # 0.01 mm per axis
+            rows = MeasurementSet(Q[chosen], readings + noise, source="simulated: views of one target")
+            r = calibrate(
+                poe, rows, frame="hand", sensor_pose=HAND_MOUNT, method="lm", error_model="revolute", prior=None
+            )
+            errors.append(
+                aligned_rms_mm((r.model.forward(Q[held]) @ r.kind_state["sensor_pose"])[:, :3, 3], true_points)
+            )
+        return float(np.sqrt(np.mean(np.square(errors))))
+
+    chosen = held_out_mm(sel.indices)
+    random = [held_out_mm(np.random.default_rng(10 + j).choice(len(Q), 20, replace=False)) for j in range(4)]
+    assert chosen < min(random), (chosen, random)  # 0.0105 mm against 0.0129..0.0174 mm
+
+
+def test_hand_selection_skips_candidates_that_see_nothing(tx60_module, hand_candidates):
+    """Candidates whose sensor sees no target within range are never chosen, and counted apart."""
+    from pincal.measurements.simulation import configurations_in_box
+
+    blind = configurations_in_box(tx60_module, 40, np.random.default_rng(2))
+    Q = np.vstack([blind, hand_candidates[:40]])
+    sel = select_poses(tx60_module, Q, 25, error_model="revolute", **HAND_OPTIONS)
+    assert sel.n_measurable == 40 and np.all(sel.indices >= 40)
+    with pytest.raises(InputError, match="only 40 of the 80 candidates measure anything"):
+        select_poses(tx60_module, Q, 41, **HAND_OPTIONS)
+    with pytest.raises(InputError, match="frame 'base' plans with no targets"):
+        select_poses(tx60_module, Q, 5, targets=HAND_TARGET)
+
+
+def test_select_poses_command_plans_views_for_a_sensor_on_the_hand(tmp_path, capsys):
+    """`select-poses --frame hand --target ... --range` writes views in which the nominal sensor sees the target."""
+    from conftest import cached_poe
+
+    from pincal import lie
+    from pincal.measurements.configurations import read_configurations
+
+    out = tmp_path / "views.csv"
+    hand = ["--frame", "hand", "--target", "350", "200", "100", "--sensor-pose", "0", "0", "120", "0", "0", "0"]
+    args = ["select-poses", "tx60", *hand, "--range", "20", "--position-only", "--n-candidates", "60", "--k", "20"]
+    assert main([*args, "--error-model", "revolute", "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "frame hand, --target 350 200 100 --sensor-pose 0 0 120 0 0 0 --range 20" in text
+    poe = cached_poe("tx60")
+    Q = read_configurations(out, poe).joints
+    assert Q is not None and len(Q) == 20
+    readings = lie.act(lie.inverse(poe.forward(Q) @ HAND_MOUNT), HAND_TARGET[[0] * 20])
+    assert np.linalg.norm(readings, axis=1).max() <= 0.02 + 1e-9
+    capsys.readouterr()
+    assert main(["select-poses", "tx60", "--frame", "hand", "--k", "5", "--out", str(tmp_path / "x.csv")]) == 2
+    assert "give each one's position in the base frame (select-poses --target X Y Z [mm]" in capsys.readouterr().err
+    assert main(["select-poses", "tx60", "--target", "1", "2", "3", "--k", "5", "--out", str(tmp_path / "y.csv")]) == 2
+    assert "frame 'base' plans with no targets" in capsys.readouterr().err

@@ -1,17 +1,27 @@
-"""``pincal select-poses``: choose k configurations to measure that maximise an observability index."""
+"""``pincal select-poses``: choose k configurations to measure that maximise an observability index.
+
+Any kind of measurement (``--frame``): the selection runs on the kind's own Jacobian
+(:func:`pincal.identification.pose_selection.select_poses`); without ``--candidates`` the kind
+draws them (:meth:`MeasurementKind.candidate_configurations
+<pincal.identification.kinds.base.MeasurementKind.candidate_configurations>`: random inside the
+limits for a tracker, views of the targets for a sensor on the hand).
+"""
 
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 import numpy as np
 
 from pincal.cli.common import (
     add_robot_arguments,
+    add_sensor_pose_argument,
     add_workspace_arguments,
     describe_workspace,
     poe_from_arguments,
     seed_value,
+    sensor_pose_from_arguments,
     workspace_from_arguments,
 )
 from pincal.exceptions import InputError
@@ -19,9 +29,10 @@ from pincal.exceptions import InputError
 
 def cmd_select_poses(args: argparse.Namespace) -> int:
     """Select poses and write them as a configurations CSV (degrees, mm for prismatic joints)."""
+    from pincal.identification.kinds import KINDS
     from pincal.identification.pose_selection import select_poses
     from pincal.measurements.configurations import read_configurations, write_configurations
-    from pincal.measurements.simulation import configurations_in_box, tool_in_box
+    from pincal.measurements.simulation import tool_in_box
     from pincal.output.folders import check_output_file
 
     out = check_output_file(args.out, args.force, (args.candidates,) if args.candidates else ())
@@ -30,32 +41,38 @@ def cmd_select_poses(args: argparse.Namespace) -> int:
     poe, label = poe_from_arguments(args)
     box = workspace_from_arguments(args)
     where = "" if box is None else f", {describe_workspace(box)}"
+    kind = KINDS[args.frame]
+    options, given = kind_options(args)
+    settings = kind.candidate_settings(**options)
     if args.candidates:
-        given = read_configurations(args.candidates, poe)
-        assert given.joints is not None
-        numbers = np.arange(len(given.joints)) if given.candidates is None else given.candidates
-        keep = np.ones(len(given.joints), dtype=bool) if box is None else tool_in_box(poe, given.joints, box)
+        read = read_configurations(args.candidates, poe)
+        assert read.joints is not None
+        numbers = np.arange(len(read.joints)) if read.candidates is None else read.candidates
+        keep = np.ones(len(read.joints), dtype=bool) if box is None else tool_in_box(poe, read.joints, box)
         if not keep.any():
             raise InputError(f"{args.candidates}: none of the {len(keep)} candidates puts the tool{where}")
-        candidates, numbers = given.joints[keep], numbers[keep]
+        candidates, numbers = read.joints[keep], numbers[keep]
         source = f"{args.candidates} ({int(keep.sum())} of {len(keep)} candidates{where})"
     else:
         if args.n_candidates < 1:
             raise InputError(f"--n-candidates {args.n_candidates}: need at least 1")
         rng = np.random.default_rng(args.seed)
-        candidates = configurations_in_box(poe, args.n_candidates, rng, box)
+        candidates = kind.candidate_configurations(poe, args.n_candidates, rng, box, None, **settings)
         numbers = np.arange(len(candidates))
-        source = f"{args.n_candidates} random configurations inside the joint limits{where} (seed {args.seed})"
+        how = "random configurations inside the joint limits" if not given else f"candidates drawn for {given}"
+        source = f"{len(candidates)} {how}{where} (seed {args.seed})"
     if args.k > len(candidates):
         raise InputError(f"--k {args.k}: more than the {len(candidates)} candidates")
     selection = select_poses(
-        poe, candidates, args.k, index=args.index, error_model=args.error_model, orientation=not args.position_only
+        poe, candidates, args.k, index=args.index, error_model=args.error_model, frame=args.frame, **settings
     )
     o, r = selection.observability, selection.random_observability
+    measured = "" if selection.n_measurable == len(candidates) else f" ({selection.n_measurable} measure something)"
     comment = "\n".join(
         [
-            f"{args.k} poses selected by pincal select-poses from {source}",
+            f"{args.k} poses selected by pincal select-poses from {source}{measured}",
             f"robot {label}, chain {poe.base_frame} -> {poe.tool_frame}, error model {args.error_model}, "
+            f"frame {args.frame}{', ' + given if given else ''}, "
             f"{'position-only' if args.position_only else 'full-pose'} measurements, maximising {args.index}",
             f"observability (unit column scaling): selected O1 {o.O1:.6g} O4 {o.O4:.6g}; "
             f"a random set of the same size: O1 {r.O1:.6g} O4 {r.O4:.6g}",
@@ -64,14 +81,44 @@ def cmd_select_poses(args: argparse.Namespace) -> int:
     )
     write_configurations(out, poe, selection.configurations, candidates=numbers[selection.indices], comment=comment)
     print(
-        f"selected {args.k} of {len(candidates)} candidates in {selection.wall_time_s:.2f} s: "
+        f"selected {args.k} of {len(candidates)} candidates{measured} in {selection.wall_time_s:.2f} s: "
         f"O1 {o.O1:.4g} (random set: {r.O1:.4g}), O4 {o.O4:.3g} (random set: {r.O4:.3g}); wrote {out}"
     )
     return 0
 
 
+def kind_options(args: argparse.Namespace) -> tuple[dict[str, Any], str]:
+    """The measurement kind's planning options the arguments give (SI), and those arguments as typed.
+
+    ``--position-only``, ``--target X Y Z`` [mm] (repeatable), ``--sensor-pose``, ``--range MM``.
+    The kind refuses the ones it does not take (:meth:`MeasurementKind.candidate_settings`).
+
+    Raises:
+        InputError: a range that is not a finite positive length.
+    """
+    if args.range is not None and not (np.isfinite(args.range) and args.range > 0):
+        raise InputError(f"--range {args.range:g}: expected a positive distance [mm]")
+    targets = None if not args.target else np.asarray(args.target, dtype=float) * 1e-3
+    if targets is not None and not np.all(np.isfinite(targets)):
+        raise InputError("--target: expected finite X Y Z [mm]")
+    options = {
+        "orientation": not args.position_only,
+        "targets": targets,
+        "sensor_pose": sensor_pose_from_arguments(args),
+        "range_m": None if args.range is None else args.range * 1e-3,
+    }
+    typed = [f"--target {' '.join(f'{v:g}' for v in t)}" for t in args.target or []]
+    if args.sensor_pose is not None:
+        typed.append("--sensor-pose " + " ".join(f"{v:g}" for v in args.sensor_pose))
+    if args.range is not None:
+        typed.append(f"--range {args.range:g}")
+    return options, " ".join(typed)
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``select-poses``."""
+    from pincal.identification.settings import FRAMES
+
     p = sub.add_parser("select-poses", help="choose k configurations that maximise an observability index")
     add_robot_arguments(p)
     source = p.add_mutually_exclusive_group()
@@ -91,7 +138,33 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--error-model", choices=["poe42", "revolute"], default="poe42", help="error model to identify (default: poe42)"
     )
-    p.add_argument("--position-only", action="store_true", help="the tracker will measure points, not poses")
+    p.add_argument(
+        "--position-only", action="store_true", help="the instrument will measure points (positions), not poses"
+    )
+    p.add_argument(
+        "--frame",
+        choices=FRAMES,
+        default="base",
+        help="what will measure, as for pincal calibrate: base or tracker (the tool in a fixed frame), hand (a "
+        "sensor on the tool reading fixed targets: give --target) (default: base)",
+    )
+    p.add_argument(
+        "--target",
+        type=float,
+        nargs=3,
+        action="append",
+        metavar=("X", "Y", "Z"),
+        help="with --frame hand: a fixed target's position in the base frame [mm] (repeatable); without "
+        "--candidates, the candidates are views of the targets planned by inverse kinematics",
+    )
+    add_sensor_pose_argument(p, "with --frame hand, the sensor's mounting (default: the tool frame itself)")
+    p.add_argument(
+        "--range",
+        type=float,
+        metavar="MM",
+        help="with --frame hand: the largest distance from the sensor frame's origin at which it reads a target "
+        "[mm]; candidates that put no target within it are not chosen (default: any, and 20 mm for planned views)",
+    )
     p.add_argument(
         "--out", required=True, metavar="OUT.csv", help="configurations file to write (docs/reference/csv-formats.md)"
     )

@@ -1,7 +1,12 @@
 r"""Choosing the poses to measure: k of a candidate set that maximise an observability index.
 
-The identification Jacobian of a pose set stacks one block :math:`J_i` (6 or 3 rows) per pose;
-its information matrix is :math:`A = \sum_{i\in S} J_i^T J_i` and the indices of
+The identification Jacobian of a pose set stacks one block :math:`J_i` per pose: the residual
+rows of what the measurement kind reads there (6 or 3 per reflector for a tracker, per target a
+sensor on the hand sees; none where it sees nothing), over the kinematic parameters and the
+kind's own nuisance parameters (a tracker frame, a sensor's mounting, the targets). The kind
+provides noise-free rows of the nominal model at the candidates
+(:meth:`~pincal.identification.kinds.base.MeasurementKind.candidate_rows`), so that the
+selection never asks which kind it has. Its information matrix is :math:`A = \sum_{i\in S} J_i^T J_i` and the indices of
 :mod:`pincal.identification.observability` are functions of its eigenvalues :math:`s_j^2`:
 
 - ``"O1"`` (geometric mean of the singular values) is maximised with :math:`\log\det A`
@@ -21,19 +26,19 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from pincal.exceptions import InputError
 from pincal.identification.identifiability import observable_parameters
-from pincal.identification.kinds import BaseFrame
+from pincal.identification.kinds import KINDS, CandidateRows
 from pincal.identification.observability import ObservabilityIndices, indices_from_singular_values
 from pincal.identification.residuals import CalibrationProblem, Weighting
-from pincal.kinematics.error_model import make_error_model
+from pincal.kinematics.error_model import ErrorModel, make_error_model
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
-from pincal.measurements.sets import MeasurementSet
 from pincal.threads import numeric_threads
 
 INDICES = ("O1", "O4")
@@ -51,6 +56,7 @@ class PoseSelection:
         random_observability: O1..O5 of a random set of the same size, for comparison.
         n_candidates: size of the candidate set.
         wall_time_s: elapsed time [s].
+        n_measurable: candidates at which the kind measures something (a sensor sees its target).
     """
 
     indices: Array
@@ -60,37 +66,31 @@ class PoseSelection:
     random_observability: ObservabilityIndices
     n_candidates: int
     wall_time_s: float
+    n_measurable: int
 
 
-def _blocks(
-    nominal: PoeModel,
-    Q: Array,
-    error_model: str,
-    orientation: bool,
-    tool_points: ArrayLike | None,
-    weighting: Weighting | None,
-) -> Array:
-    """Unit-column-scaled Jacobian blocks ``(M, m, B)`` of every candidate pose, identifiable columns only.
+def _blocks(rows: CandidateRows, n_candidates: int, error_model: ErrorModel, weighting: Weighting | None) -> Array:
+    """Unit-column-scaled Jacobian blocks ``(M, m, B)`` of every candidate, identifiable columns only.
 
-    As in :func:`pincal.calibrate`: position-only data estimate the reflector points, and the
-    parameters the candidate set cannot identify (:mod:`pincal.identification.identifiability`) are left out.
+    The kind's Jacobian (kinematic and nuisance columns) at the nominal model, over its simulated
+    rows; the parameters the candidate set cannot identify
+    (:mod:`pincal.identification.identifiability`) are left out, as calibration would fix them.
+    Candidate ``c``'s block holds the residual components of the items it owns, padded with zero
+    rows to the largest block (a zero row adds no information); a candidate that owns none has
+    an all-zero block.
     """
-    T = nominal.forward(Q)
-    points = np.zeros((1, 3)) if tool_points is None else np.asarray(tool_points, dtype=float).reshape(-1, 3)
-    K = len(points)
-    joints = np.repeat(Q, K, axis=0)
-    targets = np.tile(np.arange(K), len(Q))
-    T_rows = np.repeat(T, K, axis=0)
-    positions = np.einsum("nij,nj->ni", T_rows[:, :3, :3], points[targets]) + T_rows[:, :3, 3]
-    mset = MeasurementSet(joints, positions, T_rows[:, :3, :3] if orientation else None, targets=targets)
-    kind = BaseFrame(mset, points, estimate_points=not orientation)
-    problem = CalibrationProblem(make_error_model(error_model, nominal), kind, weighting)
+    problem = CalibrationProblem(error_model, rows.kind, weighting)
     _, J = problem.jacobian(problem.zero())
-    J = J[:, observable_parameters(problem)]  # what calibration would fix is not selected for
+    J = J[:, observable_parameters(problem, jacobian=J)]
     norms = np.linalg.norm(J, axis=0)
     J = J / np.where(norms > 0, norms, 1.0)
-    rows = problem.n_residuals // len(Q)
-    return J.reshape(len(Q), rows, -1)
+    owner = np.asarray(rows.item_candidate)[rows.kind.layout.component_item]  # candidate of each component
+    counts = np.bincount(owner, minlength=n_candidates)
+    order = np.argsort(owner, kind="stable")
+    slot = np.arange(len(owner)) - np.repeat(np.cumsum(counts) - counts, counts)  # place within its block
+    blocks = np.zeros((n_candidates, max(int(counts.max()), 1), J.shape[1]))
+    blocks[owner[order], slot] = J[order]
+    return blocks
 
 
 def _objective(A: Array, index: str) -> Array:
@@ -113,8 +113,16 @@ def select_poses(
     weighting: Weighting | None = None,
     exchange_sweeps: int = 2,
     seed: int = 0,
+    frame: str = "base",
+    **options: Any,
 ) -> PoseSelection:
     """Choose ``k`` of the candidate configurations that maximise an observability index.
+
+    The information is that of the measurement kind ``frame`` on noise-free rows at the
+    candidates (:meth:`MeasurementKind.candidate_rows
+    <pincal.identification.kinds.base.MeasurementKind.candidate_rows>`), with its own nuisance
+    parameters (a tracker frame, a sensor's mounting, fixed targets); a candidate at which the
+    kind measures nothing (a sensor that does not see its target) is never chosen.
 
     Args:
         nominal: the nominal model.
@@ -127,23 +135,42 @@ def select_poses(
         weighting: residual weighting (default eq. 13).
         exchange_sweeps: exchange passes after the greedy selection.
         seed: seed of the random comparison set.
+        frame: the kind of measurement (``"base"``, ``"tracker"``, ``"hand"``, ...).
+        **options: the kind's other options (:meth:`MeasurementKind.candidate_options`), e.g.
+            ``targets``, ``sensor_pose`` and ``range_m`` for ``"hand"``.
+
+    Raises:
+        InputError: an unknown index or frame, an option the kind does not take, ``k`` outside
+            1 .. the candidates the kind can measure.
     """
     start = time.perf_counter()
     if index not in INDICES:
         raise InputError(f"unknown index {index!r}; choose one of {', '.join(INDICES)}")
+    if frame not in KINDS:
+        raise InputError(f"unknown frame {frame!r}; choose one of {', '.join(KINDS)}")
     Q = np.asarray(candidates, dtype=float)
     if Q.ndim != 2 or Q.shape[1] != nominal.n_joints:
         raise InputError(f"candidates: expected (M, {nominal.n_joints}) joint values, got shape {Q.shape}")
     M = len(Q)
     if not 1 <= k <= M:
         raise InputError(f"k = {k}: choose between 1 and the {M} candidates")
-    blocks = _blocks(nominal, Q, error_model, orientation, tool_points, weighting)
+    kind = KINDS[frame]
+    settings = kind.candidate_settings(orientation=orientation, tool_points=tool_points, **options)
+    try:
+        rows = kind.candidate_rows(nominal, Q, **settings)
+    except NotImplementedError as exc:
+        raise InputError(f"select-poses: {exc}") from exc
+    measurable = np.zeros(M, dtype=bool)
+    measurable[np.asarray(rows.item_candidate)] = True
+    if k > measurable.sum():
+        raise InputError(f"k = {k}: only {int(measurable.sum())} of the {M} candidates measure anything ({frame})")
+    blocks = _blocks(rows, M, make_error_model(error_model, nominal), weighting)
     info = np.einsum("mrb,mrc->mbc", blocks, blocks)  # (M, B, B) per-candidate information
     B = info.shape[-1]
     ridge = 1e-9 * np.trace(info.sum(axis=0)) / (B * M) * np.eye(B)
     chosen: list[int] = []
     A = ridge.copy()
-    available = np.ones(M, dtype=bool)
+    available = measurable.copy()
     for _ in range(k):
         full_rank = len(chosen) * blocks.shape[1] >= B and np.linalg.matrix_rank(A - ridge) == B
         if index == "O1" or not full_rank:
@@ -183,7 +210,7 @@ def select_poses(
         J = blocks[sel].reshape(-1, B)
         return indices_from_singular_values(np.linalg.svd(J, compute_uv=False), len(sel), "unit")
 
-    random = np.random.default_rng(seed).choice(M, size=k, replace=False)
+    random = np.random.default_rng(seed).choice(np.flatnonzero(measurable), size=k, replace=False)
     return PoseSelection(
         indices=indices,
         configurations=Q[indices],
@@ -191,5 +218,6 @@ def select_poses(
         observability=indices_of(indices),
         random_observability=indices_of(random),
         n_candidates=M,
+        n_measurable=int(measurable.sum()),
         wall_time_s=time.perf_counter() - start,
     )
