@@ -75,3 +75,23 @@ def copied_panda(tmp_path_factory):
     assert main(["calibrate", *frame, "--data", str(data), "--out", str(out), "--method", "lm", "--quiet"]) == 0
     package_root = next(p.parent for p in source.parents if p.name == "example-robot-data")
     return urdf, out, package_root
+
+
+@pytest.fixture(scope="session")
+def hand_folder(tmp_path_factory):
+    """`pincal calibrate --frame hand` of a SIMULATED TX60 campaign: two targets, 60 views, 40 identify.
+
+    A sensor 120 mm along the flange's z axis turned 90 deg about it reads positions; plain LM on
+    the revolute model, rigid, so that the session pays for it once.
+    """
+    from pincal.cli import main
+
+    root = tmp_path_factory.mktemp("hand")
+    data, out = root / "hand.csv", root / "result"
+    pose = ["--sensor-pose", "0", "0", "120", "0", "0", "90"]
+    simulate = ["simulate", "tx60", "--frame", "hand", "--targets", "2", "--poses", "60", "--position-only", *pose]
+    assert main([*simulate, "--out", str(data), "--quiet"]) == 0
+    fast = ["--method", "lm", "--error-model", "revolute", "--prior", "none", "--compliance", "none"]
+    calibrate = ["calibrate", "tx60", "--frame", "hand", "--data", str(data), "--split", "40", *pose, *fast]
+    assert main([*calibrate, "--out", str(out), "--quiet"]) == 0
+    return out

@@ -240,3 +240,33 @@ def test_pincal_view_command_serves_the_page(browser, view, demo_folder):
         returncode = process.wait(timeout=30)
     assert returncode == 0
     assert counts["calibrated robot"] > 5000 and counts["nominal robot"] > 1500, counts
+
+
+def test_chromium_draws_a_hand_results_targets_in_both_colours(browser, hand_folder, shots, capsys):
+    """A sensor-on-the-hand result: each fit of the targets shows in its colour; the caption states the spread."""
+    from pincal.cli.view import scene_of_folder
+    from pincal.view.visualization import open_view
+
+    scene, urdf = scene_of_folder(hand_folder)
+    server, v = open_view(scene, urdf)
+    try:
+        load(browser, server.url, n_meshes_of(server))
+        summary = str(browser.execute_script("return document.getElementById('pincal-summary').textContent;"))
+        full = colour_counts(capture(browser, shots / "hand_pose_1.png"))
+        v.set_visible("all", False)
+        empty = colour_counts(capture(browser))
+        alone = {}
+        for part in ("calibrated_features", "nominal_features"):
+            only(v, part)
+            alone[part] = {
+                k: n - empty[k] for k, n in colour_counts(capture(browser, shots / f"hand_{part}.png")).items()
+            }
+    finally:
+        server.close()
+    with capsys.disabled():
+        print(f"\nhand view pixels, full {full}, empty {empty}, targets alone {alone}")
+    assert "target T1: RMS distance of the predicted points to it, nominal" in summary, summary
+    calibrated, nominal = alone["calibrated_features"], alone["nominal_features"]
+    assert calibrated["calibrated robot"] > 400 and calibrated["nominal robot"] < 50, calibrated  # teal spheres
+    assert nominal["nominal robot"] > 400 and nominal["calibrated robot"] < 50, nominal  # orange ghosts
+    assert full["nominal errors"] > 300 and full["calibrated errors"] > 300, full  # the predictions around them

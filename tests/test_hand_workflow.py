@@ -97,7 +97,7 @@ def hand_csv(tmp_path_factory):
 
 
 def test_cli_simulates_and_calibrates_a_sensor_on_the_hand(hand_csv, tmp_path, capsys):
-    """`simulate --frame hand` writes a SIMULATED file; `calibrate --frame hand` reports the mounting, the target."""
+    """`simulate --frame hand` writes a SIMULATED file; `calibrate --frame hand` reports the fit; `view` draws it."""
     text = hand_csv.read_text()
     assert text.startswith("# simulated data, not real measurements: a sensor on 'flange'")
     assert "calibrate with --frame hand" in text
@@ -116,8 +116,8 @@ def test_cli_simulates_and_calibrates_a_sensor_on_the_hand(hand_csv, tmp_path, c
     assert report["target_points_m"] is None and report["tracker_from_base"] is None
     assert main(["export", str(out), "--out", str(tmp_path / "x.urdf")]) == 0
     capsys.readouterr()
-    assert main(["view", str(out), "--duration", "0"]) == 2
-    assert "the view draws rows measured in the base or a tracker's frame only" in capsys.readouterr().err
+    assert main(["view", str(out), "--duration", "0"]) == 0  # the target drawn with the predictions around it
+    assert "pincal view: pincal: nominal vs calibrated" in capsys.readouterr().out
 
 
 def test_sensor_pose_arguments_parse_and_refuse(tmp_path, capsys):

@@ -353,3 +353,87 @@ def test_terminal_steps_through_the_poses(demo_view, monkeypatch, capsys):
     assert "not understood: 'x'" in out and view.pose_index == 6
     assert json.loads(urllib.request.urlopen(server.url + "state", timeout=10).read())["pose"] == 6
     view.show_pose(1)
+
+
+# ---------------------------------------------------------------------- a sensor on the hand
+def test_hand_result_draws_each_target_with_the_predictions_around_it(hand_folder):
+    """`pincal view DIR` of a hand result: both fits of the targets, errors as the report counts them, the spread."""
+    from pincal.cli.view import scene_of_folder
+    from pincal.measurements import read_measurements
+
+    scene, _ = scene_of_folder(hand_folder)
+    report = json.loads((hand_folder / "report.json").read_text())
+    W = world_from_base(scene.nominal)
+    for model, key in (("calibrated", "kind_state"), ("nominal", "kind_state_nominal")):
+        features = scene.drawing(model).features
+        assert [f.label for f in features] == report[key]["target_labels"] == ["T1", "T2"]
+        fitted = lie.act(W, np.array(report[key]["target_positions"]))
+        np.testing.assert_allclose([f.centre for f in features], fitted, atol=1e-12)
+        for rows, which in ((~scene.validation_rows, "identification"), (scene.validation_rows, "validation")):
+            rms_mm = np.sqrt(np.mean(scene.errors_m(model)[rows] ** 2)) * 1e3
+            stage = "after" if model == "calibrated" else "before"
+            np.testing.assert_allclose(rms_mm, report[which][stage]["rms_mm"], rtol=1e-9)
+    assert np.linalg.norm(scene.drawing("nominal").features[0].centre - scene.main.features[0].centre) > 1e-5
+    # the calibrated spread of T1, from the rows, the calibrated model and the fitted mounting directly
+    state = report["kind_state"]
+    rows = [read_measurements(hand_folder / f"{name}.csv", scene.nominal) for name in ("identification", "validation")]
+    Q = np.vstack([r.joints for r in rows])
+    y = np.vstack([r.positions for r in rows])
+    T1 = np.concatenate([np.array(r.target_labels)[r.targets] for r in rows]) == "T1"
+    placed = lie.act(scene.calibrated.forward(Q[T1]) @ np.array(state["sensor_pose"]), y[T1])
+    spread = np.sqrt(np.mean(np.sum((placed - np.array(state["target_positions"][0])) ** 2, axis=1)))
+    np.testing.assert_allclose(scene.feature_spread_m("calibrated")[0], spread, rtol=1e-9)
+    assert scene.feature_spread_m("calibrated")[0] < scene.feature_spread_m("nominal")[0] / 10
+    for model in scene.models:  # the drawn predictions cluster around their model's targets, magnified
+        centre = scene.drawing(model).expected
+        lengths = np.linalg.norm(scene.magnified(model) - centre, axis=1)
+        np.testing.assert_allclose(lengths, scene.factor_of(model) * scene.errors_m(model), rtol=1e-9)
+
+
+def test_hand_view_draws_the_targets_in_both_models_colours_and_states_the_spread(hand_folder):
+    """The targets are spheres, calibrated solid teal and nominal a ghost; the caption and legend give each spread."""
+    from pincal.cli.view import scene_of_folder
+
+    scene, urdf = scene_of_folder(hand_folder)
+    server, view = open_view(scene, urdf)
+    try:
+        objects = {p.removeprefix("meshcat/"): o for p, o in server.scene_objects().items()}
+        state = view.state()
+        legend = view.legend_html()
+    finally:
+        server.close()
+    for label in ("T1", "T2"):
+        solid = objects[f"{PARTS['calibrated_features']}/{label}"]
+        ghost = objects[f"{PARTS['nominal_features']}/{label}"]
+        assert solid["geometries"][0]["type"] == ghost["geometries"][0]["type"] == "SphereGeometry"
+        assert solid["materials"][0]["color"] == CALIBRATED_COLOUR and not solid["materials"][0]["transparent"]
+        assert ghost["materials"][0]["color"] == NOMINAL_COLOUR and ghost["materials"][0]["opacity"] < 1
+    nominal, calibrated = scene.feature_spread_m("nominal") * 1e3, scene.feature_spread_m("calibrated") * 1e3
+    for k, label in enumerate(("T1", "T2")):
+        line = f"target {label}: RMS distance of the predicted points to it, nominal {nominal[k]:.3f} mm, calibrated"
+        assert f"{line} {calibrated[k]:.3f} mm" in state["summary"]
+        assert f"{line} {calibrated[k]:.3f} mm (true scale)" in legend
+    assert "fixed targets as calibrated (solid), as nominal (ghost)" in legend
+    assert state["labels"][0]["text"] == "target" and "this pose: target centre (fitted)" in legend
+
+
+def test_view_command_draws_hand_rows_against_a_robot(hand_folder, capsys):
+    """`pincal view ROBOT --data D --frame hand` draws hand rows (their start fit); a result folder takes no --frame."""
+    from pincal.cli import main
+
+    data = hand_folder / "identification.csv"
+    pose = ["--sensor-pose", "0", "0", "120", "0", "0", "90"]
+    assert main(["view", "tx60", "--data", str(data), "--frame", "hand", *pose, "--duration", "0"]) == 0
+    assert "nominal model, errors magnified" in capsys.readouterr().out
+    assert main(["view", str(hand_folder), "--frame", "hand", "--duration", "0"]) == 2
+    assert "a result folder names its frame" in capsys.readouterr().err
+
+
+def test_older_reports_draw_both_models_with_what_they_hold():
+    """A report without kind_state_nominal draws the nominal model with the calibrated fit; without kind_state too."""
+    from pincal.cli.view import kind_states
+
+    state = {"tool_points": [[0.0, 0.0, 0.1]], "target_labels": ["1"]}
+    assert kind_states({"kind_state": state}) == {"calibrated": state, "nominal": state}
+    old = kind_states({"target_points_m": [[0.0, 0.0, 0.1]], "target_labels": ["1"], "tracker_from_base": None})
+    assert old["nominal"] == old["calibrated"] and old["calibrated"]["tool_points"] == [[0.0, 0.0, 0.1]]

@@ -10,11 +10,15 @@ import time
 from pathlib import Path
 from typing import Any
 
-from pincal.cli.common import add_xacro_argument, poe_from_arguments, port_value, positive_value, seconds_value
+from pincal.cli.common import (
+    add_sensor_pose_argument,
+    add_xacro_argument,
+    poe_from_arguments,
+    port_value,
+    positive_value,
+    seconds_value,
+)
 from pincal.exceptions import InputError
-
-#: The frames whose rows the view draws: tool points or poses measured in a fixed frame.
-DRAWN_FRAMES = ("base", "tracker")
 
 
 def _stop_on_sigterm() -> None:
@@ -40,22 +44,17 @@ def scene_of_folder(
         factor: magnification of the nominal model's errors, or None for automatic.
         calibrated_factor: magnification of the calibrated model's errors, or None for automatic.
     """
-    import numpy as np
-
+    from pincal.identification.kinds import KINDS
     from pincal.measurements.measurement_files import read_measurements
     from pincal.output.result_files import IDENTIFICATION_CSV, VALIDATION_CSV, load_calibration
-    from pincal.view.scene import build_scene
+    from pincal.view.scene import kind_scene
 
     loaded = load_calibration(folder)
     for note in loaded.notes:
         print(note, file=sys.stderr)
     frame = loaded.report.get("frame", "base")
-    if frame not in DRAWN_FRAMES:
-        raise InputError(
-            f"{loaded.path}: a calibration of frame {frame!r}; the view draws rows measured in the base or a tracker's "
-            "frame only: the folder's plots and report.json (kind_state: the fitted sensor mounting and targets) "
-            "hold this result"
-        )
+    if frame not in KINDS:
+        raise InputError(f"{loaded.path}: frame {frame!r} is not one of {', '.join(KINDS)}")
     root = loaded.path.parent
     if data is not None:
         identification, validation = read_measurements(data, loaded.nominal), None
@@ -65,21 +64,35 @@ def scene_of_folder(
         identification = read_measurements(root / IDENTIFICATION_CSV, loaded.nominal)
         valid_path = root / VALIDATION_CSV
         validation = read_measurements(valid_path, loaded.nominal) if valid_path.is_file() else None
-    report = loaded.report
-    points = report.get("target_points_m")
-    tracker = report.get("tracker_from_base") if report.get("frame") == "tracker" else None
-    scene = build_scene(
-        loaded.nominal,
-        loaded.model,
-        identification,
-        validation,
-        tool_points=None if points is None else np.asarray(points, dtype=float),
-        factor=factor,
-        tracker_from_base=None if tracker is None else np.asarray(tracker, dtype=float),
-        target_labels=tuple(report["target_labels"]) if report.get("target_labels") else None,
-        calibrated_factor=calibrated_factor,
-    )
+    kinds = {}
+    for model, state in kind_states(loaded.report).items():
+        try:
+            kinds[model] = KINDS[frame].from_state(identification, state)
+        except NotImplementedError as exc:
+            raise InputError(f"{loaded.path}: the view cannot draw this result ({exc})") from exc
+        except InputError as exc:
+            key = "kind_state" if model == "calibrated" else "kind_state_nominal"
+            raise InputError(f"{loaded.path}: {str(exc).replace('kind_state', key, 1)}") from exc
+    scene = kind_scene(loaded.nominal, loaded.model, kinds, validation, factor, calibrated_factor)
     return scene, loaded.urdf
+
+
+def kind_states(report: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The fitted quantities of the measurement kind per model (``"calibrated"``, ``"nominal"``) from a report.
+
+    ``kind_state`` (the calibrated fit) and ``kind_state_nominal`` (the fit with the nominal
+    kinematics, the report's "before"); a report written before the latter existed draws both
+    models with the calibrated fit, one written before ``kind_state`` existed with its
+    ``target_points_m``, ``target_labels`` and ``tracker_from_base``.
+    """
+    state = report.get("kind_state")
+    if not state:
+        state = {
+            "tool_points": report.get("target_points_m"),
+            "target_labels": report.get("target_labels") or None,
+            "tracker": report.get("tracker_from_base"),
+        }
+    return {"calibrated": state, "nominal": report.get("kind_state_nominal") or state}
 
 
 def serve(
@@ -150,11 +163,12 @@ def serve_folder(folder: str | Path, port: int | None = None) -> int:
 
 def cmd_view(args: argparse.Namespace) -> int:
     """Open the Meshcat view of a result folder or of a data set."""
-    from pincal.cli.common import xacro_arguments
+    from pincal.cli.common import sensor_pose_from_arguments, xacro_arguments
+    from pincal.identification.kinds import make_kind
     from pincal.kinematics.robots import robot_urdf_path
     from pincal.kinematics.xacro_files import description_text, is_xacro
     from pincal.measurements.measurement_files import read_measurements
-    from pincal.view.scene import build_scene
+    from pincal.view.scene import kind_scene
 
     target = args.target
     is_result = target is not None and (Path(target).is_dir() or target.endswith(".json"))
@@ -166,6 +180,8 @@ def cmd_view(args: argparse.Namespace) -> int:
     if is_result:
         if args.urdf or args.tool_frame or args.base_frame or args.xacro_arg:
             raise InputError("a result folder names its robot; drop --urdf, --xacro-arg, --tool-frame and --base-frame")
+        if args.frame or args.sensor_pose:
+            raise InputError("a result folder names its frame and holds its fit; drop --frame and --sensor-pose")
         scene, urdf = scene_of_folder(target, args.data, args.factor, args.calibrated_factor)
         package_dirs = [*args.package_dir, *_xacro_folders(target)]
     else:
@@ -178,7 +194,9 @@ def cmd_view(args: argparse.Namespace) -> int:
         args.robot = target
         poe, label = poe_from_arguments(args)
         data = read_measurements(args.data, poe)
-        scene = build_scene(poe, None, data, factor=args.factor)
+        # the kind's start values on the nominal model: a tracker registered, a sensor's mounting and targets fitted
+        kind = make_kind(args.frame or "base", data, sensor_pose=sensor_pose_from_arguments(args)).started(poe)
+        scene = kind_scene(poe, None, {"nominal": kind}, factor=args.factor)
         urdf = Path(args.urdf) if args.urdf else robot_urdf_path(label)
         package_dirs = [*args.package_dir, *(urdf.resolve().parents if is_xacro(urdf) else ())]
     pose = 1 if args.pose is None else args.pose
@@ -206,6 +224,8 @@ def _xacro_folders(folder: str | Path) -> list[Path]:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``view``."""
+    from pincal.identification.settings import FRAMES
+
     view = sub.add_parser(
         "view",
         help="Meshcat view (localhost) of nominal vs calibrated robot, measured points and magnified errors",
@@ -221,6 +241,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     view.add_argument("--tool-frame", help="tool frame {H} (with --data)")
     view.add_argument("--base-frame", help="base frame {S} (with --data)")
     view.add_argument("--data", metavar="D.csv", help="measurements to show (default: the result folder's rows)")
+    view.add_argument(
+        "--frame",
+        choices=FRAMES,
+        help="with a robot and --data: the frame of the rows, as for pincal calibrate (default: base)",
+    )
+    add_sensor_pose_argument(view, "with a robot, --data and --frame hand, the sensor's mounting (default: estimated)")
     view.add_argument("--pose", type=int, help="measured configuration shown first, from 1 (default: 1)")
     view.add_argument(
         "--factor",

@@ -1,13 +1,17 @@
-"""What the view draws, computed without a server or a browser: :func:`build_scene` and :class:`CalibrationScene`.
+"""What the view draws, computed without a server or a browser: :func:`kind_scene` and :class:`CalibrationScene`.
 
-Both models\u0027 predictions of every measured row in the world frame of the view, their errors,
+Each model's drawing of the rows (:meth:`MeasurementKind.drawing
+<pincal.identification.kinds.base.MeasurementKind.drawing>`: where it predicts each point,
+where the measurement says the point is, the fixed features) in the world frame of the view,
 the magnified error vectors (one factor per model, :func:`nice_factor`) and the configurations
-to step through; :mod:`pincal.view.visualization` draws it in Meshcat.
+to step through; :mod:`pincal.view.visualization` draws it in Meshcat. :func:`build_scene` is
+the short form for rows measured in the base or a tracker's frame.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -15,7 +19,8 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from pincal.exceptions import InputError
-from pincal.kinematics import lie
+from pincal.identification.kinds import KINDS, MeasurementKind
+from pincal.identification.kinds.drawing import Drawing, model_drawing
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
 from pincal.measurements.sets import MeasurementSet
@@ -26,17 +31,21 @@ from pincal.view.robot_geometry import magnified_model
 class CalibrationScene:
     """What the view draws, computed without a server; positions in the world frame [m].
 
+    The rows are drawn as their measurement kind draws them
+    (:class:`~pincal.identification.kinds.drawing.Drawing`): per point (one per row for most
+    kinds) where a model predicts it and where the measurement says it should be (the measured
+    point; a fixed target's centre), and the fixed features the rows measure (targets, spheres,
+    planes), each model with its own fit of them.
+
     Attributes:
         nominal: the nominal model.
         calibrated: the calibrated model, or None (a data set viewed against the nominal model).
         world_from_base: ``(4, 4)`` pose of the base frame {S} in the world (the model's root).
         configurations: ``(C, n)`` distinct measured configurations [rad or m], in row order.
         configuration_sets: ``(C,)`` ``"identification"`` or ``"validation"`` per configuration.
-        measured: ``(N, 3)`` measured points.
-        predicted_nominal: ``(N, 3)`` points the nominal model predicts (not magnified).
-        predicted_calibrated: ``(N, 3)`` points the calibrated model predicts, or None.
-        validation_rows: ``(N,)`` True for validation rows.
-        row_configuration: ``(N,)`` index into ``configurations`` of each row.
+        drawings: per model (``"nominal"``, ``"calibrated"``) its drawing of the rows, world frame.
+        validation_rows: ``(P,)`` True for the points of validation rows.
+        row_configuration: ``(P,)`` index into ``configurations`` of each point's row.
         factor: magnification of the nominal model's errors (vectors and ghost robot).
         calibrated_factor: magnification of the calibrated model's errors (vectors).
         simulated: the measurements are simulated.
@@ -48,9 +57,7 @@ class CalibrationScene:
     world_from_base: Array
     configurations: Array
     configuration_sets: tuple[str, ...]
-    measured: Array
-    predicted_nominal: Array
-    predicted_calibrated: Array | None
+    drawings: dict[str, Drawing]
     validation_rows: np.ndarray
     row_configuration: np.ndarray
     factor: float
@@ -68,32 +75,62 @@ class CalibrationScene:
         """``("nominal", "calibrated")``, or ``("nominal",)`` without a calibrated model."""
         return ("nominal",) if self.calibrated is None else ("nominal", "calibrated")
 
+    @property
+    def main(self) -> Drawing:
+        """The drawing whose expected points and features are drawn as the data's: the calibrated model's if any."""
+        return self.drawings[self.models[-1]]
+
+    @property
+    def measured(self) -> Array:
+        """``(P, 3)`` where the measurements say each point is (the measured point; a target's centre) [m]."""
+        return self.main.expected
+
+    @property
+    def predicted_nominal(self) -> Array:
+        """``(P, 3)`` points the nominal model predicts (not magnified) [m]."""
+        return self.drawings["nominal"].predicted
+
+    @property
+    def predicted_calibrated(self) -> Array | None:
+        """``(P, 3)`` points the calibrated model predicts, or None."""
+        return None if self.calibrated is None else self.drawings["calibrated"].predicted
+
     def factor_of(self, which: str) -> float:
         """The magnification of ``"nominal"`` or ``"calibrated"`` errors."""
         return self.factor if which == "nominal" else self.calibrated_factor
 
-    def predicted(self, which: str) -> Array:
-        """``(N, 3)`` points predicted by ``"nominal"`` or ``"calibrated"`` (not magnified) [m]."""
-        predicted = self.predicted_nominal if which == "nominal" else self.predicted_calibrated
-        if predicted is None:
+    def drawing(self, which: str) -> Drawing:
+        """The drawing of ``"nominal"`` or ``"calibrated"``."""
+        if which not in self.drawings:
             raise InputError("the scene has no calibrated model")
-        return predicted
+        return self.drawings[which]
+
+    def predicted(self, which: str) -> Array:
+        """``(P, 3)`` points predicted by ``"nominal"`` or ``"calibrated"`` (not magnified) [m]."""
+        return self.drawing(which).predicted
 
     def errors_m(self, which: str) -> Array:
-        """``(N,)`` position error of each row under a model, ``|p - m|`` [m]."""
-        return np.linalg.norm(self.predicted(which) - self.measured, axis=1)
+        """``(P,)`` position error of each point under a model, ``|p - m|`` [m]."""
+        return self.drawing(which).errors_m()
 
     def magnified(self, which: str) -> Array:
-        """``(N, 3)`` drawn prediction of a model: ``m + factor (p - m)`` with that model's factor [m]."""
-        return self.measured + self.factor_of(which) * (self.predicted(which) - self.measured)
+        """``(P, 3)`` drawn prediction of a model: ``m + factor (p - m)`` with that model's factor and ``m`` [m]."""
+        d = self.drawing(which)
+        return d.expected + self.factor_of(which) * (d.predicted - d.expected)
 
     def error_segments(self, which: str) -> Array:
-        """``(3, 2N)`` end points of the magnified error vectors (measured point, drawn prediction) [m]."""
-        pairs = np.stack([self.measured, self.magnified(which)], axis=1).reshape(-1, 3)
+        """``(3, 2P)`` end points of the magnified error vectors (expected point, drawn prediction) [m]."""
+        pairs = np.stack([self.drawing(which).expected, self.magnified(which)], axis=1).reshape(-1, 3)
         return pairs.T.astype(np.float32)
 
+    def feature_spread_m(self, which: str) -> Array:
+        """``(F,)`` per fixed feature of the main drawing, that model's RMS distance of its points to it [m]."""
+        labels = [f.label for f in self.drawing(which).features]
+        rms = self.drawing(which).feature_rms_m()
+        return np.array([rms[labels.index(f.label)] if f.label in labels else np.nan for f in self.main.features])
+
     def rows_of(self, index: int) -> np.ndarray:
-        """Row indices measured at configuration ``index``."""
+        """Point indices measured at configuration ``index``."""
         return np.flatnonzero(self.row_configuration == index)
 
     def ghost(self) -> PoeModel:
@@ -149,7 +186,11 @@ def build_scene(
     target_labels: tuple[str, ...] | None = None,
     calibrated_factor: float | None = None,
 ) -> CalibrationScene:
-    """Compute what the view draws (no server, no browser).
+    """The scene of rows measured in the base frame or a tracker's (no server, no browser).
+
+    Both models are drawn with the same tool points and tracker frame. For any kind of
+    measurement, and each model with its own fit of the kind's quantities, see :func:`kind_scene`
+    (``pincal view DIR`` draws a result folder with it).
 
     Args:
         nominal: the nominal model.
@@ -170,24 +211,58 @@ def build_scene(
     Returns:
         The scene.
     """
-    sets = [("identification", identification)] + ([("validation", validation)] if validation is not None else [])
-    joints = np.vstack([m.joints for _, m in sets])
-    positions = np.vstack([m.positions for _, m in sets])
     labels = identification.used_labels if target_labels is None else tuple(target_labels)
-    targets = np.concatenate([m.target_index(labels) for _, m in sets])
-    is_validation = np.concatenate([np.full(len(m), name == "validation") for name, m in sets])
     points = np.zeros((len(labels), 3)) if tool_points is None else np.asarray(tool_points, dtype=float).reshape(-1, 3)
     if len(points) != len(labels):
         raise InputError(f"tool points: {len(points)} given, for the {len(labels)} reflectors {', '.join(labels)}")
+    frame = "base" if tracker_from_base is None else "tracker"
+    state = {"tool_points": points, "target_labels": labels, "tracker": tracker_from_base}
+    kind = KINDS[frame].from_state(identification, state)
+    kinds = {"nominal": kind} if calibrated is None else {"nominal": kind, "calibrated": kind}
+    return kind_scene(nominal, calibrated, kinds, validation, factor=factor, calibrated_factor=calibrated_factor)
 
+
+def kind_scene(
+    nominal: PoeModel,
+    calibrated: PoeModel | None,
+    kinds: Mapping[str, MeasurementKind | tuple[MeasurementKind, ArrayLike]],
+    validation: MeasurementSet | None = None,
+    factor: float | None = None,
+    calibrated_factor: float | None = None,
+) -> CalibrationScene:
+    """The scene of any kind of measurement: each model's drawing of the rows (no server, no browser).
+
+    Args:
+        nominal: the nominal model.
+        calibrated: the calibrated model, or None.
+        kinds: per model (``"nominal"``, and ``"calibrated"`` with a calibrated model) the kind
+            on the identification rows with that model's fit of its quantities: a kind whose
+            zero nuisance vector holds them (:meth:`MeasurementKind.from_state`), or a kind and
+            its nuisance parameters.
+        validation: validation rows (drawn as a calibration predicts them), or None.
+        factor: magnification of the nominal model's errors; default :func:`nice_factor` of
+            its mean position error.
+        calibrated_factor: the same for the calibrated model.
+
+    Raises:
+        InputError: a kind the view cannot draw, a missing model, or a factor that is not positive.
+    """
+    models = {"nominal": nominal} if calibrated is None else {"nominal": nominal, "calibrated": calibrated}
     W = world_from_base(nominal)
-
-    def to_world(p: Array) -> Array:
-        return p @ W[:3, :3].T + W[:3, 3]
-
-    def predict(poe: PoeModel) -> Array:
-        return to_world(lie.act(poe.forward(joints), points[targets]))
-
+    drawings: dict[str, Drawing] = {}
+    for name, poe in models.items():
+        if name not in kinds:
+            raise InputError(f"kind_scene: no kind for the {name} model")
+        given = kinds[name]
+        kind, nu = given if isinstance(given, tuple) else (given, np.zeros(given.n_params))
+        try:
+            drawings[name] = model_drawing(kind, np.asarray(nu, dtype=float), poe, validation).moved(W)
+        except NotImplementedError as exc:
+            raise InputError(f"the view cannot draw these rows: {exc}") from exc
+        identification = kind.measurements
+    sets = [identification] + ([validation] if validation is not None else [])
+    joints = np.vstack([m.joints for m in sets])
+    is_validation = np.concatenate([np.full(len(m), k > 0) for k, m in enumerate(sets)])
     first: dict[tuple[float, ...], int] = {}
     row_conf = np.array([first.setdefault(tuple(q), len(first)) for q in joints.tolist()], dtype=int)
     configurations = np.array(list(first), dtype=float).reshape(len(first), nominal.n_joints)
@@ -195,41 +270,33 @@ def build_scene(
         "validation" if is_validation[int(np.flatnonzero(row_conf == c)[0])] else "identification"
         for c in range(len(configurations))
     )
-    if tracker_from_base is not None:
-        positions = lie.act(lie.inverse(np.asarray(tracker_from_base, dtype=float)), positions)
-    measured = to_world(positions)
-    predicted_nominal = predict(nominal)
-    predicted_calibrated = None if calibrated is None else predict(calibrated)
+    point_rows = drawings["nominal"].rows
 
-    def auto(predicted: Array | None) -> float:
-        if predicted is None or not len(predicted):
-            return 1.0
-        return nice_factor(float(np.linalg.norm(predicted - measured, axis=1).mean()))
+    def auto(d: Drawing) -> float:
+        return nice_factor(float(d.errors_m().mean())) if d.n_points else 1.0
 
-    factor = auto(predicted_nominal) if factor is None else factor
-    calibrated_factor = auto(predicted_calibrated) if calibrated_factor is None else calibrated_factor
+    factor = auto(drawings["nominal"]) if factor is None else factor
+    if calibrated_factor is None:
+        calibrated_factor = auto(drawings["calibrated"]) if "calibrated" in drawings else 1.0
     for name, value in (("magnification factor", factor), ("calibrated magnification factor", calibrated_factor)):
         if not value > 0:
             raise InputError(f"the {name} must be positive, got {value}")
-    simulated = identification.is_simulated and (validation is None or validation.is_simulated)
+    simulated = all(m.is_simulated for m in sets)
     if calibrated is not None:
         what = f"nominal vs calibrated, errors magnified x{factor:g} (nominal) and x{calibrated_factor:g} (calibrated)"
     else:
         what = f"nominal model, errors magnified x{factor:g}"
-    title = f"pincal: {what}" + (" (SIMULATED data)" if simulated else "")
     return CalibrationScene(
         nominal=nominal,
         calibrated=calibrated,
         world_from_base=W,
         configurations=configurations,
         configuration_sets=conf_sets,
-        measured=measured,
-        predicted_nominal=predicted_nominal,
-        predicted_calibrated=predicted_calibrated,
-        validation_rows=is_validation,
-        row_configuration=row_conf,
+        drawings=drawings,
+        validation_rows=is_validation[point_rows],
+        row_configuration=row_conf[point_rows],
         factor=float(factor),
         calibrated_factor=float(calibrated_factor),
         simulated=simulated,
-        title=title,
+        title=f"pincal: {what}" + (" (SIMULATED data)" if simulated else ""),
     )

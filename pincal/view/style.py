@@ -58,6 +58,8 @@ PARTS = {
     "validation_points": "pincal/points/validation",
     "nominal_errors": "pincal/errors/nominal",
     "calibrated_errors": "pincal/errors/calibrated",
+    "nominal_features": "pincal/features/nominal",
+    "calibrated_features": "pincal/features/calibrated",
     "frames": "pincal/frames",
     "floor": "pincal/floor",
 }
@@ -73,6 +75,8 @@ class ViewStyle:
             coincides with the calibrated robot (near the base) it wraps it instead of flickering.
         point_size: size of the faint points (all poses), as a fraction of the extent.
         marker_radius: radius of the current pose's spheres, as a fraction of the extent.
+        feature_radius: radius of a fixed point feature (a target), and the least of a sphere's
+            and half a plane's side, as a fraction of the extent.
         vector_radius: radius of the current pose's error vectors, as a fraction of the extent.
         cloud_opacity: opacity of the faint error vectors of all poses.
         triad: axis length of the frame triads, as a fraction of the extent.
@@ -82,6 +86,7 @@ class ViewStyle:
     ghost_inflation: float = 1.03
     point_size: float = 0.006
     marker_radius: float = 0.014
+    feature_radius: float = 0.022
     vector_radius: float = 0.003
     cloud_opacity: float = 0.45
     triad: float = 0.08

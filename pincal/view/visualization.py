@@ -16,6 +16,13 @@ model's root, i.e. the robot's mounting):
 - **all poses**, faint: the measured points per set (identification, validation) and each
   model's error vectors with the same factors, their tips coloured by the error's size on one
   logarithmic scale shared by both models (the legend shows it);
+- the **fixed features** the rows measure, if any (a sensor's targets; a probe's sphere or
+  plane), as each model fits them: calibrated solid, nominal as a ghost
+  (:mod:`pincal.view.features`). The rows are drawn as their kind draws them
+  (:class:`~pincal.identification.kinds.drawing.Drawing`): for a sensor on the hand the "measured
+  point" is the target's fitted centre and each prediction is where the model puts the reading,
+  so the magnified predictions cluster around their target; the caption and the legend state
+  each target's spread (RMS distance of the predicted points to it) under both models;
 - triads of the base frame {S} and of the calibrated tool frame.
 
 Each layer is a named node (:data:`PARTS`), toggled in the page's Controls (Scene, meshcat,
@@ -30,7 +37,6 @@ Everything can be checked without a browser: :func:`build_scene` computes what i
 from __future__ import annotations
 
 import contextlib
-import html
 import io
 import math
 import threading
@@ -45,7 +51,9 @@ from numpy.typing import ArrayLike
 from pincal.exceptions import InputError
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
-from pincal.view.page import error_colours, gradient_css
+from pincal.view.features import draw_features, spread_lines
+from pincal.view.legend import legend_html
+from pincal.view.page import error_colours
 from pincal.view.robot_geometry import capsule_geometry, package_dirs_for, visual_geometry
 from pincal.view.scene import (
     CalibrationScene,
@@ -189,6 +197,11 @@ class CalibrationView:
             part["vectors"].set_object(mg.LineSegments(mg.PointsGeometry(s.error_segments(name)), material))
             tips = error_colours(s.errors_m(name), low, high)
             part["tips"].set_object(_points(s.magnified(name), tips, style.point_size * extent))
+        for name in s.models:  # the fixed features (targets, spheres, planes) as each model fits them
+            ghost = name == "nominal" and s.calibrated is not None
+            colour, alpha = (NOMINAL_COLOUR, style.ghost_opacity) if ghost else (colours[name], 1.0)
+            marker = style.feature_radius * extent * (style.ghost_inflation if ghost else 1.0)
+            draw_features(self.vis[PARTS[f"{name}_features"]], s.drawing(name).features, colour, alpha, marker)
         frames = self.vis[PARTS["frames"]]
         frames["base"].set_object(mg.triad(style.triad * extent))
         frames["base"].set_transform(s.world_from_base)
@@ -237,7 +250,7 @@ class CalibrationView:
                 pose["measured"][str(k)].set_transform(_translation(m))
                 for name in s.models:
                     colour = NOMINAL_ERROR_COLOUR if name == "nominal" else CALIBRATED_ERROR_COLOUR
-                    tip = self._tips[name][row]
+                    tip, m = self._tips[name][row], s.drawing(name).expected[row]  # from that model's own fit
                     material = mg.MeshLambertMaterial(color=colour)
                     pose[name][f"point_{k}"].set_object(mg.Sphere(0.85 * r), material)
                     pose[name][f"point_{k}"].set_transform(_translation(tip))
@@ -260,10 +273,10 @@ class CalibrationView:
         return f"pose {number} of {s.n_configurations} ({s.configuration_sets[number - 1]}): position error {errors}"
 
     def summary_label(self) -> str:
-        """``"all 160 poses: mean position error nominal 0.612 mm, calibrated 0.015 mm"``."""
+        """``"all 160 poses: mean position error nominal 0.612 mm, calibrated 0.015 mm"``, then any spreads."""
         s = self.scene
         means = ", ".join(f"{name} {self._errors_m[name].mean() * 1e3:.3f} mm" for name in s.models)
-        return f"all {s.n_configurations} poses: mean position error {means}"
+        return "; ".join([f"all {s.n_configurations} poses: mean position error {means}", *spread_lines(s)])
 
     def state(self) -> dict[str, Any]:
         """What the page shows of the current pose: number, caption, labelled points (three.js coordinates)."""
@@ -272,7 +285,8 @@ class CalibrationView:
         labels = []
         if s.n_configurations:
             row = int(s.rows_of(index)[0])
-            labels.append({"text": "measured", "colour": f"#{MEASURED_COLOUR:06x}", "at": _three(s.measured[row])})
+            text, at = s.main.expected_label, _three(s.measured[row])
+            labels.append({"text": text, "colour": f"#{MEASURED_COLOUR:06x}", "at": at})
             for name in s.models:
                 colour = NOMINAL_ERROR_COLOUR if name == "nominal" else CALIBRATED_ERROR_COLOUR
                 text = f"{name} x{s.factor_of(name):g}"
@@ -323,33 +337,8 @@ class CalibrationView:
 
     # ------------------------------------------------------------------ page
     def legend_html(self) -> str:
-        """The legend shown over the viewer: colours, both magnification factors, the data's origin."""
-        s = self.scene
-
-        def item(colour: int, text: str, shape: str = "swatch") -> str:
-            return f'<div><span class="{shape}" style="background:#{colour:06x}"></span>{html.escape(text)}</div>'
-
-        lines = [f"<div><b>{html.escape(s.title)}</b></div>"]
-        if s.simulated:
-            lines.append('<div class="simulated">SIMULATED data, not real measurements</div>')
-        if s.calibrated is not None:
-            lines.append(item(CALIBRATED_COLOUR, "calibrated robot (true scale)"))
-            lines.append(item(NOMINAL_COLOUR, f"nominal robot (ghost): its kinematic errors x{s.factor:g}"))
-        else:
-            lines.append(item(NOMINAL_COLOUR, "nominal robot"))
-        lines.append(item(MEASURED_COLOUR, "this pose: measured point", "dot"))
-        for name in s.models:
-            colour = NOMINAL_ERROR_COLOUR if name == "nominal" else CALIBRATED_ERROR_COLOUR
-            lines.append(item(colour, f"{name} model's prediction, its error x{s.factor_of(name):g}", "dot"))
-        low, high = self.error_range_m()
-        lines.append(
-            f"<div>all {s.n_configurations} poses (faint): measured points (validation lighter), error vectors, "
-            "tips coloured by error size:</div>"
-            f'<div class="scale"><span>{low * 1e3:.3g} mm</span><span class="bar" style="background:'
-            f'{gradient_css()}"></span><span>{high * 1e3:.3g} mm</span> (log scale)</div>'
-        )
-        lines.append("<div>Open Controls, Scene, meshcat, pincal to hide or show each layer</div>")
-        return "\n".join(lines)
+        """The legend shown over the viewer: colours, both magnification factors, the features' spread, the data."""
+        return legend_html(self.scene, self.error_range_m())
 
     # ------------------------------------------------------------------ internals
     def _joint_origins(self, poe: PoeModel, model: pin.Model, configurations: Array | None = None) -> Array:
@@ -373,6 +362,7 @@ class CalibrationView:
         s = self.scene
         Q = s.configurations if s.n_configurations else None
         points = [np.zeros((1, 3)), s.measured, s.world_from_base[None, :3, 3]]
+        points += [np.array([f.centre]) for f in s.main.features]
         for name, poe in models.items():
             model = s.nominal.model if poe is s.nominal else poe.to_pinocchio()
             points.append(self._joint_origins(poe, model, Q))
