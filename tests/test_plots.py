@@ -144,3 +144,69 @@ def test_without_validation_only_identification_plots(results, tmp_path):
         "workspace_errors.png",
         "convergence.png",
     ]
+
+
+@pytest.fixture(scope="module")
+def hand_result():
+    """A SIMULATED TX60 sensor-on-the-hand campaign (one target, 40 + 20 views), plain LM."""
+    from conftest import cached_poe
+
+    from pincal.measurements.hand_simulation import simulate_hand_campaign
+    from pincal.measurements.simulation import random_truth
+
+    poe = cached_poe("tx60")
+    truth, _ = random_truth(poe, 0, angle_rad=3e-4, length_m=3e-4)
+    mount = np.eye(4)
+    mount[2, 3] = 0.12
+    rows = simulate_hand_campaign(poe, truth, mount, n_poses=60, seed=1).measurements
+    ident, valid = rows.subset(np.arange(40)), rows.subset(np.arange(40, 60))
+    fast = dict(method="lm", error_model="revolute", prior=None, compliance=None)
+    return calibrate(poe, ident, validation=valid, frame="hand", sensor_pose=mount, **fast)
+
+
+def test_hand_result_plots_the_spread_per_target_as_the_report_counts_it(hand_result, tmp_path, monkeypatch):
+    """feature_spread.png: per target and set, nominal and calibrated RMS distances equal the report's; per-row too."""
+    import pincal.view.kind_plots as kind_plots
+
+    captured = []
+    save = kind_plots._save
+
+    def keep(fig, path):
+        left, right = fig.axes
+        captured.append(
+            {
+                "bars": [(c.get_label(), [b.get_height() for b in c]) for c in left.containers],
+                "points": [np.asarray(c.get_offsets())[:, 1] for c in right.collections],
+                "title": fig._suptitle.get_text(),
+                "yscales": [ax.get_yscale() for ax in fig.axes],
+                "ylabels": [ax.get_ylabel() for ax in fig.axes],
+            }
+        )
+        return save(fig, path)
+
+    monkeypatch.setattr(kind_plots, "_save", keep)
+    names = [p.name for p in kind_plots.write_kind_plots(hand_result, tmp_path)]  # (write_result_plots: the CLI's)
+    assert names == ["feature_spread.png"] and (tmp_path / "feature_spread.png").read_bytes()[:8] == PNG_MAGIC
+    (figure,) = captured
+    r = hand_result
+    heights = dict(figure["bars"])
+    for label, stats in (
+        ("nominal model, identification rows", r.identification_before),
+        ("calibrated model, identification rows", r.identification_after),
+        ("nominal model, validation rows", r.validation_before),
+        ("calibrated model, validation rows", r.validation_after),
+    ):
+        np.testing.assert_allclose(heights[label], [stats.rms_mm], rtol=1e-9)
+    nominal_rows = np.concatenate(figure["points"][:2])  # identification, then validation rows
+    assert len(nominal_rows) == 60
+    np.testing.assert_allclose(np.sqrt(np.mean(nominal_rows[:40] ** 2)), r.identification_before.rms_mm, rtol=1e-9)
+    assert "SIMULATED" in figure["title"] and figure["yscales"] == ["log", "log"]
+    assert all("[mm]" in label for label in figure["ylabels"])
+
+
+def test_rows_of_a_fixed_frame_have_no_feature_plot(results, tmp_path):
+    """Tracker or base-frame rows measure no fixed feature: no feature_spread.png."""
+    from pincal.view.kind_plots import write_kind_plots
+
+    assert write_kind_plots(results["lm"], tmp_path) == []
+    assert not (tmp_path / "feature_spread.png").exists()

@@ -363,6 +363,7 @@ def test_hand_result_draws_each_target_with_the_predictions_around_it(hand_folde
 
     scene, _ = scene_of_folder(hand_folder)
     report = json.loads((hand_folder / "report.json").read_text())
+    assert "feature_spread.png" in report["files"]["plots"] and (hand_folder / "feature_spread.png").is_file()
     W = world_from_base(scene.nominal)
     for model, key in (("calibrated", "kind_state"), ("nominal", "kind_state_nominal")):
         features = scene.drawing(model).features

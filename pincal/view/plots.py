@@ -334,7 +334,8 @@ def write_result_plots(result: IdentificationResult, folder: str | Path) -> list
     and attitude errors before and after, the paper's Figs. 4-5), ``histograms_identification.png``
     and ``histograms_validation.png``, ``workspace_errors.png`` (error against the tool's
     distance from the base) and ``convergence.png``. The validation files are written only when
-    the result has a validation set.
+    the result has a validation set. For rows of fixed features (a sensor's targets),
+    ``feature_spread.png`` too (:mod:`pincal.view.kind_plots`).
     """
     folder = Path(folder)
     sets = ["identification"] + (["validation"] if result.validation is not None else [])
@@ -344,4 +345,6 @@ def write_result_plots(result: IdentificationResult, folder: str | Path) -> list
         written.append(plot_error_histograms(result, folder / f"histograms_{which}.png", which=which))
     written.append(plot_workspace_errors(result, folder / "workspace_errors.png"))
     written.append(plot_stage_convergence(result, folder / "convergence.png"))
-    return written
+    from pincal.view.kind_plots import write_kind_plots  # the fixed features of a kind that has them
+
+    return written + write_kind_plots(result, folder)

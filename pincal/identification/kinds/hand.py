@@ -385,7 +385,7 @@ class HandSensor(MeasurementKind):
             self._index.copy(),
             expected_label="target",
             expected_name="target centre (fitted)",
-            predicted_name="predicted target position (the reading placed by the model)",
+            predicted_name="predicted target position",
         )
 
     @classmethod
