@@ -79,9 +79,8 @@ def test_selected_hand_poses_calibrate_better_than_random_ones(tx60_module, hand
     """SIMULATED TX60, a sensor on the hand, 20 of 150 views: the O1 choice calibrates better than random sets do."""
     from conftest import cached_model
 
-    from pincal import PoeModel, calibrate, lie
-    from pincal.identification.hand_campaigns import aligned_rms_mm
-    from pincal.measurements.sets import MeasurementSet
+    from pincal import PoeModel, lie
+    from pincal.identification.pose_campaigns import held_out_hand_error_mm
     from pincal.measurements.simulation import perturb_joint_placements
 
     poe, Q = tx60_module, hand_candidates
@@ -89,26 +88,14 @@ def test_selected_hand_poses_calibrate_better_than_random_ones(tx60_module, hand
     true_mount = HAND_MOUNT @ lie.exp6(np.array([1e-3, -1e-3, 2e-3, 0.01, -0.01, 0.02]))
     sel = select_poses(poe, Q, 20, error_model="revolute", **HAND_OPTIONS)
     assert sel.n_measurable == len(Q) and sel.observability.O1 > sel.random_observability.O1
-    held = np.setdiff1d(np.arange(len(Q)), sel.indices)[::3]
-    true_points = (truth.forward(Q[held]) @ true_mount)[:, :3, 3]
+    held = Q[np.setdiff1d(np.arange(len(Q)), sel.indices)[::3]]
+    fit = dict(noise_m=1e-5, draws=2, seed=50, method="lm", error_model="revolute", prior=None)
 
-    def held_out_mm(chosen):
-        """RMS over two noise draws of the calibrated sensor origin's error on held-out views, rigidly aligned [mm]."""
-        errors = []
-        for draw in range(2):
-            readings = lie.act(lie.inverse(truth.forward(Q[chosen]) @ true_mount), HAND_TARGET[[0] * len(chosen)])
-            noise = np.random.default_rng(50 + draw).normal(scale=1e-5, size=readings.shape)  # 0.01 mm per axis
-            rows = MeasurementSet(Q[chosen], readings + noise, source="simulated: views of one target")
-            r = calibrate(
-                poe, rows, frame="hand", sensor_pose=HAND_MOUNT, method="lm", error_model="revolute", prior=None
-            )
-            errors.append(
-                aligned_rms_mm((r.model.forward(Q[held]) @ r.kind_state["sensor_pose"])[:, :3, 3], true_points)
-            )
-        return float(np.sqrt(np.mean(np.square(errors))))
+    def error_mm(chosen):  # two noise draws (seeds 50, 51) of 0.01 mm per axis
+        return held_out_hand_error_mm(poe, truth, HAND_MOUNT, true_mount, HAND_TARGET[0], Q[chosen], held, **fit)
 
-    chosen = held_out_mm(sel.indices)
-    random = [held_out_mm(np.random.default_rng(10 + j).choice(len(Q), 20, replace=False)) for j in range(4)]
+    chosen = error_mm(sel.indices)
+    random = [error_mm(np.random.default_rng(10 + j).choice(len(Q), 20, replace=False)) for j in range(4)]
     assert chosen < min(random), (chosen, random)  # 0.0105 mm against 0.0129..0.0174 mm
 
 

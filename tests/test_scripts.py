@@ -22,6 +22,7 @@ SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
         ("make_default_data.py", ["{tmp}/again.csv"], "simulated"),
         ("benchmark_compliance.py", ["--seeds", "1"], "SIMULATED: mean validation ACPE"),
         ("benchmark_hand.py", ["--quick"], "SIMULATED TX60: a sensor on the hand against a tracker"),
+        ("benchmark_hand_poses.py", ["--quick"], "SIMULATED TX60, a sensor on the hand: chosen against random"),
         ("ros_round_trip.py", ["--xacro", "../tests/data/ur_like/urdf/ur_like.urdf.xacro", "--poses", "30"], "tool0"),
     ],
 )
