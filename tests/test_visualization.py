@@ -438,3 +438,29 @@ def test_older_reports_draw_both_models_with_what_they_hold():
     assert kind_states({"kind_state": state}) == {"calibrated": state, "nominal": state}
     old = kind_states({"target_points_m": [[0.0, 0.0, 0.1]], "target_labels": ["1"], "tracker_from_base": None})
     assert old["nominal"] == old["calibrated"] and old["calibrated"]["tool_points"] == [[0.0, 0.0, 0.1]]
+
+
+def test_result_scene_draws_any_result_as_its_report_counts_it(tx60):
+    """result_scene of a hand result: nominal and calibrated errors per set are the result's before and after."""
+    from pincal.measurements.hand_simulation import simulate_hand_campaign
+    from pincal.measurements.simulation import random_truth
+    from pincal.view.scene import result_scene
+
+    truth, _ = random_truth(tx60, 3, angle_rad=3e-4, length_m=3e-4)
+    mount = np.eye(4)
+    mount[2, 3] = 0.12
+    rows = simulate_hand_campaign(tx60, truth, mount, n_poses=45, seed=2).measurements
+    ident, valid = rows.subset(np.arange(30)), rows.subset(np.arange(30, 45))
+    result = calibrate(
+        tx60, ident, validation=valid, frame="hand", sensor_pose=mount, method="lm", prior=None, compliance=None
+    )
+    scene = result_scene(result)
+    assert scene.n_configurations == 45 and scene.validation_rows.sum() == 15
+    expected = {
+        "nominal": (result.identification_before, result.validation_before),
+        "calibrated": (result.identification_after, result.validation_after),
+    }
+    for model, stats in expected.items():
+        for rows_mask, s in zip((~scene.validation_rows, scene.validation_rows), stats, strict=True):
+            rms_mm = np.sqrt(np.mean(scene.errors_m(model)[rows_mask] ** 2)) * 1e3
+            np.testing.assert_allclose(rms_mm, s.rms_mm, rtol=1e-9)

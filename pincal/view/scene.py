@@ -4,8 +4,9 @@ Each model's drawing of the rows (:meth:`MeasurementKind.drawing
 <pincal.identification.kinds.base.MeasurementKind.drawing>`: where it predicts each point,
 where the measurement says the point is, the fixed features) in the world frame of the view,
 the magnified error vectors (one factor per model, :func:`nice_factor`) and the configurations
-to step through; :mod:`pincal.view.visualization` draws it in Meshcat. :func:`build_scene` is
-the short form for rows measured in the base or a tracker's frame.
+to step through; :mod:`pincal.view.visualization` draws it in Meshcat. :func:`result_scene` is
+the scene of a calibration result, :func:`build_scene` the short form for rows measured in the
+base or a tracker's frame.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -220,6 +222,21 @@ def build_scene(
     kind = KINDS[frame].from_state(identification, state)
     kinds = {"nominal": kind} if calibrated is None else {"nominal": kind, "calibrated": kind}
     return kind_scene(nominal, calibrated, kinds, validation, factor=factor, calibrated_factor=calibrated_factor)
+
+
+def result_scene(result: Any, factor: float | None = None, calibrated_factor: float | None = None) -> CalibrationScene:
+    """The scene of a calibration result (:class:`~pincal.identification.result.IdentificationResult`), any kind.
+
+    The nominal model with the kind's quantities fitted to it (the report's "before"), the
+    calibrated one with its own; the identification rows, then the validation rows.
+    """
+    problem = result.problem
+    nominal = result.nominal_parameters if result.nominal_parameters is not None else problem.zero()
+    kinds = {
+        "nominal": (problem.kind, problem.nuisance(nominal)),
+        "calibrated": (problem.kind, problem.nuisance(result.full_parameters)),
+    }
+    return kind_scene(result.nominal, result.model, kinds, result.validation, factor, calibrated_factor)
 
 
 def kind_scene(
