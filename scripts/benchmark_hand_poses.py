@@ -14,7 +14,7 @@ calibrated model puts the sensor's origin against where it truly is, after the b
 Columns: the chosen set's error; the random sets' median, best and worst; the share of random
 sets the chosen one beats; O1 of the chosen and of a random set.
 
-Usage: python scripts/benchmark_hand_poses.py [--truths 4] [--ks 20,30] [--quick]
+Usage: python scripts/benchmark_hand_poses.py [--truths 8] [--ks 20,30] [--quick]
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ FIT = dict(method="lm", error_model="revolute", prior=None, compliance=None)
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--truths", type=int, default=4, help="truths (seeds) (default: 4)")
+    parser.add_argument("--truths", type=int, default=8, help="truths (seeds) (default: 8)")
     parser.add_argument("--ks", default="20,30", help="numbers of views (default: 20,30)")
     parser.add_argument("--random-sets", type=int, default=10, help="random sets per entry (default: 10)")
     parser.add_argument("--draws", type=int, default=4, help="noise draws per set (default: 4)")

@@ -96,7 +96,7 @@ def test_selected_hand_poses_calibrate_better_than_random_ones(tx60_module, hand
 
     chosen = error_mm(sel.indices)
     random = [error_mm(np.random.default_rng(10 + j).choice(len(Q), 20, replace=False)) for j in range(4)]
-    assert chosen < min(random), (chosen, random)  # 0.0105 mm against 0.0129..0.0174 mm
+    assert chosen < min(random), (chosen, random)  # 0.0094 mm against 0.0123..0.0168 mm
 
 
 def test_hand_selection_skips_candidates_that_see_nothing(tx60_module, hand_candidates):

@@ -21,12 +21,12 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.spatial.transform import Rotation
 
 from pincal.exceptions import InputError
 from pincal.kinematics import lie
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
+from pincal.measurements.csv_format import quaternion_to_matrix
 from pincal.measurements.hand_simulation import IK_TOLERANCE, inverse_kinematics, wrap_into_limits
 from pincal.measurements.sets import MeasurementSet
 from pincal.measurements.simulation import configurations_in_box, tool_in_box
@@ -156,7 +156,8 @@ def plan_sensor_views(
         if pending.size == 0:
             break
         m = len(pending)
-        R = Rotation.from_quat(rng.normal(size=(m, 4))).as_matrix()  # a normalised Gaussian: uniform rotations
+        q = rng.normal(size=(m, 4))
+        R = quaternion_to_matrix(q / np.linalg.norm(q, axis=1, keepdims=True))  # uniform rotations (Shoemake)
         direction = rng.normal(size=(m, 3))
         direction /= np.linalg.norm(direction, axis=1, keepdims=True)
         y = direction * (r * rng.uniform(size=(m, 1)) ** (1 / 3))  # uniform in the ball
