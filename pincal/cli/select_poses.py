@@ -42,16 +42,16 @@ def cmd_select_poses(args: argparse.Namespace) -> int:
     box = workspace_from_arguments(args)
     where = "" if box is None else f", {describe_workspace(box)}"
     kind = KINDS[args.frame]
-    options, given = kind_options(args)
+    options, typed = kind_options(args)
     settings = kind.candidate_settings(**options)
     if args.candidates:
-        read = read_configurations(args.candidates, poe)
-        assert read.joints is not None
-        numbers = np.arange(len(read.joints)) if read.candidates is None else read.candidates
-        keep = np.ones(len(read.joints), dtype=bool) if box is None else tool_in_box(poe, read.joints, box)
+        given = read_configurations(args.candidates, poe)
+        assert given.joints is not None
+        numbers = np.arange(len(given.joints)) if given.candidates is None else given.candidates
+        keep = np.ones(len(given.joints), dtype=bool) if box is None else tool_in_box(poe, given.joints, box)
         if not keep.any():
             raise InputError(f"{args.candidates}: none of the {len(keep)} candidates puts the tool{where}")
-        candidates, numbers = read.joints[keep], numbers[keep]
+        candidates, numbers = given.joints[keep], numbers[keep]
         source = f"{args.candidates} ({int(keep.sum())} of {len(keep)} candidates{where})"
     else:
         if args.n_candidates < 1:
@@ -59,7 +59,7 @@ def cmd_select_poses(args: argparse.Namespace) -> int:
         rng = np.random.default_rng(args.seed)
         candidates = kind.candidate_configurations(poe, args.n_candidates, rng, box, None, **settings)
         numbers = np.arange(len(candidates))
-        how = "random configurations inside the joint limits" if not given else f"candidates drawn for {given}"
+        how = "random configurations inside the joint limits" if not typed else f"candidates drawn for {typed}"
         source = f"{len(candidates)} {how}{where} (seed {args.seed})"
     if args.k > len(candidates):
         raise InputError(f"--k {args.k}: more than the {len(candidates)} candidates")
@@ -72,7 +72,7 @@ def cmd_select_poses(args: argparse.Namespace) -> int:
         [
             f"{args.k} poses selected by pincal select-poses from {source}{measured}",
             f"robot {label}, chain {poe.base_frame} -> {poe.tool_frame}, error model {args.error_model}, "
-            f"frame {args.frame}{', ' + given if given else ''}, "
+            f"frame {args.frame}{', ' + typed if typed else ''}, "
             f"{'position-only' if args.position_only else 'full-pose'} measurements, maximising {args.index}",
             f"observability (unit column scaling): selected O1 {o.O1:.6g} O4 {o.O4:.6g}; "
             f"a random set of the same size: O1 {r.O1:.6g} O4 {r.O4:.6g}",
