@@ -425,6 +425,8 @@ def write_result_plots(result: IdentificationResult, folder: str | Path) -> list
     and ``histograms_validation.png``, ``workspace_errors.png`` (error against the tool's
     distance from the base) and ``convergence.png``. The validation files are written only when
     the result has a validation set. Each set's errors are computed once, for all its figures.
+    For rows of fixed features (a sensor's targets), ``feature_spread.png`` too
+    (:mod:`pincal.view.kind_plots`).
     """
     folder = Path(folder)
     sets = [("identification", result.identification)]
@@ -437,4 +439,6 @@ def write_result_plots(result: IdentificationResult, folder: str | Path) -> list
         written.append(_histograms_figure(result, mset, name, both, folder / f"histograms_{name}.png"))
     written.append(_workspace_figure(result, errors, folder / "workspace_errors.png"))
     written.append(plot_stage_convergence(result, folder / "convergence.png"))
-    return written
+    from pincal.view.kind_plots import write_kind_plots  # the fixed features of a kind that has them
+
+    return written + write_kind_plots(result, folder)

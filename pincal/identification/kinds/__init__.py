@@ -8,6 +8,9 @@
 - :class:`TouchProbe` (``frame="probe"``): rows without a reading, a tool point on fixed points,
   spheres and planes and ball-bar pairs; :class:`BallBar` (``frame="ball-bar"``): pairs only.
 
+Each also says what the view draws (:class:`Drawing`, :mod:`.drawing`) and gives simulated rows
+at candidate configurations for choosing poses (:class:`CandidateRows`).
+
 :func:`make_kind` builds the kind a ``frame`` names; a new kind is a new module here and a line
 in :data:`KINDS`.
 """
@@ -18,7 +21,15 @@ from typing import Any
 
 from pincal.exceptions import InputError
 from pincal.identification.kinds.ball_bar import BallBar
-from pincal.identification.kinds.base import ChainTerm, KindLayout, Linearisation, MeasurementKind, ResidualBlock
+from pincal.identification.kinds.base import (
+    CandidateRows,
+    ChainTerm,
+    KindLayout,
+    Linearisation,
+    MeasurementKind,
+    ResidualBlock,
+)
+from pincal.identification.kinds.drawing import Drawing, Feature
 from pincal.identification.kinds.fixed_frame import BaseFrame, TrackerFrame
 from pincal.identification.kinds.hand import HandSensor
 from pincal.identification.kinds.probe import TouchProbe
@@ -37,7 +48,10 @@ __all__ = [
     "KINDS",
     "BallBar",
     "BaseFrame",
+    "CandidateRows",
     "ChainTerm",
+    "Drawing",
+    "Feature",
     "HandSensor",
     "KindLayout",
     "Linearisation",
