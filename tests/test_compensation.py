@@ -181,7 +181,7 @@ def test_calibrated_solve_falls_back_to_the_start_where_the_nominal_one_strays(m
     Q[:, 5] = np.radians([150, -160, 170, -140])
     T = result.nominal.forward(Q)
     strayed = Q + np.where(np.arange(6) == 5, np.sign(Q[:, 5:6]) * 2 * np.pi, 0.0)
-    monkeypatch.setattr(compensation, "_nominal_ik", lambda *args: (strayed, np.ones(4, dtype=bool)))
+    monkeypatch.setattr(compensation, "nominal_ik", lambda *args: (strayed, np.ones(4, dtype=bool)))
     comp = compensate(result, T, initial=Q)
     assert comp.converged.all() and comp.within_limits.all()
     assert np.degrees(np.abs(comp.joints - Q)).max() < 1  # from the start, not a turn away

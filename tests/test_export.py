@@ -288,7 +288,7 @@ def test_bad_exports_are_refused_and_leave_no_file(tmp_path, monkeypatch):
     def broken(path):
         raise InputError(f"{path}: simulated failure")
 
-    monkeypatch.setattr("pincal.output.export._load_checked", lambda *args: broken(args[0]))
+    monkeypatch.setattr("pincal.output.export.load_checked_sidecar", lambda *args: broken(args[0]))
     with pytest.raises(InputError, match="simulated failure"):
         export_urdf(result, source, tmp_path / "y.urdf")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.urdf"]

@@ -22,6 +22,7 @@ from pincal.cli.common import (
     add_robot_arguments,
     add_sensor_pose_argument,
     bounded_value,
+    info,
     poe_from_arguments,
     port_value,
     seed_value,
@@ -98,11 +99,6 @@ def add_output_arguments(parser: argparse.ArgumentParser, default: str | None = 
     parser.add_argument("--quiet", action="store_true", help="no progress bar and no messages on stderr")
 
 
-def _info(args: argparse.Namespace, message: str) -> None:
-    if not args.quiet:
-        print(message, file=sys.stderr)
-
-
 def run_and_write(
     args: argparse.Namespace,
     poe: Any,
@@ -152,7 +148,7 @@ def run_and_write(
     files = write_result_folder(
         result, out, args.force, robot_name=robot_name, urdf=urdf, inputs=inputs, split=split, xacro_args=xacro_args
     )
-    _info(args, f"wrote {out}/: {', '.join(files)}")
+    info(args, f"wrote {out}/: {', '.join(files)}")
     return result, out
 
 
@@ -244,7 +240,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         args.force = True
     check_output_folder(args.out, args.force)  # refuse before printing anything
     if previous:
-        _info(args, f"replacing {args.out}/, the result of a previous pincal demo (it holds only what that run wrote)")
+        info(args, f"replacing {args.out}/, the result of a previous pincal demo (it holds only what that run wrote)")
     poe, data = load_default()
     identification, validation = data.split(args.split, seed=args.seed)
     print(f"pincal demo: SIMULATED data, not real measurements ({DEFAULT_DATA_FILE}, embedded in pincal):")

@@ -15,6 +15,12 @@ from pincal.kinematics.poe import PRISMATIC, PoeModel
 from pincal.kinematics.robots import RobotFrames, default_frames, likely_tool_frames, load_robot, load_urdf
 
 
+def info(args: argparse.Namespace, message: str) -> None:
+    """Print a progress or status line on stderr unless ``--quiet``."""
+    if not args.quiet:
+        print(message, file=sys.stderr)
+
+
 def add_robot_arguments(parser: argparse.ArgumentParser, default_robot: str | None = "tx60") -> None:
     """``ROBOT | --urdf U``, ``--tool-frame``, ``--base-frame``: how every command names a chain."""
     parser.add_argument(

@@ -13,13 +13,13 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from pincal.cli.calibrate import _info
 from pincal.cli.common import (
     add_robot_arguments,
     add_sensor_pose_argument,
     add_workspace_arguments,
     bounded_value,
     describe_workspace,
+    info,
     note_ignored_columns,
     poe_from_arguments,
     positive_value,
@@ -83,7 +83,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         workspace = TX60_CAMPAIGN_BOX  # the embedded data's: `pincal simulate --out x.csv` reproduces it
     elif given is None:
         workspace, where = random_workspace(args, poe)
-        _info(args, f"random poses: {where}" if where else "random poses anywhere inside the joint limits")
+        info(args, f"random poses: {where}" if where else "random poses anywhere inside the joint limits")
     if given is not None and box is not None:
         outside = ~tool_in_box(poe, given, box)
         if outside.any():
@@ -122,7 +122,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         comment=comment,
         joint_kinds=poe.joint_kinds,
     )
-    _info(args, f"wrote {out}: {len(campaign.measurements)} simulated rows ({campaign.description})")
+    info(args, f"wrote {out}: {len(campaign.measurements)} simulated rows ({campaign.description})")
     return 0
 
 
@@ -214,7 +214,7 @@ def _simulate_hand(args: argparse.Namespace, poe: Any, label: str, out: Any) -> 
         comment=comment,
         joint_kinds=poe.joint_kinds,
     )
-    _info(args, f"wrote {out}: {len(campaign.measurements)} simulated rows ({campaign.description})")
+    info(args, f"wrote {out}: {len(campaign.measurements)} simulated rows ({campaign.description})")
     return 0
 
 
@@ -262,7 +262,7 @@ def _write_contacts(args: argparse.Namespace, poe: Any, label: str, truth: Any, 
     write_measurements(
         out, campaign.measurements, joint_unit="deg", length_unit="mm", comment=comment, joint_kinds=poe.joint_kinds
     )
-    _info(args, f"wrote {out}: {len(campaign.measurements)} simulated rows without readings ({campaign.description})")
+    info(args, f"wrote {out}: {len(campaign.measurements)} simulated rows without readings ({campaign.description})")
     return 0
 
 

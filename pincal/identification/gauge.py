@@ -38,7 +38,7 @@ from numpy.typing import ArrayLike
 
 from pincal.diagnostics import Diagnostic
 from pincal.identification.residuals import CalibrationProblem
-from pincal.identification.tracker import _axis_points, rebase
+from pincal.identification.tracker import axis_points, rebase
 from pincal.kinematics import lie
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
@@ -330,8 +330,8 @@ def nearest_similarity(calibrated: PoeModel, nominal: PoeModel, reach: float = 0
     :func:`similarity_fit` of the points that pin down the joint axes and the tool frame
     (:func:`~pincal.identification.tracker.align_to_nominal`'s).
     """
-    A = _axis_points(calibrated, calibrated.calibrated_joint_frames(), reach)
-    B = _axis_points(nominal, nominal.joint_frames, reach)
+    A = axis_points(calibrated, calibrated.calibrated_joint_frames(), reach)
+    B = axis_points(nominal, nominal.joint_frames, reach)
     return similarity_fit(A, B)
 
 

@@ -113,7 +113,7 @@ def initial_registration(
     return X, points
 
 
-def _axis_points(poe: PoeModel, frames: Array, reach: float) -> Array:
+def axis_points(poe: PoeModel, frames: Array, reach: float) -> Array:
     """Points that pin down the joint axes and the tool frame (for aligning two models)."""
     pts = []
     for k in range(poe.n_joints):
@@ -134,8 +134,8 @@ def align_to_nominal(calibrated: PoeModel, nominal: PoeModel, reach: float = 0.1
     points on its joint axes (origin and ``reach`` metres along each axis) and tool axes to the
     nominal ones.
     """
-    src = _axis_points(calibrated, calibrated.calibrated_joint_frames(), reach)
-    dst = _axis_points(nominal, nominal.joint_frames, reach)
+    src = axis_points(calibrated, calibrated.calibrated_joint_frames(), reach)
+    dst = axis_points(nominal, nominal.joint_frames, reach)
     return kabsch(src, dst)
 
 

@@ -1,8 +1,8 @@
 """The header of a measurement file: which column holds what, in which unit.
 
-:func:`_parse_header` checks the header cells against the chain (joint names or ``q1..qn``,
+:func:`parse_header` checks the header cells against the chain (joint names or ``q1..qn``,
 required and optional groups, units that fit what a column holds) and returns one
-:class:`_Column` per cell; any problem is a :class:`~pincal.measurements.csv_format.DataError`.
+:class:`Column` per cell; any problem is a :class:`~pincal.measurements.csv_format.DataError`.
 """
 
 from __future__ import annotations
@@ -14,14 +14,14 @@ from dataclasses import dataclass
 
 from pincal.kinematics.poe import REVOLUTE, PoeModel
 from pincal.measurements.csv_format import (
-    _COLUMN,
-    _POSITION,
-    _QUATERNION,
-    _ROTVEC,
     ANGLE_UNITS,
+    COLUMN_PATTERN,
     LENGTH_UNITS,
+    POSITION_COLUMNS,
+    QUATERNION_COLUMNS,
+    ROTVEC_COLUMNS,
     DataError,
-    _index_names,
+    index_names,
 )
 
 _JOINT_INDEX = re.compile(r"q([1-9][0-9]*)")
@@ -31,7 +31,7 @@ _CONTACT = ("feature", "radius", "length")
 
 # ---------------------------------------------------------------------- reading
 @dataclass(frozen=True)
-class _Column:
+class Column:
     """One header cell: what it holds and the factor from its unit to SI."""
 
     header: str  # the header cell as written (stripped)
@@ -49,15 +49,17 @@ def _joint_styles(poe: PoeModel) -> str:
     return f"q1..q{poe.n_joints} or {shown}"
 
 
-def _of_role(columns: Sequence[_Column], role: str) -> list[_Column]:
+def of_role(columns: Sequence[Column], role: str) -> list[Column]:
+    """The header's columns of one role (``"joint"``, ``"position"``, ...), in file order."""
     return [c for c in columns if c.role == role]
 
 
-def _parse_header(cells: list[str], poe: PoeModel, where: str, line: int) -> list[_Column]:
+def parse_header(cells: list[str], poe: PoeModel, where: str, line: int) -> list[Column]:
+    """The columns of a measurement file's header row (their roles and units), or a one-line error naming the cell."""
     n = poe.n_joints
-    fixed = {name: ("position", k) for k, name in enumerate(_POSITION)}
-    fixed |= {name: ("quaternion", k) for k, name in enumerate(_QUATERNION)}
-    fixed |= {name: ("rotvec", k) for k, name in enumerate(_ROTVEC)}
+    fixed = {name: ("position", k) for k, name in enumerate(POSITION_COLUMNS)}
+    fixed |= {name: ("quaternion", k) for k, name in enumerate(QUATERNION_COLUMNS)}
+    fixed |= {name: ("rotvec", k) for k, name in enumerate(ROTVEC_COLUMNS)}
     fixed |= {"target": ("target", 0), "weight": ("weight", 0)}
     fixed |= {name: (name, 0) for name in _CONTACT}
     accepted = (
@@ -66,12 +68,12 @@ def _parse_header(cells: list[str], poe: PoeModel, where: str, line: int) -> lis
         "such as 'x[mm]'"
     )
 
-    columns: list[_Column] = []
+    columns: list[Column] = []
     styles: dict[str, str] = {}  # joint-column style -> first header of that style
     by_name: dict[str, str] = {}
     for k, cell in enumerate(cells, start=1):
         header = cell.strip()
-        match = _COLUMN.fullmatch(header)
+        match = COLUMN_PATTERN.fullmatch(header)
         if not header:
             raise DataError(where, f"header cell {k} is empty; every column needs a name", line=line)
         name, unit = (match["name"], match["unit"]) if match else (header, None)
@@ -90,7 +92,7 @@ def _parse_header(cells: list[str], poe: PoeModel, where: str, line: int) -> lis
         if name in by_name:
             raise DataError(where, f"duplicate column, also given as {by_name[name]!r}", line=line, columns=header)
         by_name[name] = header
-        columns.append(_Column(header, name, unit, role, slot))
+        columns.append(Column(header, name, unit, role, slot))
 
     if len(styles) == 2:
         raise DataError(
@@ -100,10 +102,10 @@ def _parse_header(cells: list[str], poe: PoeModel, where: str, line: int) -> lis
             line=line,
             columns=styles["joint-name"],
         )
-    joint_cols = _of_role(columns, "joint")
+    joint_cols = of_role(columns, "joint")
     slots = {c.slot for c in joint_cols}
     if len(joint_cols) != n or slots != set(range(n)):
-        names = poe.joint_names if "joint-name" in styles else _index_names(n)
+        names = poe.joint_names if "joint-name" in styles else index_names(n)
         missing = [names[i] for i in range(n) if i not in slots]
         extra = [c.header for c in joint_cols if c.slot >= n]
         detail = "; ".join(
@@ -117,9 +119,9 @@ def _parse_header(cells: list[str], poe: PoeModel, where: str, line: int) -> lis
             line=line,
         )
     _check_readings_or_contacts(columns, by_name, poe, where, line)
-    groups = {"quaternion": _QUATERNION, "rotvec": _ROTVEC}
+    groups = {"quaternion": QUATERNION_COLUMNS, "rotvec": ROTVEC_COLUMNS}
     for role, names in groups.items():
-        present = [c.header for c in _of_role(columns, role)]
+        present = [c.header for c in of_role(columns, role)]
         for name in names:
             if present and name not in by_name:
                 raise DataError(
@@ -128,7 +130,7 @@ def _parse_header(cells: list[str], poe: PoeModel, where: str, line: int) -> lis
                     line=line,
                     columns=name,
                 )
-    if _of_role(columns, "quaternion") and _of_role(columns, "rotvec"):
+    if of_role(columns, "quaternion") and of_role(columns, "rotvec"):
         raise DataError(
             where,
             "both a quaternion (qx, qy, qz, qw) and a rotation vector (rx, ry, rz); give one orientation",
@@ -139,7 +141,7 @@ def _parse_header(cells: list[str], poe: PoeModel, where: str, line: int) -> lis
 
 
 def _check_readings_or_contacts(
-    columns: list[_Column], by_name: dict[str, str], poe: PoeModel, where: str, line: int
+    columns: list[Column], by_name: dict[str, str], poe: PoeModel, where: str, line: int
 ) -> None:
     """A file holds readings (``x, y, z``) or contacts (``feature``: rows without a reading), not both."""
     readings = [c.header for c in columns if c.role in ("position", "quaternion", "rotvec")]
@@ -162,7 +164,7 @@ def _check_readings_or_contacts(
             line=line,
             columns=extra,
         )
-    for name in _POSITION:
+    for name in POSITION_COLUMNS:
         if name not in by_name:
             raise DataError(
                 where,
@@ -173,7 +175,7 @@ def _check_readings_or_contacts(
             )
 
 
-def _unit_scale(col: _Column, poe: PoeModel, where: str, line: int) -> float:
+def _unit_scale(col: Column, poe: PoeModel, where: str, line: int) -> float:
     """SI size of one unit of the column's declared unit (checked against what the column holds)."""
     if col.role == "joint":
         kind = poe.joint_kinds[col.slot]

@@ -37,20 +37,20 @@ from pincal.kinematics import lie
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PRISMATIC, PoeModel
 from pincal.measurements.csv_format import (
-    _COLUMN,
-    _POSITION,
-    _QUATERNION,
-    _ROTVEC,
     ANGLE_UNITS,
+    COLUMN_PATTERN,
     LENGTH_UNITS,
+    POSITION_COLUMNS,
+    QUATERNION_COLUMNS,
     QUATERNION_NORM_TOL,
+    ROTVEC_COLUMNS,
     DataError,
-    _bounded_joints,
-    _check_limit,
-    _content_lines,
-    _index_names,
-    _parse_number,
+    bounded_joints,
+    check_limit,
+    content_lines,
     csv_cells,
+    index_names,
+    parse_number,
     quaternion_to_matrix,
     read_csv_lines,
 )
@@ -178,19 +178,19 @@ class _Column:
 
 def _column(where: str, line: int, k: int, header: str, poe: PoeModel, expected: str) -> _Column:
     """What header cell ``k`` holds, checked: its role, slot and the SI size of its unit."""
-    m = _COLUMN.fullmatch(header)
+    m = COLUMN_PATTERN.fullmatch(header)
     name, unit = (m["name"], m["unit"]) if m else (header, None)
-    joint_labels = _index_names(poe.n_joints)
+    joint_labels = index_names(poe.n_joints)
     units: dict[str, float]
     if name in joint_labels or name in poe.joint_names:
         slot = joint_labels.index(name) if name in joint_labels else poe.joint_names.index(name)
         role, units = "joint", LENGTH_UNITS if poe.joint_kinds[slot] == PRISMATIC else ANGLE_UNITS
-    elif name in _POSITION:
-        role, slot, units = "position", _POSITION.index(name), LENGTH_UNITS
-    elif name in _QUATERNION:
-        role, slot, units = "quaternion", _QUATERNION.index(name), {}
-    elif name in _ROTVEC:
-        role, slot, units = "rotvec", _ROTVEC.index(name), ANGLE_UNITS
+    elif name in POSITION_COLUMNS:
+        role, slot, units = "position", POSITION_COLUMNS.index(name), LENGTH_UNITS
+    elif name in QUATERNION_COLUMNS:
+        role, slot, units = "quaternion", QUATERNION_COLUMNS.index(name), {}
+    elif name in ROTVEC_COLUMNS:
+        role, slot, units = "rotvec", ROTVEC_COLUMNS.index(name), ANGLE_UNITS
     elif name == CANDIDATE_COLUMN:
         role, slot, units = "candidate", 0, {}
     elif name in IGNORED_COLUMNS:
@@ -205,12 +205,14 @@ def _column(where: str, line: int, k: int, header: str, poe: PoeModel, expected:
 
 def _read(path: str | os.PathLike[str], poe: PoeModel, poses_allowed: bool) -> Targets:
     where = str(path)
-    numbered = _content_lines(read_csv_lines(where))
-    needed = f"joint columns {', '.join(_index_names(poe.n_joints))} (or the joint names)"
+    numbered = content_lines(read_csv_lines(where))
+    needed = f"joint columns {', '.join(index_names(poe.n_joints))} (or the joint names)"
     if poses_allowed:
-        needed += f" or a tool pose: {', '.join(_POSITION)} with {', '.join(_QUATERNION)} or {', '.join(_ROTVEC)}"
+        position, quaternion, rotvec = (", ".join(c) for c in (POSITION_COLUMNS, QUATERNION_COLUMNS, ROTVEC_COLUMNS))
+        needed += f" or a tool pose: {position} with {quaternion} or {rotvec}"
     expected = f"{needed}, optionally {CANDIDATE_COLUMN!r}; read past: the other columns pincal writes "
-    expected += f"({', '.join((() if poses_allowed else _POSITION + _QUATERNION + _ROTVEC) + IGNORED_COLUMNS)})"
+    pose_columns = POSITION_COLUMNS + QUATERNION_COLUMNS + ROTVEC_COLUMNS
+    expected += f"({', '.join((() if poses_allowed else pose_columns) + IGNORED_COLUMNS)})"
     if not numbered:
         raise DataError(where, f"no header row; expected {expected}")
     header_line, header_text = numbered[0]
@@ -222,7 +224,7 @@ def _read(path: str | os.PathLike[str], poe: PoeModel, poses_allowed: bool) -> T
     present = {role: sum(c.role == role for c in columns) for role in ("joint", "position", "quaternion", "rotvec")}
     if present["quaternion"] and present["rotvec"]:
         raise DataError(where, "both a quaternion and a rotation vector; give one orientation", header_line)
-    for role, names in (("quaternion", _QUATERNION), ("rotvec", _ROTVEC)):
+    for role, names in (("quaternion", QUATERNION_COLUMNS), ("rotvec", ROTVEC_COLUMNS)):
         if 0 < present[role] < len(names):
             raise DataError(where, f"give all of {', '.join(names)} or none of them", header_line)
     has_joints = present["joint"] == poe.n_joints
@@ -244,7 +246,7 @@ def _read(path: str | os.PathLike[str], poe: PoeModel, poses_allowed: bool) -> T
     joints = np.empty((len(data), poe.n_joints))
     pose = np.zeros((len(data), 7))  # x, y, z, then the quaternion or the rotation vector
     candidates = np.zeros(len(data), dtype=int)
-    bounded = _bounded_joints(poe)
+    bounded = bounded_joints(poe)
     check_limits = not pose_targets  # start joints are only a start
     for r, (line_no, text) in enumerate(data):
         row = csv_cells(where, line_no, text)
@@ -253,7 +255,7 @@ def _read(path: str | os.PathLike[str], poe: PoeModel, poses_allowed: bool) -> T
         for c, cell in zip(columns, row, strict=True):
             if c.role not in read_roles:
                 continue
-            value = _parse_number(cell.strip(), where, line_no, c.header)
+            value = parse_number(cell.strip(), where, line_no, c.header)
             if c.role == "candidate":
                 if not value.is_integer() or not 0 <= value < 2**53:  # exact in a float, fits an int64
                     raise DataError(
@@ -263,7 +265,7 @@ def _read(path: str | os.PathLike[str], poe: PoeModel, poses_allowed: bool) -> T
             elif c.role == "joint":
                 joints[r, c.slot] = value * c.scale
                 if check_limits and bounded[c.slot]:
-                    _check_limit(poe, c.slot, joints[r, c.slot], cell.strip(), where, line_no, c.header, c.scale)
+                    check_limit(poe, c.slot, joints[r, c.slot], cell.strip(), where, line_no, c.header, c.scale)
             else:
                 pose[r, c.slot + (0 if c.role == "position" else 3)] = value * c.scale
     rows = np.array([line_no for line_no, _ in data])

@@ -41,16 +41,16 @@ QUATERNION_NORM_TOL = 1e-6
 JOINT_LIMIT_TOL = 1e-9
 
 
-_POSITION = ("x", "y", "z")
+POSITION_COLUMNS = ("x", "y", "z")
 
 
-_QUATERNION = ("qx", "qy", "qz", "qw")
+QUATERNION_COLUMNS = ("qx", "qy", "qz", "qw")
 
 
-_ROTVEC = ("rx", "ry", "rz")
+ROTVEC_COLUMNS = ("rx", "ry", "rz")
 
 
-_COLUMN = re.compile(r"(?P<name>[^\[\]]*?)\s*(?:\[\s*(?P<unit>[^\[\]]*?)\s*\])?")
+COLUMN_PATTERN = re.compile(r"(?P<name>[^\[\]]*?)\s*(?:\[\s*(?P<unit>[^\[\]]*?)\s*\])?")
 
 
 class DataError(InputError):
@@ -114,16 +114,17 @@ def csv_cells(where: str, line_no: int, text: str) -> list[str]:
         raise DataError(where, f"not a CSV line: {exc}", line=line_no) from None
 
 
-def _content_lines(lines: list[str]) -> list[tuple[int, str]]:
+def content_lines(lines: list[str]) -> list[tuple[int, str]]:
     """``(line number, text)`` of the lines that are neither blank nor ``#`` comments (1-based numbers)."""
     return [(k, line) for k, line in enumerate(lines, start=1) if line.strip() and not line.lstrip().startswith("#")]
 
 
-def _index_names(n: int) -> list[str]:
+def index_names(n: int) -> list[str]:
+    """The index names of ``n`` joint columns: ``q1`` .. ``qn``."""
     return [f"q{i}" for i in range(1, n + 1)]
 
 
-def _parse_number(cell: str, where: str, line: int, header: str) -> float:
+def parse_number(cell: str, where: str, line: int, header: str) -> float:
     """The finite number in a (stripped) cell of column ``header``; an empty cell "is not a number"."""
     try:
         if "_" in cell or not cell.isascii():  # float() reads "1_000", "١٢" and full-width digits
@@ -136,12 +137,12 @@ def _parse_number(cell: str, where: str, line: int, header: str) -> float:
     return value
 
 
-def _bounded_joints(poe: PoeModel) -> list[bool]:
+def bounded_joints(poe: PoeModel) -> list[bool]:
     """Which chain joints have limits to check: all but continuous ones (``(cos, sin)`` in Pinocchio)."""
     return [poe.model.joints[j].nq == 1 for j in poe.joint_ids]
 
 
-def _check_limit(
+def check_limit(
     poe: PoeModel, k: int, value: float, cell: str, where: str, line: int, header: str, scale: float, unit: str = ""
 ) -> None:
     """Reject a value [rad or m] of joint ``k`` outside its limits by more than :data:`JOINT_LIMIT_TOL`.

@@ -25,26 +25,26 @@ from pincal.files import require_folder, write_bytes_atomic
 from pincal.kinematics import lie
 from pincal.kinematics.poe import PRISMATIC, REVOLUTE, PoeModel
 from pincal.measurements.columns import (
-    _Column,
-    _of_role,
-    _parse_header,
+    Column,
+    of_role,
+    parse_header,
 )
 from pincal.measurements.contact_files import ContactRows, contact_cells, contact_features, parse_feature_kind
 from pincal.measurements.csv_format import (
-    _POSITION,
-    _QUATERNION,
-    _ROTVEC,
     ANGLE_UNITS,
     JOINT_LIMIT_TOL,
     LENGTH_UNITS,
+    POSITION_COLUMNS,
+    QUATERNION_COLUMNS,
     QUATERNION_NORM_TOL,
+    ROTVEC_COLUMNS,
     DataError,
-    _bounded_joints,
-    _content_lines,
-    _index_names,
-    _parse_number,
+    bounded_joints,
+    content_lines,
     csv_cells,
+    index_names,
     matrix_to_quaternion,
+    parse_number,
     quaternion_to_matrix,
     read_csv_lines,
 )
@@ -99,12 +99,12 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel, *, check_limi
 
     where = str(path)
     lines = read_csv_lines(where)
-    numbered = _content_lines(lines)
+    numbered = content_lines(lines)
     if not numbered:
         raise DataError(
             where,
             f"no header row: the file is empty or holds only comments and blank lines; expected a header such "
-            f"as '{','.join(_index_names(poe.n_joints))},x,y,z'",
+            f"as '{','.join(index_names(poe.n_joints))},x,y,z'",
         )
     header_line, header_text = numbered[0]
     simulated = [
@@ -112,7 +112,7 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel, *, check_limi
         for text in (line.strip().lstrip("#").strip() for line in lines[: header_line - 1])
         if text.lower().startswith("simulated")
     ]
-    columns = _parse_header(csv_cells(where, header_line, header_text), poe, where, header_line)
+    columns = parse_header(csv_cells(where, header_line, header_text), poe, where, header_line)
     data = numbered[1:]
     if not data:
         raise DataError(where, "the header has no data rows after it", line=header_line)
@@ -122,9 +122,9 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel, *, check_limi
     quaternions, rotvecs = np.full((N, 4), np.nan), np.full((N, 3), np.nan)
     targets: list[str] = ["0"] * N
     weights = np.ones(N)
-    bounded = _bounded_joints(poe) if check_limits else [False] * n
+    bounded = bounded_joints(poe) if check_limits else [False] * n
     beyond: list[str] = []  # accepted values just beyond a limit, described
-    quaternion_headers = [c.header for c in sorted(_of_role(columns, "quaternion"), key=lambda c: c.slot)]
+    quaternion_headers = [c.header for c in sorted(of_role(columns, "quaternion"), key=lambda c: c.slot)]
     kinds: list[str] = [""] * N
     sizes = {"radius": np.full(N, np.nan), "length": np.full(N, np.nan)}
     seen: dict[tuple[float | str, ...], int] = {}
@@ -208,7 +208,7 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel, *, check_limi
         )
     source = f"simulated, read from {where}: {_SIMULATED_LABELS.sub('', simulated[0])}" if simulated else where
     row_lines = np.array([line_no for line_no, _ in data], dtype=int)
-    if _of_role(columns, "feature"):
+    if of_role(columns, "feature"):
         headers = {c.role: c.header for c in columns if c.role in ("feature", "target", "radius", "length")}
         contacts = ContactRows(row_lines, targets, kinds, sizes["radius"], sizes["length"], headers)
         features = contact_features(where, contacts, joints, weights)
@@ -229,14 +229,14 @@ def read_measurements(path: str | os.PathLike[str], poe: PoeModel, *, check_limi
     )
 
 
-def _parse_cell(cell: str, where: str, line: int, col: _Column) -> float:
-    """A measurement file's number: :func:`_parse_number`, with its own message for an empty cell."""
+def _parse_cell(cell: str, where: str, line: int, col: Column) -> float:
+    """A measurement file's number: :func:`parse_number`, with its own message for an empty cell."""
     if not cell:
         raise DataError(where, "empty cell, expected a number", line=line, columns=col.header)
-    return _parse_number(cell, where, line, col.header)
+    return parse_number(cell, where, line, col.header)
 
 
-def _parse_target(cell: str, where: str, line: int, col: _Column) -> str:
+def _parse_target(cell: str, where: str, line: int, col: Column) -> str:
     """A reflector's label: an integer (``3`` and ``3.0`` are both ``"3"``) or a name such as ``SMR1``."""
     if not cell:
         raise DataError(where, "empty cell, expected a reflector label (e.g. 1 or SMR1)", line=line, columns=col.header)
@@ -257,7 +257,7 @@ def _parse_target(cell: str, where: str, line: int, col: _Column) -> str:
 
 
 def _check_measured_limit(
-    poe: PoeModel, k: int, value: float, cell: str, where: str, line: int, col: _Column, unit: str
+    poe: PoeModel, k: int, value: float, cell: str, where: str, line: int, col: Column, unit: str
 ) -> str:
     """A measured value of joint ``k`` against its limits: ``""`` inside, a note just beyond, an error far beyond."""
     lo, hi = float(poe.lower[k]), float(poe.upper[k])
@@ -336,15 +336,15 @@ def write_measurements(
     scales = [LENGTH_UNITS[u] if u in LENGTH_UNITS else ANGLE_UNITS[u] for u in joint_units]
     blocks = [mset.joints]
     if mset.positions is not None:
-        header += [f"{c}{suffix(length_unit)}" for c in _POSITION]
+        header += [f"{c}{suffix(length_unit)}" for c in POSITION_COLUMNS]
         scales += [LENGTH_UNITS[length_unit]] * 3
         blocks.append(mset.positions)
     if mset.rotations is not None and orientation == "quaternion":
-        header += list(_QUATERNION)
+        header += list(QUATERNION_COLUMNS)
         scales += [1.0] * 4
         blocks.append(matrix_to_quaternion(mset.rotations))
     elif mset.rotations is not None and orientation == "rotvec":
-        header += [f"{c}{suffix(joint_unit)}" for c in _ROTVEC]
+        header += [f"{c}{suffix(joint_unit)}" for c in ROTVEC_COLUMNS]
         scales += [ANGLE_UNITS[joint_unit]] * 3
         blocks.append(lie.log3(mset.rotations))
     values = np.concatenate(blocks, axis=1) / np.array(scales)

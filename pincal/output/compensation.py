@@ -53,8 +53,9 @@ from pincal.kinematics.poe import PRISMATIC
 from pincal.measurements.configurations import Targets, read_targets
 from pincal.measurements.measurement_files import ANGLE_UNITS, LENGTH_UNITS
 from pincal.output.inverse_kinematics import (
-    _limit_excess,
-    _nominal_ik,
+    CompensationSettings,
+    joint_limit_excess,
+    nominal_ik,
     pose_errors_to,
     solve_ik,
     solve_ik_from_starts,
@@ -81,37 +82,6 @@ __all__ = [
 #: not reach it; reaches it outside the joint limits; reaches it with a joint change above
 #: :attr:`CompensationSettings.max_joint_change_rad` (near a singularity); or ``ok``.
 STATUSES = ("not reached", "outside the joint limits", "near a singularity", "ok")
-
-
-@dataclass(frozen=True)
-class CompensationSettings:
-    r"""Settings of the damped least-squares solves.
-
-    Attributes:
-        position_tol_m: a target is reached when the tool position is this close [m].
-        angle_tol_rad: ... and the tool orientation this close [rad].
-        max_iterations: iterations per solve (each a batch over the targets still open).
-        damping: initial :math:`\mu = \lambda^2` relative to the largest diagonal entry of
-            :math:`J J^T`; it adapts per target (:func:`solve_ik`).
-        n_seeds: starting configurations of the nominal inverse kinematics of pose targets
-            without ``initial`` (or where ``initial`` fails): the middle of the joint ranges,
-            then random configurations inside the limits.
-        seed: seed of those random configurations.
-        max_joint_change_rad: a compensated revolute joint may differ from the program by
-            this much [rad] (default 5 deg); beyond it the target is not ``ok`` ("near a
-            singularity": calibration errors of a tenth of a millimetre need corrections of
-            hundredths of a degree, except where the arm is close to losing a degree of freedom).
-        max_joint_change_m: the same for prismatic joints [m] (default 5 mm).
-    """
-
-    position_tol_m: float = 1e-10
-    angle_tol_rad: float = 1e-10
-    max_iterations: int = 100
-    damping: float = 1e-6
-    n_seeds: int = 16
-    seed: int = 0
-    max_joint_change_rad: float = float(np.radians(5.0))
-    max_joint_change_m: float = 5e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -365,7 +335,7 @@ def compensate(
                 raise ShapeError("initial joints", f"({n},) or ({len(poses)}, {n})", initial.shape)
             if not np.all(np.isfinite(initial)):
                 raise InputError("initial joints must be finite")
-        program, program_converged = _nominal_ik(nominal, poses, initial, s)
+        program, program_converged = nominal_ik(nominal, poses, initial, s)
     if initial is None:
         sol = solve_ik(calibrated, poses, program, s)
     else:  # from the program, else from the given start (where the nominal model's solve went astray)
@@ -379,7 +349,7 @@ def compensate(
         converged=sol.converged,
         position_error_m=sol.position_error_m,
         angle_error_rad=sol.angle_error_rad,
-        limit_excess=_limit_excess(calibrated, sol.joints),
+        limit_excess=joint_limit_excess(calibrated, sol.joints),
         predicted_position_error_m=np.linalg.norm(dp0, axis=1),
         predicted_angle_error_rad=np.linalg.norm(dphi0, axis=1),
         program_converged=program_converged,

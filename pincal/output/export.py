@@ -48,12 +48,12 @@ from pincal.output.sidecar import (
     SIDECAR_FORMAT,
     SIDECAR_SUFFIX,
     SIDECAR_VERSION,
-    _load_checked,
-    _sidecar_dict,
     default_sidecar_path,
     load_calibrated,
+    load_checked_sidecar,
+    sidecar_dict,
 )
-from pincal.output.urdf_text import _read_text, matrix_from_rpy, rpy_from_matrix
+from pincal.output.urdf_text import matrix_from_rpy, read_urdf_text, rpy_from_matrix
 
 __all__ = [
     "ROUND_TRIP_TOL",
@@ -222,7 +222,7 @@ def export_urdf(
     origins = _new_origins(target, model_in, structure)
     moved_away = urdf_out.resolve().parent != urdf_in.resolve().parent
 
-    text = _read_text(urdf_in)
+    text = read_urdf_text(urdf_in)
     changed = [name for name, M in origins.items() if not _same_origin(text.origins.get(name), M)]
     moved = f"the origins of {', '.join(changed)} changed" if changed else "no joint origin changed"
     if companion is None:
@@ -238,13 +238,14 @@ def export_urdf(
     exact = urdf_only.max_mm * 1e-3 <= ROUND_TRIP_TOL and math.radians(urdf_only.max_deg or 0.0) <= ROUND_TRIP_TOL
     gains = np.array([r.gain for r in residues])
     pitches = np.array([r.pitch_m_per_rad for r in residues])
-    sidecar_data = _sidecar_dict(
+    sidecar_data = sidecar_dict(
         urdf_out.name, calibrated, em_name, None if companion is not None else residues, urdf_poe, urdf_only
     )
     sidecar_bytes = (json.dumps(sidecar_data, indent=1, allow_nan=False) + "\n").encode("utf-8")
 
     def check(staged: Mapping[Path, Path]) -> tuple[float, float, float]:
-        restored = _load_checked(staged[urdf_out], json.loads(staged[sidecar_path].read_bytes()), str(sidecar_path))
+        written = json.loads(staged[sidecar_path].read_bytes())
+        restored = load_checked_sidecar(staged[urdf_out], written, str(sidecar_path))
         if (restored.compliance is None) != (calibrated.compliance is None):
             raise ExportError("the written sidecar does not restore the compliance; please report")
         rigid = with_compliance(restored, None)

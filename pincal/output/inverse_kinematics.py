@@ -2,13 +2,13 @@
 
 :func:`solve_ik` moves the joints until the model's tool reaches each target pose (position and
 orientation), within the joint limits where it can; :func:`tool_jacobian` is the tool's spatial
-Jacobian and :func:`pose_errors_to` the remaining error per target.
+Jacobian and :func:`pose_errors_to` the remaining error per target; :class:`CompensationSettings`
+are their settings (re-exported by :mod:`pincal.output.compensation`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -19,8 +19,36 @@ from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PRISMATIC, PoeModel
 from pincal.measurements.measurement_files import JOINT_LIMIT_TOL
 
-if TYPE_CHECKING:  # annotations only: from pincal.output.compensation imports this module
-    from pincal.output.compensation import CompensationSettings
+
+@dataclass(frozen=True)
+class CompensationSettings:
+    r"""Settings of the damped least-squares solves.
+
+    Attributes:
+        position_tol_m: a target is reached when the tool position is this close [m].
+        angle_tol_rad: ... and the tool orientation this close [rad].
+        max_iterations: iterations per solve (each a batch over the targets still open).
+        damping: initial :math:`\mu = \lambda^2` relative to the largest diagonal entry of
+            :math:`J J^T`; it adapts per target (:func:`solve_ik`).
+        n_seeds: starting configurations of the nominal inverse kinematics of pose targets
+            without ``initial`` (or where ``initial`` fails): the middle of the joint ranges,
+            then random configurations inside the limits.
+        seed: seed of those random configurations.
+        max_joint_change_rad: a compensated revolute joint may differ from the program by
+            this much [rad] (default 5 deg); beyond it the target is not ``ok`` ("near a
+            singularity": calibration errors of a tenth of a millimetre need corrections of
+            hundredths of a degree, except where the arm is close to losing a degree of freedom).
+        max_joint_change_m: the same for prismatic joints [m] (default 5 mm).
+    """
+
+    position_tol_m: float = 1e-10
+    angle_tol_rad: float = 1e-10
+    max_iterations: int = 100
+    damping: float = 1e-6
+    n_seeds: int = 16
+    seed: int = 0
+    max_joint_change_rad: float = float(np.radians(5.0))
+    max_joint_change_m: float = 5e-3
 
 
 # ---------------------------------------------------------------------- the solver
@@ -122,12 +150,13 @@ def _bounded(poe: PoeModel) -> np.ndarray:
     return np.array([poe.model.joints[j].nq == 1 for j in poe.joint_ids])
 
 
-def _limit_excess(poe: PoeModel, Q: Array) -> Array:
+def joint_limit_excess(poe: PoeModel, Q: Array) -> Array:
+    """How far each joint value of ``Q`` lies outside the chain's limits (0 inside, beyond the tolerance) [rad or m]."""
     excess = np.maximum(poe.lower - Q, 0.0) + np.maximum(Q - poe.upper, 0.0)
     return np.where(_bounded(poe) & (excess > JOINT_LIMIT_TOL), excess, 0.0)
 
 
-def _nominal_ik(
+def nominal_ik(
     nominal: PoeModel, targets: Array, initial: ArrayLike | None, settings: CompensationSettings
 ) -> tuple[Array, np.ndarray]:
     """Nominal joints for each target, and whether the solve converged.
@@ -182,7 +211,7 @@ def solve_ik_from_starts(
     if wrap:
         revolute = np.array([kind != PRISMATIC for kind in poe.joint_kinds])
         Q = np.where(revolute, Q - 2 * np.pi * np.round((Q - flat) / (2 * np.pi)), Q)
-    inside = ~np.any(_limit_excess(poe, Q) > 0, axis=1)
+    inside = ~np.any(joint_limit_excess(poe, Q) > 0, axis=1)
     rank = np.where(sol.converged & inside, 0, np.where(sol.converged, 1, 2))
     order = np.where(sol.converged, np.tile(np.arange(S), N), sol.position_error_m + sol.angle_error_rad)
     pick = np.lexsort((order, rank, np.repeat(np.arange(N), S))).reshape(N, S)[:, 0]

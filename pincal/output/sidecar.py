@@ -61,7 +61,7 @@ def default_sidecar_path(urdf: str | os.PathLike[str]) -> Path:
     return urdf.with_name(urdf.stem + SIDECAR_SUFFIX)
 
 
-def _sidecar_dict(
+def sidecar_dict(
     urdf_name: str,
     calibrated: PoeModel,
     em_name: str | None,
@@ -69,6 +69,7 @@ def _sidecar_dict(
     urdf_poe: PoeModel,
     urdf_only: ErrorStats,
 ) -> dict[str, Any]:
+    """The sidecar's JSON content: the joint residues a URDF cannot hold, or (``residues`` None) the whole model."""
     from pincal._version import __version__
 
     if residues is None:
@@ -237,7 +238,7 @@ def _check_residue(r: JointResidue, where: str) -> None:
         raise InputError(f"{where}: joint {r.name!r}: pitch or rotation is not a finite number")
 
 
-def _load_checked(urdf: Path, data: Any, where: str) -> PoeModel:
+def load_checked_sidecar(urdf: Path, data: Any, where: str) -> PoeModel:
     """The exact model of a URDF and its parsed sidecar ``data``."""
     if not isinstance(data, dict) or data.get("format") != SIDECAR_FORMAT:
         raise InputError(f'{where}: not a pincal sidecar (no "format": {SIDECAR_FORMAT!r})')
@@ -300,4 +301,4 @@ def load_calibrated(
     for given, key in ((tool_frame, "tool_frame"), (base_frame, "base_frame")):
         if given is not None and isinstance(data, dict) and given != data.get(key):
             raise InputError(f"{path}: the sidecar's {key} is {data.get(key)!r}, not {given!r}")
-    return _load_checked(urdf, data, str(path))
+    return load_checked_sidecar(urdf, data, str(path))

@@ -1,6 +1,6 @@
 r"""The text of a URDF: locating each joint's ``<origin>`` tag, rewriting it, and the numbers written there.
 
-:func:`_read_text` finds the ``<origin ...>`` start tag of every top-level joint in the file's
+:func:`read_urdf_text` finds the ``<origin ...>`` start tag of every top-level joint in the file's
 own text (lxml finds the elements, a regular expression over the text with comments, CDATA and
 processing instructions masked finds the tags, and the two must agree), so that
 :meth:`_UrdfText.with_origins` can replace only those tags and copy every other byte. Numbers
@@ -122,7 +122,7 @@ def _set_attributes(tag: str, values: Mapping[str, str]) -> str:
     return tag
 
 
-def _read_text(path: Path) -> _UrdfText:
+def read_urdf_text(path: Path) -> _UrdfText:
     """Read a URDF and locate each top-level joint's ``<origin>`` in its text (lxml finds the elements)."""
     from lxml import etree
 
