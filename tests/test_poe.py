@@ -120,6 +120,29 @@ def test_forward_for_many_parameter_sets(tx60):
         np.testing.assert_allclose(T[p], tx60.replace_kinematics(twists[p], tools[p]).forward(Q), atol=1e-15)
 
 
+@pytest.mark.parametrize(
+    "twist_sets, tool_sets, joint_sets",
+    [((), (), ()), ((4,), (), ()), ((), (4,), ()), ((), (), (3,)), ((3,), (3,), (3,)), ((2, 3), (3,), ())],
+)
+def test_small_and_large_batches_multiply_the_chain_alike(tx60, monkeypatch, twist_sets, tool_sets, joint_sets):
+    """The stacked chain product of small batches equals the entry-by-entry one, for every broadcast of the inputs."""
+    import pincal.kinematics.products as products
+
+    rng = np.random.default_rng(3)
+    twists = tx60.twists + rng.normal(size=twist_sets + (6, 6)) * 1e-3
+    tools = np.broadcast_to(tx60.tool.homogeneous, tool_sets + (4, 4)).copy()
+    tools[..., :3, 3] += rng.normal(size=tool_sets + (3,)) * 1e-3
+    Q = np.broadcast_to(tx60.random_configurations(20, rng=4), joint_sets + (20, 6)) + rng.normal(
+        size=joint_sets + (20, 6)
+    )
+    monkeypatch.setattr(products, "SMALL_BATCH", 10**9)
+    stacked = products.poe_forward(twists, tools, Q)
+    monkeypatch.setattr(products, "SMALL_BATCH", 0)
+    entries = products.poe_forward(twists, tools, Q)
+    assert stacked.shape == entries.shape == np.broadcast_shapes(twist_sets, tool_sets, joint_sets) + (20, 4, 4)
+    np.testing.assert_allclose(stacked, entries, rtol=0, atol=1e-14)
+
+
 def test_forward_single_configuration_and_pose(tx60):
     """A (n,) configuration gives a (4, 4) pose; pose() returns the same as pin.SE3."""
     theta = np.array([0.1, -0.2, 0.3, -0.4, 0.5, -0.6])

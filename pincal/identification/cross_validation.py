@@ -137,21 +137,23 @@ def cross_validate_all(
     problem = fits[0].problem
     layout = problem.kind.layout
     component_masks = [mask[layout.component_item] for mask in held_out]
-    normals: dict[int, tuple[Array, list[Array]]] = {}
+    normals: dict[int, tuple[Array, list[Array], list[Array]]] = {}
     all_estimates, plans = [], []
     for fit in fits:
         J = fit.jacobian
-        if id(J) not in normals:  # the fold Gram matrices of this Jacobian
-            normals[id(J)] = (J.T @ J, [J[comp].T @ J[comp] for comp in component_masks])
-        A, folds_A = normals[id(J)]
+        if id(J) not in normals:  # the fold Gram matrices of this Jacobian (and its held-out rows)
+            held_J = [J[comp] for comp in component_masks]
+            normals[id(J)] = (J.T @ J, [Jc.T @ Jc for Jc in held_J], held_J)
+        A, folds_A, held_J = normals[id(J)]
         r, q, w = fit.residuals, fit.q, fit.prior_weights
         P = w * w
         g = J.T @ r
         steps = []
-        for comp, A_f in zip(component_masks, folds_A, strict=True):
+        diagonal = np.diag_indices_from(A)
+        for comp, A_f, Jc in zip(component_masks, folds_A, held_J, strict=True):
             H = A - A_f
-            H[np.diag_indices_from(H)] += P
-            steps.append(solve_normal(H, -(g - J[comp].T @ r[comp]) - P * q))
+            H[diagonal] += P
+            steps.append(solve_normal(H, -(g - Jc.T @ r[comp]) - P * q))
         estimates = q + np.array(steps).reshape(len(held_out), -1)
         plans.append((fit, estimates, A, P))
         all_estimates.append(fit.free.expand(estimates))
@@ -206,7 +208,8 @@ def _score(
     for f, (comp, items) in enumerate(zip(component_masks, held_out, strict=True)):
         train = ~comp
         delta = estimates[f] - q
-        predicted = float(np.sum((r[train] + J[train] @ delta) ** 2))
+        linear = r + J @ delta  # every row's linearised residual (no copy of the training rows' Jacobian)
+        predicted = float(np.sum(linear[train] ** 2))
         actual = float(squares[f, ~items].sum())
         if abs(actual - predicted) > LINEARITY_TOLERANCE * max(actual + float(np.sum((w * estimates[f]) ** 2)), 1e-300):
             estimates[f] = _refit(fit, train, estimates[f], settings)

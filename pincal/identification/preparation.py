@@ -9,7 +9,7 @@ the parameters the data can identify, and, with ``outliers="reject"``, the rows 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -24,7 +24,7 @@ from pincal.identification.outliers import RejectedRow, reject_outliers
 from pincal.identification.residuals import CalibrationProblem
 from pincal.identification.settings import CalibrationRequest
 from pincal.kinematics.compliance import ComplianceBasis, ComplianceSettings
-from pincal.kinematics.error_model import make_error_model
+from pincal.kinematics.error_model import ErrorModel, make_error_model
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
 from pincal.limits import CHAIN_JOINTS, ROWS
@@ -61,6 +61,15 @@ class PreparedProblem:
     validation: MeasurementSet | None
     rejected: tuple[RejectedRow, ...]
     warnings: tuple[Diagnostic, ...]
+    _error_models: dict[str, ErrorModel] = field(default_factory=dict, repr=False)
+
+    def error_model(self, name: str) -> ErrorModel:
+        """The error model ``name`` of the nominal model, built once per calibration (the candidates share it)."""
+        if name == self.problem.error_model.name:
+            return self.problem.error_model
+        if name not in self._error_models:
+            self._error_models[name] = make_error_model(name, self.nominal)
+        return self._error_models[name]
 
 
 def registered_nominal(problem: CalibrationProblem, settings: LmSettings, start: ArrayLike | None = None) -> Array:

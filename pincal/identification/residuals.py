@@ -150,6 +150,8 @@ class CalibrationProblem:
 
     def with_measurements(self, measurements: MeasurementSet) -> CalibrationProblem:
         """The same problem (error model, kind and its start values, weighting, compliance) on other rows."""
+        if measurements is self.measurements:
+            return self
         return CalibrationProblem(
             self.error_model, self.kind.with_measurements(measurements), self.weighting, compliance=self.compliance
         )

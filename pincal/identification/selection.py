@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pincal.diagnostics import Diagnostic
+from pincal.exceptions import InputError
 from pincal.identification.candidates import Candidate, CandidateFit, CandidateProblem, fit_candidates, polished
 from pincal.identification.cross_validation import (
     MIN_CONFIGURATIONS_FOR_CV,
@@ -42,8 +43,8 @@ from pincal.identification.preparation import PreparedProblem, free_mask, regist
 from pincal.identification.prior import ANGLE_RANGE_RAD, LENGTH_RANGE_M
 from pincal.identification.residuals import CalibrationProblem
 from pincal.identification.settings import CalibrationRequest
-from pincal.kinematics.error_model import make_error_model
 from pincal.kinematics.lie import Array
+from pincal.kinematics.nearest_urdf import nearest_urdf_model
 from pincal.measurements.sets import MeasurementSet
 
 #: Above this many configurations the comparison runs on a seeded sample of them (its cost then
@@ -209,7 +210,7 @@ def candidate_problem(
     """
     base = prepared.problem
     problem = base.with_chain(
-        make_error_model(error_model, prepared.nominal), prepared.basis if compliance else None
+        prepared.error_model(error_model), prepared.basis if compliance else None
     ).with_measurements(rows)
     start = problem.zero()
     start[problem.nuisance_block] = prepared.start[base.nuisance_block]
@@ -245,6 +246,38 @@ def _mapped_jacobian(J_poe42: Array, poe42: CalibrationProblem, problem: Calibra
     J[:, problem.kinematic_block] = J_poe42[:, poe42.kinematic_block] @ M
     J[:, problem.n_kinematic :] = J_poe42[:, poe42.n_kinematic :]
     return J
+
+
+def warm_start(fits: Sequence[CandidateFit], problem: CalibrationProblem) -> Array | None:
+    """Another error model's best fit of the same rows as a start of ``problem`` (its nearest URDF for a revolute one).
+
+    The next error model's fits then start near their solution instead of at the nominal model:
+    one Gauss-Newton step from there usually replaces a Levenberg-Marquardt run (each fit still
+    starts from the known point of lowest cost, the nominal model included). The best fit under
+    a prior is taken (a plain fit may have run off), else the best one. None without a fitted
+    candidate, or when ``problem``'s error model cannot hold the fit's nearest URDF.
+    """
+    fitted = [f for f in fits if not f.candidate.nominal and _same_rows(f.problem, problem)]
+    held = [f for f in fitted if f.candidate.prior is not None]  # a plain fit may have run off
+    if not fitted:
+        return None
+    best = min(held or fitted, key=lambda f: float(f.residuals @ f.residuals))
+    p = best.parameters
+    model, _ = nearest_urdf_model(best.problem.poe(p))
+    try:
+        kinematic = problem.error_model.parameters_of(model)
+    except InputError:  # a pitch or gain the error model cannot hold
+        return None
+    out = problem.zero()
+    out[problem.kinematic_block] = kinematic
+    out[problem.nuisance_block] = best.problem.nuisance(p)
+    return out
+
+
+def _same_rows(a: CalibrationProblem, b: CalibrationProblem) -> bool:
+    """The two problems read the same rows through the same kind (their nuisance parameters correspond)."""
+    same_kind = type(a.kind) is type(b.kind) and a.kind.measurements is b.kind.measurements
+    return same_kind and a.nuisance_block.stop - a.n_kinematic == b.nuisance_block.stop - b.n_kinematic
 
 
 def _enough_residuals(cp: CandidateProblem) -> bool:
@@ -305,7 +338,8 @@ def choose_model(
     scores: list[CandidateScore] = []
     for name in usable:
         wanted = [c for c in candidates if c.error_model == name] + ([nominal] if name == nominal.error_model else [])
-        fitted = fit_candidates(cv_problems[name], wanted, s.lm, s.residual_sigma_floor)
+        warm = warm_start(list(fits.values()), cv_problems[name].problem)
+        fitted = fit_candidates(cv_problems[name], wanted, s.lm, s.residual_sigma_floor, start_from=warm)
         fits.update(fitted)
         scores += cross_validate_all([fitted[c] for c in wanted], held_out, groups, s.lm)
         if progress is not None:
@@ -350,7 +384,7 @@ def choose_model(
     urdf = urdf_pick(scores, chosen)
     if sample.all():
         cp = cv_problems[key] if key in cv_problems else problems[chosen.error_model]
-        urdf_fit = None if urdf is None else polished(fits[urdf], s.lm)
+        urdf_fit = None if urdf is None else fits[urdf]  # a Gauss-Newton step passed its linearity check: no polish
         return ModelChoice(chosen, polished(fits[chosen], s.lm), cp, selection, fits, tuple(warnings), urdf_fit)
     # The comparison ran on a sample: the chosen candidate (and the URDF's) on every row, from their sample fits.
     refits = {}
@@ -363,7 +397,7 @@ def choose_model(
             ],
         )
     full, fit = refits[chosen]
-    urdf_fit = None if urdf is None else polished(refits[urdf][1], s.lm)
+    urdf_fit = None if urdf is None else refits[urdf][1]
     everything = {**fits, **{c: f for c, (_, f) in refits.items()}}
     return ModelChoice(chosen, polished(fit, s.lm), full, selection, everything, tuple(warnings), urdf_fit)
 

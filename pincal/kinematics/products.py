@@ -74,6 +74,8 @@ def poe_forward_soa(twists: ArrayLike, tool: ArrayLike, Q: ArrayLike) -> tuple[l
     else:
         # Every joint's exponential in one pass ((..., n, N) components), then the chain product.
         R_all, p_all = joint_exponentials_soa(twists, np.swapaxes(Q, -1, -2))
+        if R_all[0][0].size <= SMALL_BATCH * n:
+            return _chain_stacked(R_all, p_all, tool)
         R_acc = [[R_all[a][b][..., 0, :] for b in range(3)] for a in range(3)]
         p_acc = [p_all[a][..., 0, :] for a in range(3)]
     for i in range(1, n):
@@ -90,6 +92,35 @@ def poe_forward_soa(twists: ArrayLike, tool: ArrayLike, Q: ArrayLike) -> tuple[l
         [R_acc[a][0] * Rt[0][b] + R_acc[a][1] * Rt[1][b] + R_acc[a][2] * Rt[2][b] for b in range(3)] for a in range(3)
     ]
     return R_acc, p_acc
+
+
+#: Up to this many poses per joint (parameter sets times configurations) the chain is multiplied
+#: on stacked ``(3, 3, ...)`` arrays, two numpy calls per joint; above it entry by entry, whose
+#: temporaries are 9 times smaller (:func:`poe_forward_soa`; measured on this project's 2-core
+#: machine: 1.7x faster for 1 parameter set x 110 poses, 1.5x for 5 x 110, 1.4x slower for
+#: 30 x 30 and 1.5x slower for 25 x 110).
+SMALL_BATCH = 600
+
+
+def _chain_stacked(R_all: list[list[Array]], p_all: list[Array], tool: Array) -> tuple[list[list[Array]], list[Array]]:
+    """:func:`poe_forward_soa`'s chain product on stacked arrays: ``R`` ``(3, 3, ...)``, ``p`` ``(3, ...)``."""
+    R_stack = np.array(R_all)  # (3, 3, ..., n, N)
+    p_stack = np.array(p_all)  # (3, ..., n, N)
+    R, p = R_stack[..., 0, :], p_stack[..., 0, :]
+    for i in range(1, R_stack.shape[-2]):
+        p = p + (R * p_stack[None, ..., i, :]).sum(axis=1)
+        R = (R[:, :, None] * R_stack[None, ..., i, :]).sum(axis=1)
+    lead_shape = np.broadcast_shapes(R.shape[2:-1], tool.shape[:-2])  # parameter sets of the chain and of the tool
+    R = R.reshape(R.shape[:2] + (1,) * (len(lead_shape) - (R.ndim - 3)) + R.shape[2:])
+    p = p.reshape(p.shape[:1] + (1,) * (len(lead_shape) - (p.ndim - 2)) + p.shape[1:])
+    lead = len(lead_shape) - (tool.ndim - 2)  # leading axes of the poses the tool does not have
+    Rt = np.moveaxis(tool[..., :3, :3], (-2, -1), (0, 1))
+    Rt = Rt.reshape(Rt.shape[:2] + (1,) * lead + Rt.shape[2:] + (1,))  # (3, 3, ..., 1)
+    pt = np.moveaxis(tool[..., :3, 3], -1, 0)
+    pt = pt.reshape(pt.shape[:1] + (1,) * lead + pt.shape[1:] + (1,))
+    p = p + (R * pt[None]).sum(axis=1)
+    R = (R[:, :, None] * Rt[None]).sum(axis=1)
+    return R, p  # type: ignore[return-value]  # indexed as the nested lists are
 
 
 def joint_exponentials_soa(xi: Array, theta: Array) -> tuple[list[list[Array]], list[Array]]:

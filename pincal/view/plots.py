@@ -394,11 +394,13 @@ def _lm_panel(ax: Axes, stages: Sequence[StageResult], units: str) -> None:
 
     On a log axis where the costs span more than a factor of 10; else, as the share [%] by
     which each cost exceeds the lowest one, on a linear axis (a log axis over a 0.003 % change
-    would repeat one tick label).
+    would repeat one tick label) spanning at least +-0.5 %.
     """
     values = np.concatenate([np.asarray(s.history, dtype=float) for s in stages])
     lowest = float(values.min())
     log = lowest > 0 and values.max() > 10 * lowest
+    if not log and lowest > 0 and values.max() - lowest < 1e-5 * lowest:
+        ax.set_ylim(-0.5, 0.5)  # flat to 0.001 %: a fixed span, not the autoscale of rounding noise
     for s in stages:
         h = np.asarray(s.history, dtype=float)
         shown = h if log or lowest <= 0 else 100.0 * (h - lowest) / lowest
