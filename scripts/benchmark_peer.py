@@ -14,7 +14,11 @@ states only the 0.05 mm: ``--orientation-noise-deg 0`` reads it as noise on posi
 pincal calibrates in the tracker frame (``frame="tracker"``), residuals weighted by those sigmas.
 Model error: mean distance between the calibrated and the true prediction of the marker, in the
 tracker frame, over 1000 noise-free random configurations.
-Time: the whole ``pincal.calibrate`` call.
+Time: the whole ``pincal.calibrate`` call (wall, median over the seeds), beside FIGAROH's
+``solve()`` on the same data in the same process: the speed column is FIGAROH's median over
+pincal's (without ``--peer``: the peer's published 0.4 s over pincal's). The first rows make the
+solve FIGAROH makes (plain least squares, rigid); the last ones add pincal's defaults (the prior
+and the compliance block chosen by cross-validation; the global stage).
 
 If the peer is installed (``pip install figaroh``), ``--peer`` runs it on the same data in the same
 process (scripts/_figaroh_runner.py).
@@ -113,36 +117,35 @@ def main() -> None:
             peer.SIGMA_POSITION_M = NOISE.sigma_position_m
             peer.SIGMA_ORIENTATION_RAD = max(NOISE.sigma_orientation_rad, 1e-6)
     rows = []
+    # The solve FIGAROH makes (plain least squares, rigid) first, then pincal's own defaults.
+    solvers = [
+        ("lm", "revolute", {"prior": None, "compliance": None}, "plain: no prior, rigid"),
+        ("lm", "poe42", {"prior": None, "compliance": None}, "plain: no prior, rigid"),
+        ("lm", "revolute", {}, "prior and compliance by CV"),
+        ("igwo+lm", "revolute", {}, "prior and compliance by CV"),
+        ("igwo+lm", "poe42", {}, "prior and compliance by CV"),
+    ]
     for full_pose in (False, True):
-        for error_model in ("revolute", "poe42"):
-            for method in ("lm", "igwo+lm"):
-                errors, times = [], []
-                for seed in range(args.seeds):
-                    nominal, truth, marker, X, mset = make_case(seed, full_pose)
-                    t = time.perf_counter()
-                    r = calibrate(
-                        nominal,
-                        mset,
-                        method=method,
-                        error_model=error_model,
-                        frame="tracker",
-                        seed=seed,
-                        settings=SETTINGS,
-                    )
-                    times.append(time.perf_counter() - t)
-                    errors.append(model_error_mm(r, truth, marker, X))
-                kind = "pose" if full_pose else "position"
-                rows.append(
-                    [
-                        kind,
-                        f"pincal {method}, {error_model}",
-                        f"{np.mean(errors):.4f}",
-                        f"{np.max(errors):.4f}",
-                        f"{np.median(times) * 1e3:.1f}",
-                        f"{PEER[kind]:.3f}",
-                        f"{PEER['time_s'] / np.median(times):.0f}x",
-                    ]
+        kind = "pose" if full_pose else "position"
+        block = []
+        for method, error_model, options, what in solvers:
+            errors, times = [], []
+            for seed in range(args.seeds):
+                nominal, truth, marker, X, mset = make_case(seed, full_pose)
+                t = time.perf_counter()
+                r = calibrate(
+                    nominal,
+                    mset,
+                    method=method,
+                    error_model=error_model,
+                    frame="tracker",
+                    seed=seed,
+                    settings=SETTINGS,
+                    **options,  # type: ignore[arg-type]
                 )
+                times.append(time.perf_counter() - t)
+                errors.append(model_error_mm(r, truth, marker, X))
+            block.append([kind, f"pincal {method}, {error_model} ({what})", errors, float(np.median(times))])
         if peer is not None:
             errors, times = [], []
             for seed in range(args.seeds):
@@ -150,16 +153,18 @@ def main() -> None:
                 err, dt = peer.run(nominal, truth, marker, X, mset, full_pose)
                 errors.append(err)
                 times.append(dt)
-            kind = "pose" if full_pose else "position"
+            block.append([kind, "FIGAROH solve() (same data, same process)", errors, float(np.median(times))])
+        reference = block[-1][3] if peer is not None else PEER["time_s"]
+        for kind_, name, errors, median in block:
             rows.append(
                 [
-                    kind,
-                    "FIGAROH (same data, same process)",
+                    kind_,
+                    name,
                     f"{np.mean(errors):.4f}",
                     f"{np.max(errors):.4f}",
-                    f"{np.median(times) * 1e3:.1f}",
-                    f"{PEER[kind]:.3f}",
-                    f"{PEER['time_s'] / np.median(times):.0f}x",
+                    f"{median * 1e3:.1f}",
+                    f"{PEER[kind_]:.3f}",
+                    f"{reference / median:.1f}x",
                 ]
             )
     print(
@@ -171,7 +176,7 @@ def main() -> None:
                 "worst [mm]",
                 "median time [ms]",
                 "peer published [mm]",
-                "speed vs peer's 0.4 s",
+                "speed vs FIGAROH here" if peer is not None else "speed vs peer's 0.4 s",
             ],
             rows,
             title=f"UR10, joint placements +-2 mm / +-0.3 deg, unknown tracker and marker, 100 poses, noise 0.05 mm "

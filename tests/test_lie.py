@@ -98,6 +98,17 @@ def test_exp6_matches_pinocchio_and_high_precision():
         np.testing.assert_allclose(T[k], pin.exp6(xi[k]).homogeneous, atol=5e-14, rtol=0)
 
 
+def test_one_element_paths_equal_the_batched_ones():
+    """exp6, log6 and log3 of a single twist, transform or rotation equal the batched results to 1 ulp-level."""
+    xi = twists_with_angles(SPECIAL_ANGLES, per_angle=8)
+    for x in xi:
+        T = lie.exp6(x)
+        np.testing.assert_allclose(T, lie.exp6(x[None])[0], atol=1e-15, rtol=0)
+        np.testing.assert_allclose(T, mp_expm(lie.hat6(x)), atol=1.5e-15, rtol=0)
+        np.testing.assert_allclose(lie.log6(T), lie.log6(T[None])[0], atol=1e-15, rtol=0)
+        np.testing.assert_allclose(lie.log3(T[:3, :3]), lie.log3(T[None, :3, :3])[0], atol=1e-15, rtol=0)
+
+
 def test_exp6_pure_translation():
     """A twist with zero angular part is a pure translation by v."""
     v = RNG.normal(size=(5, 3))

@@ -18,7 +18,7 @@ import numpy as np
 from pincal.diagnostics import Diagnostic
 from pincal.exceptions import InputError
 from pincal.identification import checks
-from pincal.identification.gauge import find_gauge, nearest_similarity, rescaled
+from pincal.identification.gauge import gauge_of, nearest_similarity, rescaled
 from pincal.identification.metrics import ErrorStats, error_stats
 from pincal.identification.observability import observability_of_jacobian
 from pincal.identification.plausibility import plausibility_diagnostics
@@ -170,7 +170,7 @@ def build_result(
         uncertainty = parameter_uncertainty(
             free, staged.q, s.uncertainty_samples, rng=request.seed, jacobian=at_solution
         )
-    gauge = find_gauge(problem, staged.parameters)
+    gauge = gauge_of(prepared.survey(problem, staged.parameters))  # the survey the scans used
     p_final, scale = align_gauge(problem, staged.parameters, prepared.nominal, gauge.scale_free)
     gauge = dataclasses.replace(gauge, scale=scale)
     bound = np.where(np.array(problem.error_model.param_units) == "rad", ANGLE_RANGE_RAD[1], LENGTH_RANGE_M[1])

@@ -252,15 +252,23 @@ def find_gauge(problem: CalibrationProblem, p: ArrayLike, jacobian: tuple[Array,
     frame) is not surveyed: its data fix both, and :attr:`Gauge.misses` is empty.
     """
     p = np.asarray(p, dtype=float)
-    if not _follows(problem, p):  # readings in a known frame that are lengths: nothing to test
-        return Gauge({}, ())
+    if not follows(problem, p):  # readings in a known frame that are lengths: nothing to test
+        return gauge_of(None)
     _, J = problem.jacobian(p) if jacobian is None else jacobian
-    misses = survey(problem, p, J).misses
-    unobservable = tuple(d for d, m in zip(DIRECTIONS, misses, strict=True) if m < GAUGE_TOLERANCE)
-    return Gauge(dict(zip(DIRECTIONS, misses.tolist(), strict=True)), unobservable)
+    return gauge_of(survey(problem, p, J))
 
 
-def pinned_parameters(problem: CalibrationProblem, p: Array, J: Array, tolerance: float) -> np.ndarray:
+def gauge_of(found: Survey | None) -> Gauge:
+    """The :class:`Gauge` a survey finds (None: a kind that was not surveyed, which fixes both)."""
+    if found is None:
+        return Gauge({}, ())
+    unobservable = tuple(d for d, m in zip(DIRECTIONS, found.misses, strict=True) if m < GAUGE_TOLERANCE)
+    return Gauge(dict(zip(DIRECTIONS, found.misses.tolist(), strict=True)), unobservable)
+
+
+def pinned_parameters(
+    problem: CalibrationProblem, p: Array, J: Array, tolerance: float, found: Survey | None = None
+) -> np.ndarray:
     r"""Kinematic parameters to hold at their start so that the unobservable directions the QR cannot see are fixed.
 
     The identifiability scan's QR finds a gauge whose :math:`J g` is zero (a tracker's base
@@ -277,25 +285,30 @@ def pinned_parameters(problem: CalibrationProblem, p: Array, J: Array, tolerance
         p: where to look.
         J: its Jacobian there.
         tolerance: the scan's tolerance (a direction that turns the residuals less is left to the QR).
+        found: the survey of this chain and kind if already made (the unobservable directions
+            are the kind's and the error model's, not the point's: one survey serves a
+            calibration's every scan of that error model).
 
     Returns:
         The indices of the parameters to hold (empty when every gauge is left to the QR).
     """
-    if not _follows(problem, p):  # nothing follows a base move or a scale: any gauge has J g = 0, the QR's
-        return np.zeros(0, dtype=int)
-    found = survey(problem, p, J)
+    if found is None:
+        if not follows(problem, p):  # nothing follows a base move or a scale: any gauge has J g = 0, the QR's
+            return np.zeros(0, dtype=int)
+        found = survey(problem, p, J)
     unobservable = found.misses < GAUGE_TOLERANCE
     hidden = unobservable & ((np.array(DIRECTIONS) == "scale") | (found.turns > tolerance))
     if not hidden.any():
         return np.zeros(0, dtype=int)
     import scipy.linalg  # here, not at import: `import pincal` leaves scipy.linalg unloaded (tests/test_threads.py)
 
-    weights = (np.linalg.norm(J, axis=0) * found.directions[hidden])[:, problem.kinematic_block]
+    directions = found.directions[hidden][:, : problem.n_kinematic]  # a compliance block's entries: none
+    weights = np.linalg.norm(J[:, problem.kinematic_block], axis=0) * directions
     _, _, pivots = scipy.linalg.qr(weights, pivoting=True, mode="economic")
     return np.asarray(pivots[: int(hidden.sum())], dtype=int)
 
 
-def _follows(problem: CalibrationProblem, p: Array) -> bool:
+def follows(problem: CalibrationProblem, p: Array) -> bool:
     """The kind's nuisance follows a base move or a scale (it has :meth:`rebase` or :meth:`rescale`)."""
     nu = problem.nuisance(p)
     for move in (lambda: problem.kind.rebase(nu, np.eye(4)), lambda: problem.kind.rescale(nu, 1.0)):

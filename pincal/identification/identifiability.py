@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from pincal.identification.gauge import pinned_parameters
+from pincal.identification.gauge import Survey, pinned_parameters
 from pincal.identification.residuals import CalibrationProblem
 from pincal.kinematics.lie import Array
 from pincal.measurements.sets import MeasurementSet
@@ -51,6 +51,7 @@ def observable_parameters(
     p: ArrayLike | None = None,
     tolerance: float = DEFAULT_TOLERANCE,
     jacobian: Array | None = None,
+    survey: Survey | None = None,
 ) -> Array:
     """Boolean mask of the parameters the data can identify (True = free).
 
@@ -60,12 +61,14 @@ def observable_parameters(
         tolerance: distance of a unit column to the span of the kept ones below which it is
             unobservable.
         jacobian: the problem's Jacobian at ``p`` if already computed.
+        survey: the gauge survey of this error model and kind if already made
+            (:func:`~pincal.identification.gauge.pinned_parameters`).
     """
     p = problem.zero() if p is None else np.asarray(p, dtype=float)
     if jacobian is None:
         _, jacobian = problem.jacobian(p)
     J = jacobian
-    pinned = pinned_parameters(problem, p, J, tolerance)
+    pinned = pinned_parameters(problem, p, J, tolerance, survey)
     norms = np.linalg.norm(J, axis=0)
     scale = norms.max() if norms.size else 1.0
     order = priority_order(problem)

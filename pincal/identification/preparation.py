@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike
 
 from pincal.diagnostics import Diagnostic
 from pincal.exceptions import InputError
+from pincal.identification.gauge import Survey, follows, survey
 from pincal.identification.identifiability import FreeParameters, observable_parameters
 from pincal.identification.kinds import KINDS, make_kind
 from pincal.identification.lm import LmSettings, levenberg_marquardt
@@ -62,6 +63,7 @@ class PreparedProblem:
     rejected: tuple[RejectedRow, ...]
     warnings: tuple[Diagnostic, ...]
     _error_models: dict[str, ErrorModel] = field(default_factory=dict, repr=False)
+    _surveys: dict[str, Survey | None] = field(default_factory=dict, repr=False)
 
     def error_model(self, name: str) -> ErrorModel:
         """The error model ``name`` of the nominal model, built once per calibration (the candidates share it)."""
@@ -70,6 +72,26 @@ class PreparedProblem:
         if name not in self._error_models:
             self._error_models[name] = make_error_model(name, self.nominal)
         return self._error_models[name]
+
+    def survey(self, problem: CalibrationProblem, p: Array, J: Array | None = None) -> Survey | None:
+        """The gauge survey of ``problem``'s error model and kind, made once (at the first point asked), or None.
+
+        None for a kind whose nuisance follows neither a base move nor a scale (its data fix
+        both). Which directions are unobservable is the kind's and the error model's, not the
+        point's (:mod:`pincal.identification.gauge`): every scan and the result's gauge share it.
+        ``J``: the problem's Jacobian at ``p``, if computed.
+        """
+        name = problem.error_model.name
+        if name not in self._surveys:
+            found = None
+            if follows(problem, p):
+                found = survey(problem, p, problem.jacobian(p)[1] if J is None else J)
+            self._surveys[name] = found
+        return self._surveys[name]
+
+    def free_mask(self, problem: CalibrationProblem, request: CalibrationRequest, p: Array, J: Array) -> Array:
+        """:func:`free_mask` at ``p`` with this calibration's survey of the error model."""
+        return free_mask(problem, request, p, J, self.survey(problem, p, J))
 
 
 def registered_nominal(problem: CalibrationProblem, settings: LmSettings, start: ArrayLike | None = None) -> Array:
@@ -95,12 +117,18 @@ def registered_nominal(problem: CalibrationProblem, settings: LmSettings, start:
     return free.expand(levenberg_marquardt(free.jacobian, free.residuals, free.zero(), settings).x)
 
 
-def free_mask(problem: CalibrationProblem, request: CalibrationRequest, start: Array, jacobian: Array) -> Array:
-    """The parameters to fit: the observable ones (or all, with ``fix_unobservable=False``)."""
+def free_mask(
+    problem: CalibrationProblem,
+    request: CalibrationRequest,
+    start: Array,
+    jacobian: Array,
+    found: Survey | None = None,
+) -> Array:
+    """The parameters to fit: the observable ones (or all, with ``fix_unobservable=False``); ``found``: the survey."""
     s = request.settings
     if not s.fix_unobservable:
         return np.ones(problem.n_params, dtype=bool)
-    return observable_parameters(problem, start, s.observability_tolerance, jacobian=jacobian)
+    return observable_parameters(problem, start, s.observability_tolerance, jacobian=jacobian, survey=found)
 
 
 def compliance_basis(
@@ -213,11 +241,12 @@ def prepare_problem(
         problem = problem.with_measurements(identification)
         start = registered_nominal(problem, s.lm, start)
     r0, J0 = problem.jacobian(start)
-    return PreparedProblem(
+    found = survey(problem, start, J0) if follows(problem, start) else None
+    prepared = PreparedProblem(
         nominal=poe,
         problem=problem,
         start=start,
-        observable=free_mask(problem, request, start, J0),
+        observable=free_mask(problem, request, start, J0, found),
         jacobian=J0,
         residuals=r0,
         basis=basis,
@@ -226,3 +255,5 @@ def prepare_problem(
         rejected=rejected,
         warnings=data_warnings(measurements, validation),
     )
+    prepared._surveys[problem.error_model.name] = found
+    return prepared

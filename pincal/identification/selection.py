@@ -39,7 +39,7 @@ from pincal.identification.cross_validation import (
 )
 from pincal.identification.gwo import Progress
 from pincal.identification.plausibility import MINIMUM_RATIO, check_enough_configurations
-from pincal.identification.preparation import PreparedProblem, free_mask, registered_nominal
+from pincal.identification.preparation import PreparedProblem, registered_nominal
 from pincal.identification.prior import ANGLE_RANGE_RAD, LENGTH_RANGE_M
 from pincal.identification.residuals import CalibrationProblem
 from pincal.identification.settings import CalibrationRequest
@@ -230,9 +230,11 @@ def candidate_problem(
     if at is None and rows is prepared.identification and not compliance and base.error_model.name == "poe42":
         # At the nominal model every error model's Jacobian is poe42's times d(twists)/d(parameters).
         r, J = prepared.residuals, _mapped_jacobian(prepared.jacobian, base, problem)
-        return CandidateProblem(problem, start, free_mask(problem, request, start, J), J, None, r)
+        return CandidateProblem(problem, start, prepared.free_mask(problem, request, start, J), J, None, r)
     r, J = problem.jacobian(point)
-    return CandidateProblem(problem, start, free_mask(problem, request, point, J), J, None if at is None else point, r)
+    return CandidateProblem(
+        problem, start, prepared.free_mask(problem, request, point, J), J, None if at is None else point, r
+    )
 
 
 def _mapped_jacobian(J_poe42: Array, poe42: CalibrationProblem, problem: CalibrationProblem) -> Array:

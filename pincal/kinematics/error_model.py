@@ -320,35 +320,35 @@ class RevoluteErrors(ErrorModel):
         return J
 
     def joint_parameters(self, twists: ArrayLike) -> Array:
-        """Exact inverse for twists that are pure revolute (same pitch) or prismatic joints."""
+        """Exact inverse for twists that are pure revolute (same pitch) or prismatic joints (all joints at once)."""
         twists = np.asarray(twists, dtype=float)
-        params = []
-        for k in range(self.nominal.n_joints):
-            v, w = twists[k, :3], twists[k, 3:]
-            axis0, b, c = self._axes[k], self._b[k], self._c[k]
-            direction = v if self._prismatic[k] else w
-            if self._prismatic[k] and np.linalg.norm(w) > 1e-12:
-                raise InputError(f"joint {self.nominal.joint_names[k]!r}: a prismatic twist cannot rotate")
-            gain = np.linalg.norm(direction)
-            if abs(gain - 1) > 1e-9:
-                raise InputError(
-                    f"joint {self.nominal.joint_names[k]!r}: twist gain {gain:.12g} != 1 "
-                    "has no revolute-model parameters"
-                )
-            u = direction / (direction @ axis0)  # scaled so that u . axis0 = 1
-            params += [u @ b, u @ c]
-            if self._prismatic[k]:
-                continue
-            unit = direction / gain
-            pitch = float(unit @ v)
-            if abs(pitch - self._pitch[k]) > 1e-9:
-                raise InputError(f"joint {self.nominal.joint_names[k]!r}: twist pitch {pitch:.3g} m/rad differs")
-            point = np.cross(unit, v)  # nearest point of the line to the origin
-            # The line's point in the plane through q0 perpendicular to the nominal axis.
-            s = ((self._points[k] - point) @ axis0) / (unit @ axis0)
-            q = point + s * unit - self._points[k]
-            params += [q @ b, q @ c]
-        return np.array(params)
+        v, w = twists[:, :3], twists[:, 3:]
+        prismatic = self._prismatic
+        names = self.nominal.joint_names
+        rotating = prismatic & (np.linalg.norm(w, axis=1) > 1e-12)
+        if rotating.any():
+            raise InputError(f"joint {names[int(np.argmax(rotating))]!r}: a prismatic twist cannot rotate")
+        direction = np.where(prismatic[:, None], v, w)
+        gain = np.linalg.norm(direction, axis=1)
+        off = np.abs(gain - 1) > 1e-9
+        if off.any():
+            k = int(np.argmax(off))
+            raise InputError(f"joint {names[k]!r}: twist gain {gain[k]:.12g} != 1 has no revolute-model parameters")
+        u = direction / np.einsum("ki,ki->k", direction, self._axes)[:, None]  # scaled so that u . axis0 = 1
+        tilts = np.stack([np.einsum("ki,ki->k", u, self._b), np.einsum("ki,ki->k", u, self._c)], axis=1)
+        unit = direction / gain[:, None]
+        pitch = np.einsum("ki,ki->k", unit, v)
+        wrong = ~prismatic & (np.abs(pitch - self._pitch) > 1e-9)
+        if wrong.any():
+            k = int(np.argmax(wrong))
+            raise InputError(f"joint {names[k]!r}: twist pitch {pitch[k]:.3g} m/rad differs")
+        point = lie.cross(unit, v)  # nearest point of each line to the origin
+        # The line's point in the plane through q0 perpendicular to the nominal axis.
+        s = np.einsum("ki,ki->k", self._points - point, self._axes) / np.einsum("ki,ki->k", unit, self._axes)
+        q = point + s[:, None] * unit - self._points
+        shifts = np.stack([np.einsum("ki,ki->k", q, self._b), np.einsum("ki,ki->k", q, self._c)], axis=1)
+        blocks = [tilts[k] if prismatic[k] else np.concatenate([tilts[k], shifts[k]]) for k in range(len(twists))]
+        return np.concatenate(blocks) if blocks else np.zeros(0)
 
 
 ERROR_MODELS: dict[str, type[ErrorModel]] = {"poe42": Poe42, "revolute": RevoluteErrors}

@@ -15,6 +15,7 @@ to their Taylor series below :data:`SERIES_THRESHOLD`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -68,6 +69,23 @@ def _coeff_log(t: Array) -> Array:
         1 / 12 + t2 / 720 + t2 * t2 / 30240 + t2**3 / 1209600,
         lambda s: (1 - s * np.sin(s) / (4 * np.sin(0.5 * s) ** 2)) / s**2,
     )
+
+
+def _scalar_coeffs(t: float) -> tuple[float, float, float]:
+    """``sin t / t``, ``(1 - cos t) / t^2`` and ``(t - sin t) / t^3`` of one angle, as the batched coefficients."""
+    if t < SERIES_THRESHOLD:
+        t2 = t * t
+        a = 1 - t2 / 6 * (1 - t2 / 20 * (1 - t2 / 42))
+        h = 0.25 * t2  # (t/2)^2
+        half = 1 - h / 6 * (1 - h / 20 * (1 - h / 42))
+        return a, 0.5 * half * half, 1 / 6 - t2 / 120 * (1 - t2 / 42 * (1 - t2 / 72))
+    sin_t = math.sin(t)
+    half = math.sin(0.5 * t) / (0.5 * t) if 0.5 * t >= SERIES_THRESHOLD else _scalar_coeffs(0.5 * t)[0]
+    return sin_t / t, 0.5 * half * half, (t - sin_t) / t**3
+
+
+def _hat3_one(w: Array) -> Array:
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
 
 
 def cross(a: ArrayLike, b: ArrayLike) -> Array:
@@ -134,6 +152,16 @@ def log3(R: ArrayLike) -> Array:
     within 1e-9 of pi.
     """
     R = np.asarray(R, dtype=float)
+    if R.shape == (3, 3):  # one rotation away from pi: the generic branch in scalars
+        s1 = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+        sin1 = math.sqrt(float(s1 @ s1))
+        cos1 = min(max(0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0), -1.0), 1.0)
+        if cos1 >= _NEAR_PI_COS:
+            t1 = math.atan2(sin1, cos1)
+            t2 = t1 * t1
+            if t1 < SERIES_THRESHOLD:
+                return (1 + t2 / 6 + 7 * t2 * t2 / 360 + 31 * t2**3 / 15120) * s1
+            return (t1 / sin1) * s1
     s = vee3(R)  # sin(t) * axis
     sin_t = np.linalg.norm(s, axis=-1)
     cos_t = np.clip(0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0)
@@ -188,6 +216,14 @@ def exp6(xi: ArrayLike) -> Array:
               \quad V = I + \frac{1-\cos t}{t^2} W + \frac{t - \sin t}{t^3} W^2.
     """
     xi = np.asarray(xi, dtype=float)
+    if xi.shape == (6,):  # one twist: the same coefficients without the batched machinery
+        W = _hat3_one(xi[3:])
+        W2 = W @ W
+        a, b, c = _scalar_coeffs(math.sqrt(float(xi[3:] @ xi[3:])))
+        T = np.eye(4)
+        T[:3, :3] += a * W + b * W2
+        T[:3, 3] = xi[:3] + (b * W + c * W2) @ xi[:3]
+        return T
     w, v = xi[..., 3:], xi[..., :3]
     t = np.linalg.norm(w, axis=-1)[..., None, None]
     W = hat3(w)
@@ -204,6 +240,15 @@ def log6(T: ArrayLike) -> Array:
     """Logarithm of ``(..., 4, 4)`` transforms, ``(..., 6)`` twists ``(v, w)``, angle in [0, pi]."""
     T = np.asarray(T, dtype=float)
     w = log3(T[..., :3, :3])
+    if T.shape == (4, 4):  # one transform
+        W = _hat3_one(w)
+        t = math.sqrt(float(w @ w))
+        if t < SERIES_THRESHOLD:
+            t2 = t * t
+            k = 1 / 12 + t2 / 720 + t2 * t2 / 30240 + t2**3 / 1209600
+        else:
+            k = (1 - t * math.sin(t) / (4 * math.sin(0.5 * t) ** 2)) / (t * t)
+        return np.concatenate([(np.eye(3) - 0.5 * W + k * (W @ W)) @ T[:3, 3], w])
     t = np.linalg.norm(w, axis=-1)[..., None, None]
     W = hat3(w)
     V_inv = np.eye(3) - 0.5 * W + _coeff_log(t) * (W @ W)
