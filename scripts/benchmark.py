@@ -23,7 +23,9 @@ of its quiet time. Then (c) the cost of the default calibration for 110 ... 7040
 time of each stage (the global stage's fitness runs on at most 440 sampled configurations) and
 the process's CPU time (on one thread, the work itself; the wall time adds the machine's other load).
 
-Usage: python scripts/benchmark.py [--repeats 5] [--busy]
+``--summary`` runs section 0 only and prints one line (the README's main figures).
+
+Usage: python scripts/benchmark.py [--repeats 5] [--busy] [--summary]
 """
 
 from __future__ import annotations
@@ -56,8 +58,11 @@ from pincal.threads import blas_threads
 SIZES = (55, 110, 440, 1760)
 
 
-def default_against_plain(repeats: int) -> None:
-    """Section 0: the default calibration and a plain LM fit of the embedded data, alternated."""
+def default_against_plain(repeats: int, summary: bool = False) -> None:
+    """Section 0: the default calibration and a plain LM fit of the embedded data, alternated.
+
+    ``summary``: only the summary line (the README's), not the table.
+    """
     nominal, data = load_default()
     ident, valid = data.split(110, seed=0)
     plain = dict(method="lm", error_model="poe42", prior=None, compliance=None)
@@ -87,6 +92,13 @@ def default_against_plain(repeats: int) -> None:
         )
     ratio_wall = np.median(walls["default"]) / np.median(walls["plain"])
     ratio_cpu = min(cpus["default"]) / min(cpus["plain"])
+    if summary:
+        print(
+            f"speed (scripts/benchmark.py; embedded SIMULATED TX60 data, 110 poses): pincal's default calibration "
+            f"{np.median(walls['default']) * 1e3:.0f} ms, a plain LM fit {np.median(walls['plain']) * 1e3:.0f} ms "
+            f"({ratio_wall:.2f}x; medians of {len(walls['plain'])} alternated runs)"
+        )
+        return
     print(
         format_table(
             ["calibration", "median wall [ms]", "least CPU [ms]", "valid ACPE [mm]", "chosen"],
@@ -264,7 +276,11 @@ def main() -> None:
     parser.add_argument(
         "--no-check", action="store_true", help="with --busy: print the figures without asserting the ratio"
     )
+    parser.add_argument("--summary", action="store_true", help="only section 0's summary line (the README's)")
     args = parser.parse_args()
+    if args.summary:
+        default_against_plain(args.repeats, summary=True)
+        return
     sizes = [int(n) for n in args.sizes.split(",")] if args.sizes else list(BUSY_SIZES if args.busy else SIZES)
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "

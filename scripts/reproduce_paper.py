@@ -9,7 +9,9 @@ kind of robot and error, not on the paper's measurements.
 (c) the identified errors in the paper's Table 2 layout beside the simulation truth;
 (d) PNG plots: per-method bars (Figs. 4-5), per-pose errors, GWO vs IGWO convergence.
 
-Usage: python scripts/reproduce_paper.py [--out DIR] [--seed S]
+The last line is the summary the README shows; ``--summary`` prints only it (one IGWO+LM fit).
+
+Usage: python scripts/reproduce_paper.py [--out DIR] [--seed S] [--summary]
 """
 
 from __future__ import annotations
@@ -123,6 +125,17 @@ def part_a(nominal, ident, valid, truth, seed, out):
     return results, floor
 
 
+def summary_line(result, floor) -> str:
+    """The README's line: validation ACPE of the nominal model and of the default IGWO+LM, the floor, the paper's."""
+    before, after = result.validation_before.acpe_mm, result.validation_after.acpe_mm
+    paper_before, paper_after = PAPER["nominal"]["validation"][0], PAPER["igwo+lm"]["validation"][0]
+    return (
+        f"the paper's experiment (scripts/reproduce_paper.py; SIMULATED TX60, 110/50 poses): validation ACPE "
+        f"{before:.4f} mm nominal, {after:.4f} mm pincal's default IGWO+LM ({after / floor.acpe_mm:.2f}x the noise "
+        f"floor); paper, real TX60: {paper_before:.3f} -> {paper_after:.3f} mm"
+    )
+
+
 def part_b(nominal, mset, seed):
     """Five random 110/50 splits: observability and before/after."""
     rows, obs_rows, summary = [], [], []
@@ -201,13 +214,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("out/reproduce_paper"))
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--summary", action="store_true", help="only the summary line (IGWO+LM; writes nothing)")
     args = parser.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
     nominal, mset = load_default()
     truth = default_campaign(nominal).truth
     ident, valid = mset.split(110, seed=args.seed)
+    if args.summary:
+        result = calibrate(nominal, ident, method="igwo+lm", seed=args.seed, validation=valid)
+        print(summary_line(result, evaluate(truth, valid)))
+        return
+    args.out.mkdir(parents=True, exist_ok=True)
     print(f"data: {mset.source}\n")
-    results, _ = part_a(nominal, ident, valid, truth, args.seed, args.out)
+    results, floor = part_a(nominal, ident, valid, truth, args.seed, args.out)
     print()
     summary = part_b(nominal, mset, args.seed)
     print()
@@ -223,6 +241,7 @@ def main() -> None:
         f"\nwrote {args.out}/: methods_validation.png, pose_errors_validation.png, convergence_gwo_igwo.png, "
         "reproduce_paper.json"
     )
+    print(summary_line(results["igwo+lm"], floor[1]))
 
 
 if __name__ == "__main__":
