@@ -17,25 +17,48 @@ from pincal.measurements.simulation import random_truth
 
 MOUNT = lie.exp6(np.array([0.01, -0.02, 0.12, 0.2, -0.1, 1.5]))
 TARGETS = np.array([[0.35, 0.2, 0.1], [0.1, -0.4, 0.3]])
+STYLUS = [0.004, -0.006, 0.12]  # a probe's tool point in the flange frame [m]
+FEATURES = (
+    Feature("P1", "point", np.array([0.4, 0.1, 0.2])),
+    Feature("S1", "sphere", np.array([0.35, -0.2, 0.15]), radius=0.025),
+    Feature("F1", "plane", np.array([0.3, 0.3, 0.1]), normal=np.array([0.0, 0.2, 1.0]), extent=0.05),
+)
 
 #: Planning options of every kind (a kind added to KINDS must add its own here).
 OPTIONS = {
     "base": {"tool_points": [[0.0, 0.0, 0.0], [0.03, 0.01, 0.05]]},
     "tracker": {"orientation": False},
     "hand": {"targets": TARGETS, "sensor_pose": MOUNT, "range_m": 0.05, "orientation": False},
+    "probe": {"features": FEATURES, "tool_points": STYLUS, "length_m": 0.3},
+    "ball-bar": {"tool_points": STYLUS, "length_m": 0.3},
 }
 
 
 @pytest.fixture(scope="module")
 def candidates():
-    """Views of two targets planned for a TX60 (nominal model)."""
+    """Views of two targets planned for a TX60 (nominal model), and each probe kind's own planned contacts."""
     from conftest import cached_poe
 
     poe = cached_poe("tx60")
     Q = HandSensor.candidate_configurations(
         poe, 24, np.random.default_rng(0), targets=TARGETS, sensor_pose=MOUNT, range_m=0.03
     )
-    return poe, Q
+    planned = {frame: Q for frame in ("base", "tracker", "hand")}
+    for frame in ("probe", "ball-bar"):
+        planned[frame] = KINDS[frame].candidate_configurations(poe, 24, np.random.default_rng(1), **OPTIONS[frame])
+    return poe, planned
+
+
+def on_feature_m(feature, points):
+    """Distance of points from a drawn feature [m]: a point, a sphere's surface, a plane, a bar's far end."""
+    w = points - feature.centre
+    if feature.shape == "point":
+        return np.linalg.norm(w, axis=1)
+    if feature.shape == "sphere":
+        return np.abs(np.linalg.norm(w, axis=1) - feature.radius)
+    if feature.shape == "plane":
+        return np.abs(w @ feature.normal)
+    return np.linalg.norm(w - feature.extent * feature.normal, axis=1)
 
 
 def test_every_kind_has_planning_options_here():
@@ -46,7 +69,8 @@ def test_every_kind_has_planning_options_here():
 @pytest.mark.parametrize("frame", sorted(KINDS))
 def test_candidate_rows_are_the_nominal_models_readings(frame, candidates):
     """Noise-free candidate rows have zero residuals at the kind's zero nuisance (the nominal model's truth)."""
-    poe, Q = candidates
+    poe, planned = candidates
+    Q = planned[frame]
     rows = KINDS[frame].candidate_rows(poe, Q, **OPTIONS[frame])
     kind = rows.kind
     T = poe.forward(kind.measurements.joints)
@@ -59,8 +83,8 @@ def test_candidate_rows_are_the_nominal_models_readings(frame, candidates):
 @pytest.mark.parametrize("frame", sorted(KINDS))
 def test_from_state_rebuilds_the_kind_from_its_fitted_state(frame, candidates):
     """from_state(state(nu)), also through JSON (report.json), predicts at zero nuisance what the kind does at nu."""
-    poe, Q = candidates
-    kind = KINDS[frame].candidate_rows(poe, Q, **OPTIONS[frame]).kind
+    poe, planned = candidates
+    kind = KINDS[frame].candidate_rows(poe, planned[frame], **OPTIONS[frame]).kind
     nu = np.random.default_rng(1).normal(scale=1e-3, size=kind.n_params)
     T = random_truth(poe, 2)[0].forward(kind.measurements.joints)
     state = json.loads(json.dumps(json_ready(kind.state(nu))))
@@ -71,8 +95,8 @@ def test_from_state_rebuilds_the_kind_from_its_fitted_state(frame, candidates):
 @pytest.mark.parametrize("frame", sorted(KINDS))
 def test_drawing_distances_are_the_position_errors(frame, candidates):
     """Each drawn point's predicted-to-expected distance is its item's position error; features hold their points."""
-    poe, Q = candidates
-    kind = KINDS[frame].candidate_rows(poe, Q, **OPTIONS[frame]).kind
+    poe, planned = candidates
+    kind = KINDS[frame].candidate_rows(poe, planned[frame], **OPTIONS[frame]).kind
     nu = np.random.default_rng(3).normal(scale=1e-3, size=kind.n_params)
     T = random_truth(poe, 4)[0].forward(kind.measurements.joints)
     drawing = kind.drawing(T, nu)
@@ -81,16 +105,14 @@ def test_drawing_distances_are_the_position_errors(frame, candidates):
     np.testing.assert_allclose(drawing.errors_m(), np.linalg.norm(dp, axis=1), rtol=1e-12)
     np.testing.assert_array_equal(drawing.rows, kind.layout.item_rows[:, 0])
     for f, feature in enumerate(drawing.features):
-        np.testing.assert_allclose(
-            drawing.expected[drawing.features_of == f],
-            feature.centre[None].repeat(int(np.sum(drawing.features_of == f)), axis=0),
-            atol=1e-12,
-        )
+        mine = drawing.features_of == f
+        assert mine.any() and np.all(on_feature_m(feature, drawing.expected[mine]) < 1e-12), feature.label
 
 
 def test_hand_drawing_places_each_reading_and_draws_the_targets(candidates):
     """Hand sensor: predicted = S_j y_j in the base frame, expected = its target's centre; the targets are points."""
-    poe, Q = candidates
+    poe, planned = candidates
+    Q = planned["hand"]
     kind = HandSensor.candidate_rows(poe, Q, **OPTIONS["hand"]).kind
     nu = np.random.default_rng(5).normal(scale=1e-3, size=kind.n_params)
     T = random_truth(poe, 6)[0].forward(kind.measurements.joints)
@@ -108,7 +130,8 @@ def test_hand_drawing_places_each_reading_and_draws_the_targets(candidates):
 
 def test_hand_candidates_see_their_targets_from_varied_sides(candidates):
     """Planned views put a target within range of the sensor's origin, inside the limits, from many directions."""
-    poe, Q = candidates
+    poe, planned = candidates
+    Q = planned["hand"]
     assert len(Q) == 24 and np.all((Q >= poe.lower) & (Q <= poe.upper))
     S = poe.forward(Q) @ MOUNT
     which = np.arange(24) % 2  # the targets in turn
@@ -128,7 +151,8 @@ def test_hand_candidates_see_their_targets_from_varied_sides(candidates):
 
 def test_hand_candidate_rows_refuse_what_they_cannot_use(candidates):
     """No targets, a target out of every view, or an option the kind does not take: one clear error each."""
-    poe, Q = candidates
+    poe, planned = candidates
+    Q = planned["hand"]
     with pytest.raises(InputError, match="give each one's position in the base frame"):
         HandSensor.candidate_rows(poe, Q)
     with pytest.raises(InputError, match="none of the 24 candidates puts a target within 1 mm"):
@@ -141,7 +165,8 @@ def test_hand_candidate_rows_refuse_what_they_cannot_use(candidates):
 
 def test_from_state_names_what_is_missing(candidates):
     """A kind_state without the targets, or with a wrongly shaped mounting, is refused naming the entry."""
-    poe, Q = candidates
+    poe, planned = candidates
+    Q = planned["hand"]
     kind = HandSensor.candidate_rows(poe, Q, **OPTIONS["hand"]).kind
     state = json_ready(kind.state(np.zeros(kind.n_params)))
     with pytest.raises(InputError, match=r"kind_state.target_positions: missing"):
@@ -152,7 +177,8 @@ def test_from_state_names_what_is_missing(candidates):
 
 def test_validation_rows_of_a_new_target_draw_it_refitted(candidates):
     """model_drawing: validation rows of a target identification never saw add it, at the mean of their placements."""
-    poe, Q = candidates
+    poe, planned = candidates
+    Q = planned["hand"]
     kind = HandSensor.candidate_rows(poe, Q, **OPTIONS["hand"]).kind
     m = kind.measurements
     first, second = np.flatnonzero(m.targets == 0), np.flatnonzero(m.targets == 1)

@@ -105,6 +105,13 @@ def _reachable_points(truth: PoeModel, tool_point: Array, n: int, rng: np.random
     return lie.act(truth.forward(Q), np.broadcast_to(tool_point, (n, 3)))
 
 
+def upper_directions(n: int, rng: np.random.Generator) -> Array:
+    """``(n, 3)`` random unit vectors over a sphere's upper half (z > 0), where a probe from above can touch it."""
+    u = rng.normal(size=(n, 3))
+    u[:, 2] = np.abs(u[:, 2]) + 0.3  # away from the equator, which a stylus reaches only sideways
+    return u / np.linalg.norm(u, axis=1, keepdims=True)
+
+
 def _feature_points(
     kind: str, n: int, rng: np.random.Generator, anchors: Array, size: float
 ) -> tuple[Array, np.ndarray]:
@@ -114,10 +121,7 @@ def _feature_points(
         return anchors[which], which
     if kind == "sphere":
         which = np.arange(n) % len(anchors)
-        u = rng.normal(size=(n, 3))
-        u[:, 2] = np.abs(u[:, 2]) + 0.3  # the upper half, where a probe can touch
-        u /= np.linalg.norm(u, axis=1, keepdims=True)
-        return anchors[which] + size * u, which
+        return anchors[which] + size * upper_directions(n, rng), which
     if kind == "plane":  # the top, front (-x) and side (-y) faces of a cube centred on the anchor
         which = np.arange(n) % 3
         half = CUBE_SIDE_M / 2
@@ -171,7 +175,7 @@ def simulate_contacts(
     for kind in layouts:
         n = share - (share % 2 if kind == "pair" else 0)
         if kind == "pair":
-            Q_a, x_a, Q_b, x_b = _pairs(truth, t, n // 2, length_m, noise_m, rng, workspace)
+            Q_a, x_a, Q_b, x_b = bar_placements(truth, t, n // 2, length_m, noise_m, rng, workspace)
             for i in range(n // 2):
                 name = f"bar{i + 1}"
                 features[name] = Feature("pair", length_m=length_m)
@@ -226,7 +230,7 @@ def _feature_rows(
         if missing <= 0:
             return Q[:n], x[:n], which[:n]
         points, features = _feature_points(kind, 2 * missing if len(Q) else missing, rng, anchors, size)
-        found, reached_points, reached = _configurations(
+        found, reached_points, reached = configurations_reaching(
             truth, t, points + rng.normal(scale=noise, size=points.shape), rng, box
         )
         Q = np.vstack([Q, found[reached]])
@@ -237,15 +241,22 @@ def _feature_rows(
     return Q[:n], x[:n], which[:n]
 
 
-def _configurations(
-    truth: PoeModel, tool_point: Array, targets: Array, rng: np.random.Generator, box: object, tries: int = 10
+def configurations_reaching(
+    truth: PoeModel,
+    tool_point: Array,
+    targets: Array,
+    rng: np.random.Generator,
+    box: object,
+    tries: int = 10,
+    joint_bounds: tuple[Array, Array] | None = None,
 ) -> tuple[Array, Array, np.ndarray]:
-    """Configurations reaching the targets, the points reached, and which did.
+    """Configurations putting the tool point on ``(M, 3)`` targets [m], the points reached, and which did (indices).
 
-    Each try starts the solver at one of the :data:`NEAREST` random configurations (of a pool in
-    the workspace) whose tool point is nearest the target: the orientations vary as the pool's do.
+    Each try starts the solver (:func:`reach`) at one of the :data:`NEAREST` random
+    configurations (of a pool in the workspace box, inside ``joint_bounds`` if given) whose tool
+    point is nearest the target: the orientations vary as the pool's do.
     """
-    pool = configurations_in_box(truth, max(POOL, 4 * len(targets)), rng, box)  # type: ignore[arg-type]
+    pool = configurations_in_box(truth, max(POOL, 4 * len(targets)), rng, box, joint_bounds)  # type: ignore[arg-type]
     pool_points = lie.act(truth.forward(pool), np.broadcast_to(tool_point, (len(pool), 3)))
     distance = np.linalg.norm(targets[:, None, :] - pool_points[None], axis=2)
     nearest = np.argsort(distance, axis=1)[:, :NEAREST]
@@ -262,14 +273,28 @@ def _configurations(
     return Q, lie.act(truth.forward(Q), np.broadcast_to(tool_point, (len(Q), 3))), reached
 
 
-def _pairs(
-    truth: PoeModel, t: Array, n: int, length: float, noise: float, rng: np.random.Generator, box: object
+def bar_placements(
+    truth: PoeModel,
+    t: Array,
+    n: int,
+    length: float,
+    noise: float,
+    rng: np.random.Generator,
+    box: object,
+    strict: bool = True,
 ) -> tuple[Array, Array, Array, Array]:
     """``n`` ball-bar placements: a random configuration at one end, the other ``length`` away in a random direction.
 
     The bar's ends are :math:`A = x_a - n_a` and :math:`B = A + L u`; the tool point at the second
     end is :math:`B + n_b` (both ends carry the noise). Placements whose second end the truth
-    cannot reach are drawn again.
+    cannot reach are drawn again, 50 rounds at most.
+
+    Returns:
+        The first ends' configurations and tool points, the second ends' (``(P, n)``, ``(P, 3)``
+        each; ``P = n`` unless not ``strict``).
+
+    Raises:
+        InputError: ``strict`` and fewer than ``n`` placements reached.
     """
     found: list[tuple[Array, Array, Array, Array]] = []
     for _ in range(50):
@@ -281,9 +306,11 @@ def _pairs(
         u = rng.normal(size=(k, 3))
         u /= np.linalg.norm(u, axis=1, keepdims=True)
         target = x_a - rng.normal(scale=noise, size=(k, 3)) + length * u + rng.normal(scale=noise, size=(k, 3))
-        Q_b, x_b, ok = _configurations(truth, t, target, rng, box, tries=3)
+        Q_b, x_b, ok = configurations_reaching(truth, t, target, rng, box, tries=3)
         found += [(Q_a[i], x_a[i], Q_b[i], x_b[i]) for i in ok]
-    if len(found) < n:
+    if len(found) < n and strict:
         raise InputError(f"simulate_contacts: only {len(found)} of {n} ball-bar placements could be reached")
+    if not found:
+        return np.zeros((0, truth.n_joints)), np.zeros((0, 3)), np.zeros((0, truth.n_joints)), np.zeros((0, 3))
     Q_a, x_a, Q_b, x_b = (np.array(column) for column in zip(*found, strict=True))
     return Q_a, x_a, Q_b, x_b

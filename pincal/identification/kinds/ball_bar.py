@@ -47,6 +47,11 @@ class BallBar(TouchProbe):
             )
         super().__init__(measurements, tool_points, estimate_points, start, nominal, whole_pairs=whole_pairs)
 
+    @classmethod
+    def candidate_options(cls) -> tuple[str, ...]:
+        """``tool_points`` ``(3,)`` [m], ``length_m`` [m] (the bar's) and ``tolerance_m`` [m]: no other features."""
+        return ("tool_points", "length_m", "tolerance_m")
+
     def describe(self) -> str:
         """What the rows measure."""
         return f"ball-bar pairs ({len(self.layout.item_rows)} pairs of tool points a known distance apart), no readings"

@@ -180,10 +180,13 @@ class CandidateRows:
         kind: the kind on those rows; its zero nuisance vector is the simulated truth (a started kind).
         item_candidate: ``(M,)`` the candidate configuration (index into those given) each item
             belongs to; a candidate no item belongs to is one the kind cannot measure there.
+        candidate_units: ``(C,)`` candidates chosen together share a number (a ball-bar pair's
+            two ends: the first one's index); None: each candidate alone.
     """
 
     kind: MeasurementKind
     item_candidate: np.ndarray
+    candidate_units: np.ndarray | None = None
 
 
 class MeasurementKind(ABC):

@@ -4,16 +4,19 @@ r"""What a kind's rows look like: fixed features and, per item, predicted points
 tool poses and nuisance parameters into a :class:`Drawing`, in the robot's base frame [m]:
 
 - the *fixed features* the rows measure (:class:`Feature`): a point (a target a sensor reads, a
-  pivot a probe touches), a sphere of known radius, a plane (with the extent to draw it over);
-  none for rows measured in a fixed frame;
+  pivot a probe touches), a sphere of known radius, a plane (with the extent to draw it over), a
+  bar (one placement of a ball bar, as a segment); none for rows measured in a fixed frame;
 - per item one or more *predicted points* (where the model puts the tool point, or the reading)
   and, for each, where the measurement says it should be (*expected*): the measured point; the
-  target's centre; the nearest point of a sphere or a plane. The distance between the two is the
-  item's position error (the length of :meth:`MeasurementKind.errors`' vector).
+  target's centre; the nearest point of a sphere or a plane; the bar's far end. The distance
+  between the two is the item's position error (the length of :meth:`MeasurementKind.errors`'
+  vector).
 
 The view (:mod:`pincal.view`) and the plots draw any kind from its drawing alone, without asking
 which kind it is; :meth:`Drawing.feature_rms_m` is the spread of the predicted points about each
-feature. :func:`model_drawing` draws one model's identification and validation rows together.
+feature, :meth:`Drawing.summary_rms_m` the same per *summary* (a feature alone, or a group of
+features stated together: every placement of a ball bar, each of which holds one point).
+:func:`model_drawing` draws one model's identification and validation rows together.
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ if TYPE_CHECKING:  # the kinds import this module for the hook's return type
     from pincal.identification.kinds.base import MeasurementKind
 
 #: The shapes a :class:`Feature` can have.
-SHAPES = ("point", "sphere", "plane")
+SHAPES = ("point", "sphere", "plane", "bar")
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,11 +44,15 @@ class Feature:
 
     Attributes:
         label: the rows' label of it (their ``target`` column).
-        shape: ``"point"``, ``"sphere"`` or ``"plane"``.
-        centre: ``(3,)`` the point, the sphere's centre, or the centre of the plane's drawn square [m].
-        radius: the sphere's radius [m]; 0 for a point or a plane.
-        normal: ``(3,)`` the plane's unit normal; zeros for a point or a sphere.
-        extent: half the side of the plane's drawn square [m]; 0 for a point or a sphere.
+        shape: ``"point"``, ``"sphere"``, ``"plane"`` or ``"bar"``.
+        centre: ``(3,)`` the point, the sphere's centre, the centre of the plane's drawn square or
+            the bar's midpoint [m].
+        radius: the sphere's radius [m]; 0 for the other shapes.
+        normal: ``(3,)`` the plane's unit normal, or the bar's unit direction; zeros for a point or a sphere.
+        extent: half the side of the plane's drawn square, or half the bar's length [m]; 0 for a
+            point or a sphere.
+        group: the summary this feature's spread is stated in together with the others of the
+            same group (``"ball bar"``: its placements), or empty: alone, by its label.
     """
 
     label: str
@@ -54,6 +61,7 @@ class Feature:
     radius: float = 0.0
     normal: Array = field(default_factory=lambda: np.zeros(3))
     extent: float = 0.0
+    group: str = ""
 
     def __post_init__(self) -> None:
         if self.shape not in SHAPES:
@@ -109,13 +117,26 @@ class Drawing:
 
     def feature_rms_m(self) -> Array:
         """``(F,)`` per feature, the RMS distance of its predicted points to where they should be [m] (nan: none)."""
-        errors = self.errors_m()
-        out = np.full(len(self.features), np.nan)
-        for f in range(len(self.features)):
-            mine = errors[self.features_of == f]
-            if len(mine):
-                out[f] = float(np.sqrt(np.mean(mine**2)))
+        return _rms_by(self.errors_m(), self.features_of, len(self.features))
+
+    @property
+    def summaries(self) -> tuple[str, ...]:
+        """The names spreads are stated under, in order: ``"<expected_label> <label>"`` per feature, or its group."""
+        return tuple(dict.fromkeys(f.group or f"{self.expected_label} {f.label}" for f in self.features))
+
+    @property
+    def summary_of(self) -> np.ndarray:
+        """``(P,)`` index into :attr:`summaries` of each point (-1 for none)."""
+        names = self.summaries
+        index = np.array([names.index(f.group or f"{self.expected_label} {f.label}") for f in self.features], dtype=int)
+        out = np.full(self.n_points, -1, dtype=int)
+        marked = self.features_of >= 0
+        out[marked] = index[self.features_of[marked]]
         return out
+
+    def summary_rms_m(self) -> Array:
+        """``(S,)`` per summary (:attr:`summaries`), the RMS distance of its points to where they should be [m]."""
+        return _rms_by(self.errors_m(), self.summary_of, len(self.summaries))
 
     def moved(self, X: Array) -> Drawing:
         """The drawing in another frame: ``X`` ``(4, 4)`` maps this frame's points to the other's."""
@@ -147,6 +168,16 @@ class Drawing:
             features=tuple(features),
             feature_of=np.concatenate([self.features_of, theirs]).astype(int),
         )
+
+
+def _rms_by(errors: Array, index: np.ndarray, n: int) -> Array:
+    """``(n,)`` RMS of ``errors`` per value of ``index`` (nan where none)."""
+    out = np.full(n, np.nan)
+    for k in range(n):
+        mine = errors[index == k]
+        if len(mine):
+            out[k] = float(np.sqrt(np.mean(mine**2)))
+    return out
 
 
 def model_drawing(kind: MeasurementKind, nu: Array, poe: PoeModel, validation: MeasurementSet | None = None) -> Drawing:

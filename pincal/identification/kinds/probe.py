@@ -44,22 +44,33 @@ the physical ones (unnormalised; :math:`S_0/S` is 1 within the model's scale cha
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from pincal.exceptions import InputError
-from pincal.identification.kinds.base import ChainTerm, KindLayout, Linearisation, MeasurementKind, ResidualBlock
+from pincal.identification.kinds.base import (
+    CandidateRows,
+    ChainTerm,
+    KindLayout,
+    Linearisation,
+    MeasurementKind,
+    ResidualBlock,
+)
 from pincal.identification.kinds.contact_geometry import (
-    MIN_ROWS,
     FeatureGeometry,
     chart_of_plane,
     orthonormal_basis,
     placeholder,
     spread,
 )
-from pincal.identification.kinds.probe_start import fit_feature, pair_rows, start_geometry
+from pincal.identification.kinds.drawing import Drawing
+from pincal.identification.kinds.probe_candidates import contact_rows, plan_contacts
+from pincal.identification.kinds.probe_drawing import probe_drawing
+from pincal.identification.kinds.probe_start import fit_unseen, pair_rows, start_geometry
+from pincal.identification.kinds.probe_state import probe_from_state, probe_state
 from pincal.identification.kinds.tool_point import ToolPointRows
 from pincal.kinematics import lie
 from pincal.kinematics.lie import Array
@@ -225,9 +236,7 @@ class TouchProbe(MeasurementKind):
         return nu
 
     def _placeholder_or_start(self, label: str) -> FeatureGeometry:
-        if self.start is not None and label in self.start:
-            return self.start[label]
-        return placeholder(self.features[self.labels.index(label)].kind)
+        return (self.start or {}).get(label) or placeholder(self.features[self.labels.index(label)].kind)
 
     # ------------------------------------------------------------------ residuals
     def _parts(self, T: Array, nu: Array, normalise: bool = True) -> tuple[list[Array], list[Array]]:
@@ -328,7 +337,7 @@ class TouchProbe(MeasurementKind):
             J[:, :3] += np.outer(coupling[0], np.einsum("ni,nij->j", centred, R))
         return Linearisation(k * raw, tuple(blocks), J, coupling)
 
-    # ------------------------------------------------------------------ start, gauge, state
+    # ------------------------------------------------------------------ start, gauge, state, drawing, planning
     def _copy(
         self, measurements: MeasurementSet, start: dict[str, FeatureGeometry] | None, whole_pairs: bool = True
     ) -> TouchProbe:
@@ -391,36 +400,16 @@ class TouchProbe(MeasurementKind):
         assert isinstance(validation, TouchProbe)
         t, geometry = self.solution(nu)
         x = lie.act(T, np.broadcast_to(t, (len(T), 3)))
-        targets = np.asarray(validation.measurements.targets)
         seen = {self.labels[k] for k in np.unique(np.asarray(self.measurements.targets)).tolist()}
-        out = {}
-        for k, (label, feature) in enumerate(validation._features()):
-            if label in seen or feature.kind == "pair":
-                out[label] = geometry.get(label, placeholder("pair"))
-                continue
-            rows = np.flatnonzero(targets == k)
-            if len(rows) < MIN_ROWS[feature.kind]:
-                raise InputError(
-                    f"{validation.measurements.source}: feature {label!r} ({feature.kind}) only in the validation "
-                    f"rows, with {len(rows)} row(s); fitting it needs {MIN_ROWS[feature.kind]}"
-                )
-            out[label] = fit_feature(feature, x[rows])
-        return validation.parameters_of(t, out)
+        return validation.parameters_of(t, fit_unseen(validation.measurements, x, seen, geometry))
 
     def workspace(self, Q: Array) -> MeasurementKind:
         """The tool point at configurations ``Q`` (its predicted accuracy; :class:`ToolPointRows`)."""
         return ToolPointRows(self, Q)
 
     def state(self, nu: Array) -> dict[str, Any]:
-        """``tool_points`` ``(1, 3)`` [m], ``target_labels`` (``("tool point",)``), ``features`` by label."""
-        t, geometry = self.solution(nu)
-        counts = np.bincount(np.asarray(self.measurements.targets), minlength=len(self.labels))
-        features = {  # the labels these rows touch (a split's side may miss some of the file's)
-            label: {"kind": f.kind, "n_rows": int(n), **_sizes(f), **geometry[label].to_dict()}
-            for label, f, n in zip(self.labels, self.features, counts, strict=True)
-            if n
-        }
-        return {"tool_points": t[None, :], "target_labels": ("tool point",), "features": features}
+        """``tool_points`` ``(1, 3)`` [m], ``target_labels``, ``features`` by label (:mod:`.probe_state`)."""
+        return probe_state(self, nu)
 
     def describe(self) -> str:
         """What the rows touch."""
@@ -428,7 +417,34 @@ class TouchProbe(MeasurementKind):
         shown = ", ".join(f"{n} {kind}{'s' if n > 1 else ''}" for kind, n in counts.items())
         return f"a tool point touching fixed features ({shown}), no readings"
 
+    @classmethod
+    def from_state(cls, measurements: MeasurementSet, state: Mapping[str, Any]) -> TouchProbe:
+        """The kind started at the state's tool point and features (:func:`.probe_state.probe_from_state`)."""
+        return probe_from_state(cls, measurements, state)
 
-def _sizes(feature: Any) -> dict[str, float]:
-    """A feature's given ``radius_m`` or ``length_m``."""
-    return {k: v for k, v in (("radius_m", feature.radius_m), ("length_m", feature.length_m)) if v is not None}
+    def drawing(self, T: Array, nu: Array) -> Drawing:
+        """The fitted features; per item the predicted tool point against its place (:mod:`.probe_drawing`)."""
+        return probe_drawing(self, T, nu)
+
+    @classmethod
+    def candidate_options(cls) -> tuple[str, ...]:
+        """``features``, ``tool_points``, ``length_m``, ``tolerance_m`` (:mod:`.probe_candidates`)."""
+        return ("features", "tool_points", "length_m", "tolerance_m")
+
+    @classmethod
+    def candidate_rows(cls, nominal: PoeModel, Q: Array, **options: Any) -> CandidateRows:
+        """A row per candidate and feature it touches, a pair per two consecutive ends (:mod:`.probe_candidates`)."""
+        return contact_rows(cls, nominal, Q, **cls.candidate_settings(**options))
+
+    @classmethod
+    def candidate_configurations(
+        cls,
+        nominal: PoeModel,
+        n: int,
+        rng: np.random.Generator,
+        workspace: tuple[Array, Array] | None = None,
+        joint_bounds: tuple[Array, Array] | None = None,
+        **options: Any,
+    ) -> Array:
+        """Configurations touching each feature in turn, then the bar's placements (:mod:`.probe_candidates`)."""
+        return plan_contacts(nominal, n, rng, workspace, joint_bounds, **cls.candidate_settings(**options))

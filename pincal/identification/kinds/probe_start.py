@@ -171,3 +171,30 @@ def pair_rows(mset: MeasurementSet, whole: bool = True) -> tuple[np.ndarray, Arr
         pairs.append(members)
         lengths.append(feature.length_m)
     return np.array(pairs, dtype=int).reshape(-1, 2), np.array(lengths, dtype=float)
+
+
+def fit_unseen(
+    mset: MeasurementSet, x: Array, seen: set[str], geometry: dict[str, FeatureGeometry]
+) -> dict[str, FeatureGeometry]:
+    """Every feature of the rows: its fitted ``geometry`` where ``seen`` (and pairs), else fitted to tool points ``x``.
+
+    The validation rows of a calibration (:meth:`~.probe.TouchProbe.carry`): a feature only they
+    touch is fitted to where the calibrated model puts their tool points ``(N, 3)``.
+
+    Raises:
+        InputError: such a feature with fewer rows than its closed-form fit needs.
+    """
+    targets = np.asarray(mset.targets)
+    out = {}
+    for k, (label, feature) in enumerate(zip(mset.target_labels, mset.features, strict=True)):
+        if label in seen or feature.kind == "pair":
+            out[label] = geometry.get(label, FeatureGeometry("pair"))
+            continue
+        rows = np.flatnonzero(targets == k)
+        if len(rows) < MIN_ROWS[feature.kind]:
+            raise InputError(
+                f"{mset.source}: feature {label!r} ({feature.kind}) only in the validation rows, with {len(rows)} "
+                f"row(s); fitting it needs {MIN_ROWS[feature.kind]}"
+            )
+        out[label] = fit_feature(feature, x[rows])
+    return out
