@@ -65,12 +65,41 @@ def test_calibrate_writes_gauge_and_features(calibrated, capsys):
     assert report["validation"]["after"]["rms_mm"] < 0.1
 
 
-def test_export_and_view_of_a_probe_result(calibrated, tmp_path, capsys):
-    """Export writes the calibrated URDF; view refuses rows without a reading in one line (exit 2)."""
+def test_export_and_view_of_a_probe_result(calibrated, mixed, tmp_path, capsys):
+    """Export writes the calibrated URDF; view serves the result, and the rows against the robot (--frame probe)."""
     assert main(["export", str(calibrated), "--out", str(tmp_path / "c.urdf")]) == 0
     capsys.readouterr()
-    assert main(["view", str(calibrated), "--duration", "0"]) == 2
-    one_error_line(capsys, "rows without a reading", "not supported yet")
+    assert main(["view", str(calibrated), "--duration", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "nominal vs calibrated, errors magnified" in out and "(SIMULATED data)" in out
+    assert main(["view", "tx60", "--data", str(mixed), "--frame", "probe", "--duration", "0"]) == 0
+    assert "nominal model, errors magnified" in capsys.readouterr().out
+    assert main(["view", "tx60", "--data", str(mixed), "--frame", "ball-bar", "--duration", "0"]) == 2
+    one_error_line(capsys, "frame 'ball-bar' takes pairs only")
+
+
+def test_view_of_a_probe_result_draws_features_and_bars(calibrated):
+    """The scene of a probe result: three fitted planes and one bar per placement, each model's spread per summary.
+
+    Every drawn distance is the error the report counts: the calibrated identification rows' RMS
+    is the report's ``identification.after`` RMS; the bar placements are stated together.
+    """
+    from pincal.cli.view import scene_of_folder
+    from pincal.view.features import spread_lines
+
+    report = json.loads((calibrated / "report.json").read_text())
+    scene, _ = scene_of_folder(calibrated)
+    main_drawing = scene.main
+    shapes = [f.shape for f in main_drawing.features]
+    assert shapes.count("plane") == 3 and shapes.count("bar") == len(main_drawing.features) - 3
+    assert main_drawing.summaries[-1] == "ball bar" and len(main_drawing.summaries) == 4
+    ident = ~scene.validation_rows
+    for model, key in (("nominal", "before"), ("calibrated", "after")):
+        errors = scene.errors_m(model)[ident] * 1e3
+        np.testing.assert_allclose(np.sqrt(np.mean(errors**2)), report["identification"][key]["rms_mm"], rtol=1e-6)
+    lines = spread_lines(scene)
+    assert len(lines) == 4 and lines[-1].startswith(f"ball bar ({shapes.count('bar')} placements): RMS distance")
+    assert scene.feature_spread_m("calibrated").max() < scene.feature_spread_m("nominal").min()
 
 
 def test_frame_errors_and_simulate_options(mixed, tmp_path, capsys):

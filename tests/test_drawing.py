@@ -219,3 +219,39 @@ def test_drawings_join_by_label_and_move_rigidly():
     np.testing.assert_allclose(moved.features[1].centre, lie.act(X, np.ones(3)), atol=1e-15)
     with pytest.raises(ValueError, match="shape 'cube'"):
         Feature("C", "cube", np.zeros(3))
+
+
+def test_probe_from_state_keeps_the_normalisation_of_data_without_a_length(candidates):
+    """Pivots and a plane only (no length): state holds the spread normalising the residuals; from_state restores it."""
+    poe, _ = candidates
+    options = {"features": FEATURES[::2], "tool_points": STYLUS}
+    Q = KINDS["probe"].candidate_configurations(poe, 16, np.random.default_rng(4), **options)
+    kind = KINDS["probe"].candidate_rows(poe, Q, **options).kind
+    assert not kind.fixes_scale and kind.spread0 is not None
+    nu = np.random.default_rng(5).normal(scale=1e-3, size=kind.n_params)
+    T = random_truth(poe, 7)[0].forward(kind.measurements.joints)
+    state = json.loads(json.dumps(json_ready(kind.state(nu))))
+    assert state["spread_m"] == kind.spread0
+    again = KINDS["probe"].from_state(kind.measurements, state)
+    np.testing.assert_allclose(again.residuals(T, np.zeros(again.n_params)), kind.residuals(T, nu), atol=1e-12)
+    plane = state["features"]["F1"]
+    on_plane = int(np.sum(kind.measurements.targets == kind.labels.index("F1")))
+    assert set(plane) == {"kind", "n_rows", "normal", "offset_m"} and plane["n_rows"] == on_plane > 0
+
+
+def test_probe_from_state_names_what_is_wrong(candidates):
+    """A kind_state without a touched feature, of another kind, or with a bad plane or centre: refused, entry named."""
+    poe, planned = candidates
+    kind = KINDS["probe"].candidate_rows(poe, planned["probe"], **OPTIONS["probe"]).kind
+    state = json_ready(kind.state(np.zeros(kind.n_params)))
+    features = state["features"]
+    for broken, message in (
+        ({k: v for k, v in features.items() if k != "S1"}, r"kind_state.features.S1: missing"),
+        ({**features, "P1": {**features["P1"], "kind": "sphere"}}, r"kind_state.features.P1: a sphere, the rows touch"),
+        ({**features, "F1": {**features["F1"], "normal": [0, 0, 0]}}, r"features.F1.normal: expected a non-zero"),
+        ({**features, "S1": {**features["S1"], "centre_m": [1, 2]}}, r"features.S1.centre_m: expected finite numbers"),
+    ):
+        with pytest.raises(InputError, match=message):
+            KINDS["probe"].from_state(kind.measurements, {**state, "features": broken})
+    with pytest.raises(InputError, match=r"kind_state.tool_points: missing"):
+        KINDS["probe"].from_state(kind.measurements, {**state, "tool_points": None})

@@ -66,10 +66,8 @@ def scene_of_folder(
         validation = read_measurements(valid_path, loaded.nominal) if valid_path.is_file() else None
     kinds = {}
     for model, state in kind_states(loaded.report).items():
-        try:
+        try:  # every kind in KINDS rebuilds itself and draws (tests/test_drawing.py holds them to it)
             kinds[model] = KINDS[frame].from_state(identification, state)
-        except NotImplementedError as exc:
-            raise InputError(f"{loaded.path}: the view cannot draw this result ({exc})") from exc
         except InputError as exc:
             key = "kind_state" if model == "calibrated" else "kind_state_nominal"
             raise InputError(f"{loaded.path}: {str(exc).replace('kind_state', key, 1)}") from exc

@@ -126,10 +126,10 @@ class CalibrationScene:
         return pairs.T.astype(np.float32)
 
     def feature_spread_m(self, which: str) -> Array:
-        """``(F,)`` per fixed feature of the main drawing, that model's RMS distance of its points to it [m]."""
-        labels = [f.label for f in self.drawing(which).features]
-        rms = self.drawing(which).feature_rms_m()
-        return np.array([rms[labels.index(f.label)] if f.label in labels else np.nan for f in self.main.features])
+        """``(S,)`` per summary of the main drawing (a feature, the bar's placements): a model's RMS distance [m]."""
+        names = self.drawing(which).summaries
+        rms = self.drawing(which).summary_rms_m()
+        return np.array([rms[names.index(name)] if name in names else np.nan for name in self.main.summaries])
 
     def rows_of(self, index: int) -> np.ndarray:
         """Point indices measured at configuration ``index``."""

@@ -267,10 +267,17 @@ class CalibrationView:
         return {name: float(self._errors_m[name][rows].max()) for name in self.scene.models}
 
     def pose_label(self, number: int) -> str:
-        """``"pose 3 of 160 (identification): position error nominal 0.612 mm, calibrated 0.011 mm"`` (from 1)."""
+        """``"pose 3 of 160 (identification): position error nominal 0.612 mm, calibrated 0.011 mm"`` (from 1).
+
+        A configuration without a point of its own (a ball-bar pair's second end: its error is
+        drawn at the first) says so.
+        """
         s = self.scene
+        head = f"pose {number} of {s.n_configurations} ({s.configuration_sets[number - 1]})"
+        if not len(s.rows_of(number - 1)):
+            return f"{head}: the second end of a ball-bar pair (its error is drawn at the first)"
         errors = ", ".join(f"{k} {v * 1e3:.3f} mm" for k, v in self.pose_errors_m(number).items())
-        return f"pose {number} of {s.n_configurations} ({s.configuration_sets[number - 1]}): position error {errors}"
+        return f"{head}: position error {errors}"
 
     def summary_label(self) -> str:
         """``"all 160 poses: mean position error nominal 0.612 mm, calibrated 0.015 mm"``, then any spreads."""
@@ -283,7 +290,7 @@ class CalibrationView:
         s = self.scene
         index = self.pose_index if self.pose_index is not None else 0
         labels = []
-        if s.n_configurations:
+        if len(s.rows_of(index)):
             row = int(s.rows_of(index)[0])
             text, at = s.main.expected_label, _three(s.measured[row])
             labels.append({"text": text, "colour": f"#{MEASURED_COLOUR:06x}", "at": at})
