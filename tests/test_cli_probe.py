@@ -92,13 +92,13 @@ def test_view_of_a_probe_result_draws_features_and_bars(calibrated):
     main_drawing = scene.main
     shapes = [f.shape for f in main_drawing.features]
     assert shapes.count("plane") == 3 and shapes.count("bar") == len(main_drawing.features) - 3
-    assert main_drawing.summaries[-1] == "ball bar" and len(main_drawing.summaries) == 4
+    assert main_drawing.summaries[0] == "ball bar" and len(main_drawing.summaries) == 4  # labels in natural order
     ident = ~scene.validation_rows
     for model, key in (("nominal", "before"), ("calibrated", "after")):
         errors = scene.errors_m(model)[ident] * 1e3
         np.testing.assert_allclose(np.sqrt(np.mean(errors**2)), report["identification"][key]["rms_mm"], rtol=1e-6)
     lines = spread_lines(scene)
-    assert len(lines) == 4 and lines[-1].startswith(f"ball bar ({shapes.count('bar')} placements): RMS distance")
+    assert len(lines) == 4 and lines[0].startswith(f"ball bar ({shapes.count('bar')} placements): RMS distance")
     assert scene.feature_spread_m("calibrated").max() < scene.feature_spread_m("nominal").min()
 
 

@@ -232,7 +232,7 @@ def test_hand_result_plots_the_spread_per_target_as_the_report_counts_it(hand_re
     import pincal.view.kind_plots as kind_plots
 
     captured = []
-    save = kind_plots._save
+    save = kind_plots.save_figure
 
     def keep(fig, path):
         left, right = fig.axes
@@ -247,7 +247,7 @@ def test_hand_result_plots_the_spread_per_target_as_the_report_counts_it(hand_re
         )
         return save(fig, path)
 
-    monkeypatch.setattr(kind_plots, "_save", keep)
+    monkeypatch.setattr(kind_plots, "save_figure", keep)
     names = [p.name for p in kind_plots.write_kind_plots(hand_result, tmp_path)]  # (write_result_plots: the CLI's)
     assert names == ["feature_spread.png"] and (tmp_path / "feature_spread.png").read_bytes()[:8] == PNG_MAGIC
     (figure,) = captured
@@ -265,6 +265,58 @@ def test_hand_result_plots_the_spread_per_target_as_the_report_counts_it(hand_re
     np.testing.assert_allclose(np.sqrt(np.mean(nominal_rows[:40] ** 2)), r.identification_before.rms_mm, rtol=1e-9)
     assert "SIMULATED" in figure["title"] and figure["yscales"] == ["log", "log"]
     assert all("[mm]" in label for label in figure["ylabels"])
+
+
+@pytest.fixture(scope="module")
+def probe_result():
+    """A SIMULATED TX60 probe campaign: two spheres and ball-bar pairs (130 rows, 2/3 of the units identify), LM."""
+    from conftest import cached_poe
+
+    from pincal.kinematics.poe import PoeModel
+    from pincal.measurements.contact_simulation import simulate_contacts
+    from pincal.measurements.simulation import TX60_CAMPAIGN_BOX, perturb_joint_placements
+
+    poe = cached_poe("tx60")
+    truth = PoeModel.from_pinocchio(perturb_joint_placements(poe.model, 3), poe.tool_frame, poe.base_frame)
+    rows = simulate_contacts(poe, truth, ["sphere", "pair"], 130, seed=3, workspace=TX60_CAMPAIGN_BOX).measurements
+    ident, valid = rows.split(rows.n_split_units * 2 // 3, seed=0)
+    fast = dict(method="lm", error_model="revolute", prior=None, compliance=None)
+    return calibrate(poe, ident, validation=valid, frame="probe", **fast)
+
+
+def test_probe_result_plots_the_spread_per_feature_and_of_the_bar(probe_result, tmp_path, monkeypatch):
+    """feature_spread.png of a probe: a bar per sphere, one for all the ball-bar placements, at the report's errors."""
+    import pincal.view.kind_plots as kind_plots
+    from pincal.identification.metrics import per_pose_errors
+
+    captured = []
+    save = kind_plots.save_figure
+
+    def keep(fig, path):
+        left, right = fig.axes
+        captured.append(
+            {
+                "bars": {c.get_label(): [b.get_height() for b in c] for c in left.containers},
+                "ticks": [t.get_text() for t in left.get_xticklabels()],
+                "points": [np.asarray(c.get_offsets())[:, 1] for c in right.collections],
+            }
+        )
+        return save(fig, path)
+
+    monkeypatch.setattr(kind_plots, "save_figure", keep)
+    assert [p.name for p in kind_plots.write_kind_plots(probe_result, tmp_path)] == ["feature_spread.png"]
+    (figure,) = captured
+    r = probe_result
+    assert figure["ticks"] == ["ball bar", "feature sphere1", "feature sphere2"]
+    problem = r.problem.held_out(r.identification)
+    after = np.asarray(per_pose_errors(*problem.errors(r.full_parameters))[0])  # [mm] per item
+    ident = r.identification
+    n_pairs = sum(f.kind == "pair" and int(np.sum(ident.targets == k)) == 2 for k, f in enumerate(ident.features))
+    assert 0 < n_pairs < len(after)
+    bar = figure["bars"]["calibrated model, identification rows"][0]  # the pairs' items come last
+    np.testing.assert_allclose(bar, np.sqrt(np.mean(after[-n_pairs:] ** 2)), rtol=1e-9)
+    calibrated_items = figure["points"][2]  # nominal identification, nominal validation, calibrated identification
+    np.testing.assert_allclose(np.sqrt(np.mean(calibrated_items**2)), r.identification_after.rms_mm, rtol=1e-9)
 
 
 def test_rows_of_a_fixed_frame_have_no_feature_plot(results, tmp_path):

@@ -14,10 +14,10 @@ kind's layout order (point rows, sphere rows, plane rows, pairs), the predicted 
 
 Each distance is the length of the item's error vector (:meth:`~.probe.TouchProbe.errors`:
 :math:`|c - x|`, :math:`|\rho - |x - c||`, :math:`|d - n\cdot x|`, :math:`|L - |x_a - x_b||`).
-The features: the pivots as points, the spheres at their radius, each plane as a square about
-the foot of the touched points' mean, wide enough to hold every touched point's foot, each bar
-placement as the segment from :math:`x_b` to :math:`x_b + L u_{ab}` (its spread stated with the
-other placements', as ``"ball bar"``).
+The features, in the order of the rows' labels: the pivots as points, the spheres at their
+radius, each plane as a square about the foot of the touched points' mean, wide enough to hold
+every touched point's foot, each bar placement as the segment from :math:`x_b` to
+:math:`x_b + L u_{ab}` (its spread stated with the other placements', as ``"ball bar"``).
 """
 
 from __future__ import annotations
@@ -84,12 +84,14 @@ def probe_drawing(kind: TouchProbe, T: Array, nu: Array) -> Drawing:
         midpoint = 0.5 * (x[b] + end)
         bar = Feature(kind.labels[targets[a]], "bar", midpoint, normal=u, extent=0.5 * length, group=BAR_GROUP)
         feature_of.append(feature_index(bar))
+    order = sorted(range(len(features)), key=lambda f: kind.labels.index(features[f].label))  # the rows' order
+    renumbered = np.argsort(order)
     return Drawing(
         np.array(predicted, dtype=float).reshape(-1, 3),
         np.array(expected, dtype=float).reshape(-1, 3),
         np.array(row_of, dtype=int),
-        tuple(features),
-        np.array(feature_of, dtype=int),
+        tuple(features[f] for f in order),
+        renumbered[np.array(feature_of, dtype=int)] if feature_of else np.zeros(0, dtype=int),
         expected_label="feature",
         expected_name="the tool point's place on its feature (fitted)",
         predicted_name="predicted tool point",
