@@ -66,12 +66,12 @@ def _spread_panel(ax: Axes, drawings: dict[str, Drawing], validation: np.ndarray
                 values.append(float(np.sqrt(np.mean(errors[mine] ** 2))) if mine.any() else np.nan)
             heights = _positive(np.array(values))
             shown.append(heights)
-            style = {"alpha": 1.0 if set_name == "identification" else 0.55}
+            alpha = 1.0 if set_name == "identification" else 0.55
             label = f"{model} model, {set_name} rows"
             bars = ax.bar(x - 0.4 + width * (k + 0.5), heights, width, color=_COLOURS[model], label=label,
-                          hatch=None if set_name == "identification" else "//", **style)  # fmt: skip
+                          hatch=None if set_name == "identification" else "//", alpha=alpha)  # fmt: skip
             ax.bar_label(bars, labels=[f"{v:.3g}" for v in values], fontsize=6, padding=1)
-            entries.append((label, {"color": _COLOURS[model], "lw": 6, "solid_capstyle": "butt", **style}))
+            entries.append((label, {"color": _COLOURS[model], "lw": 6, "solid_capstyle": "butt", "alpha": alpha}))
             k += 1
     ax.set_xticks(x, list(summaries), fontsize=8, rotation=20 if len(summaries) > 4 else 0)
     heights = np.concatenate(shown)
