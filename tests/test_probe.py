@@ -201,3 +201,19 @@ def test_kinds_refuse_the_wrong_rows(tx60):
         TouchProbe(pairs.subset([0, 2, 3]))
     with pytest.raises(InputError, match="one tool point"):
         TouchProbe(contacts, np.zeros((2, 3)))
+
+
+def test_cross_validation_sample_keeps_ball_bar_pairs_whole(tx60):
+    """The model choice's sample of configurations draws split units: each pair with both rows or none."""
+    from pincal.identification.selection import sample_configurations
+
+    mset = mixed_set(tx60, np.random.default_rng(8))  # 24 single rows and 8 pairs: 32 units
+    assert mset.n_split_units == 32
+    targets = np.asarray(mset.targets)
+    pairs = [k for k, f in enumerate(mset.features) if f.kind == "pair"]
+    for seed in range(5):
+        kept = sample_configurations(mset, 12, seed)
+        assert len(np.unique(mset.split_units[kept])) == 12
+        assert all(np.sum(kept[targets == k]) in (0, 2) for k in pairs)
+        assert any(np.sum(kept[targets == k]) == 2 for k in pairs)
+    assert sample_configurations(mset, 32, 0).all()

@@ -133,9 +133,13 @@ class ModelChoice:
 
 
 def sample_configurations(measurements: MeasurementSet, n: int, seed: int = 0) -> np.ndarray:
-    """Boolean mask of the rows of ``n`` configurations drawn without replacement (all rows if fewer)."""
-    ids = measurements.configuration_ids
-    n_conf = int(ids.max()) + 1 if len(ids) else 0
+    """Boolean mask of the rows of ``n`` configurations drawn without replacement (all rows if fewer).
+
+    Drawn by :attr:`~pincal.measurements.sets.MeasurementSet.split_units`: a ball-bar pair's two
+    configurations count as one and are drawn together, so that no pair is split.
+    """
+    ids = measurements.split_units
+    n_conf = measurements.n_split_units
     if n_conf <= n:
         return np.ones(len(ids), dtype=bool)
     chosen = np.random.default_rng(seed).choice(n_conf, size=n, replace=False)
