@@ -276,3 +276,49 @@ def test_chromium_draws_a_hand_results_targets_in_both_colours(browser, hand_fol
     assert calibrated["calibrated robot"] > 400 and calibrated["nominal robot"] < 50, calibrated  # teal spheres
     assert nominal["nominal robot"] > 400 and nominal["calibrated robot"] < 50, nominal  # orange ghosts
     assert full["nominal errors"] > 300 and full["calibrated errors"] > 300, full  # the predictions around them
+
+
+@pytest.fixture(scope="module")
+def probe_folder(tmp_path_factory):
+    """`pincal calibrate --frame probe` of a SIMULATED TX60 campaign: two spheres and ball-bar pairs, plain LM."""
+    from pincal.cli import main
+
+    root = tmp_path_factory.mktemp("probe")
+    data, out = root / "probe.csv", root / "result"
+    simulate = ["simulate", "tx60", "--probe", "sphere", "--ball-bar", "300", "--poses", "130", "--seed", "3"]
+    assert main([*simulate, "--out", str(data), "--quiet"]) == 0
+    fast = ["--method", "lm", "--error-model", "revolute", "--prior", "none", "--compliance", "none"]
+    calibrate = ["calibrate", "tx60", "--frame", "probe", "--data", str(data), "--split", "75", *fast]
+    assert main([*calibrate, "--out", str(out), "--quiet"]) == 0
+    return out
+
+
+def test_chromium_draws_a_probe_results_spheres_and_bar_in_both_colours(browser, probe_folder, shots, capsys):
+    """A touch-probe result: each fit of the spheres and bar placements shows in its colour; the caption, spreads."""
+    from pincal.cli.view import scene_of_folder
+    from pincal.view.visualization import open_view
+
+    scene, urdf = scene_of_folder(probe_folder)
+    server, v = open_view(scene, urdf)
+    try:
+        load(browser, server.url, n_meshes_of(server))
+        summary = str(browser.execute_script("return document.getElementById('pincal-summary').textContent;"))
+        full = colour_counts(capture(browser, shots / "probe_pose_1.png"))
+        v.set_visible("all", False)
+        empty = colour_counts(capture(browser))
+        alone = {}
+        for part in ("calibrated_features", "nominal_features"):
+            only(v, part)
+            alone[part] = {
+                k: n - empty[k] for k, n in colour_counts(capture(browser, shots / f"probe_{part}.png")).items()
+            }
+    finally:
+        server.close()
+    with capsys.disabled():
+        print(f"\nprobe view pixels, full {full}, empty {empty}, features alone {alone}")
+    assert "feature sphere1: RMS distance of the predicted points to it, nominal" in summary, summary
+    assert "ball bar (" in summary and "placements): RMS distance" in summary, summary
+    calibrated, nominal = alone["calibrated_features"], alone["nominal_features"]
+    assert calibrated["calibrated robot"] > 400 and calibrated["nominal robot"] < 50, calibrated  # teal features
+    assert nominal["nominal robot"] > 400 and nominal["calibrated robot"] < 50, nominal  # orange ghosts
+    assert full["nominal errors"] > 300 and full["calibrated errors"] > 300, full  # the predictions around them

@@ -136,3 +136,90 @@ def test_select_poses_command_plans_views_for_a_sensor_on_the_hand(tmp_path, cap
     assert "give each one's position in the base frame (select-poses --target X Y Z [mm]" in capsys.readouterr().err
     assert main(["select-poses", "tx60", "--target", "1", "2", "3", "--k", "5", "--out", str(tmp_path / "y.csv")]) == 2
     assert "frame 'base' plans with no targets" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------- a touch probe and a ball bar
+STYLUS = np.array([0.004, -0.006, 0.12])  # the probe's tool point in the flange frame [m]
+
+
+@pytest.fixture(scope="module")
+def probe_plan(tx60_module):
+    """150 contacts planned for a TX60: two pivots in turn, then placements of a 300 mm ball bar (as the benchmark)."""
+    from pincal.identification.kinds import Feature, TouchProbe
+
+    features = (Feature("P1", "point", np.array([0.4, 0.1, 0.2])), Feature("P2", "point", np.array([0.3, -0.3, 0.1])))
+    options = dict(features=features, tool_points=STYLUS, length_m=0.3)
+    Q = TouchProbe.candidate_configurations(tx60_module, 150, np.random.default_rng(0), TX60_CAMPAIGN_BOX, **options)
+    return Q, options
+
+
+def test_selected_probe_contacts_calibrate_better_than_random_ones(tx60_module, probe_plan):
+    """SIMULATED TX60, pivots and a ball bar, 30 of 150 contacts: the O1 choice beats the median random set."""
+    from conftest import cached_model
+
+    from pincal import PoeModel
+    from pincal.identification.kinds import TouchProbe
+    from pincal.identification.pose_campaigns import held_out_probe_error_mm
+    from pincal.identification.pose_selection import random_candidates
+    from pincal.measurements.simulation import perturb_joint_placements
+
+    poe, (Q, options) = tx60_module, probe_plan
+    truth = PoeModel.from_pinocchio(perturb_joint_placements(cached_model("tx60"), 1), poe.tool_frame, poe.base_frame)
+    sel = select_poses(poe, Q, 30, error_model="revolute", frame="probe", **options)
+    assert len(sel.indices) == 30 and sel.observability.O1 > sel.random_observability.O1
+    rows = TouchProbe.candidate_rows(poe, Q, **options)
+    units = rows.candidate_units
+    chosen_units = units[sel.indices]
+    assert all(np.sum(chosen_units == u) == np.sum(units == u) for u in chosen_units)  # a pair's two ends together
+    held = configurations_in_box(truth, 60, np.random.default_rng(1000), TX60_CAMPAIGN_BOX)
+    fit = dict(noise_m=1e-5, draws=2, seed=2000, method="lm", error_model="revolute", prior=None, compliance=None)
+
+    def error_mm(chosen):  # two noise draws of 0.01 mm per axis, the true tip 1.2 mm off the nominal one
+        true_tip = STYLUS + np.array([0.5e-3, -0.3e-3, 1e-3])
+        return held_out_probe_error_mm(poe, truth, true_tip, Q[chosen], held, options=options, **fit)
+
+    chosen = error_mm(sel.indices)
+    random = [error_mm(random_candidates(rows, len(Q), 30, np.random.default_rng(100 + j))) for j in range(4)]
+    assert chosen < np.median(random), (chosen, random)  # benchmark_probe_poses.py: below the median, 7 truths of 8
+
+
+def test_select_poses_command_plans_contacts_with_features(tmp_path, capsys):
+    """`select-poses --frame probe --feature ... --ball-bar` writes contacts grouped by feature, bar ends paired."""
+    from conftest import cached_poe
+
+    from pincal import lie
+    from pincal.measurements.configurations import read_configurations
+
+    out = tmp_path / "contacts.csv"
+    probe = ["--frame", "probe", "--feature", "S1", "sphere", "350", "-200", "150", "25", "--feature", "F1", "plane"]
+    probe += ["300", "300", "100", "0", "0", "2", "120", "--ball-bar", "300", "--tool-point", "4", "-6", "120"]
+    args = ["select-poses", "tx60", *probe, "--n-candidates", "60", "--k", "20", "--error-model", "revolute"]
+    assert main([*args, "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "frame probe, --feature S1 sphere 350 -200 150 25 --feature F1 plane 300 300 100 0 0 2 120" in text
+    poe = cached_poe("tx60")
+    Q = read_configurations(out, poe).joints
+    assert Q is not None and len(Q) == 20
+    x = lie.act(poe.forward(Q), np.broadcast_to(STYLUS, (20, 3)))
+    lines = {line.split(":")[0]: line.split("rows ")[1] for line in text.splitlines() if "rows " in line}
+    spheres = [int(r) - 1 for r in lines["# feature S1 (sphere of radius 25 mm)"].split(", ")]
+    np.testing.assert_allclose(np.linalg.norm(x[spheres] - [0.35, -0.2, 0.15], axis=1), 0.025, atol=1e-9)
+    planes = [int(r) - 1 for r in lines["# feature F1 (plane)"].split(", ")]
+    np.testing.assert_allclose(x[planes, 2], 0.1, atol=1e-9)
+    bars = [
+        [int(r) - 1 for r in pair.split("-")]
+        for pair in lines["# ball bar 300 mm, the two ends of one placement each"].split(", ")
+    ]
+    assert len(spheres) + len(planes) + 2 * len(bars) == 20
+    np.testing.assert_allclose([np.linalg.norm(x[a] - x[b]) for a, b in bars], 0.3, atol=1e-9)
+    capsys.readouterr()
+    bad = ["select-poses", "tx60", "--frame", "probe", "--feature", "S1", "sphere", "1", "2", "--k", "5"]
+    assert main([*bad, "--out", str(tmp_path / "x.csv")]) == 2
+    assert "--feature S1 sphere 1 2: a sphere takes X Y Z R [mm]" in capsys.readouterr().err
+    assert (
+        main(["select-poses", "tx60", "--frame", "ball-bar", *probe[2:9], "--k", "5", "--out", str(tmp_path / "y.csv")])
+        == 2
+    )
+    assert "frame 'ball-bar' plans with no features" in capsys.readouterr().err
+    assert main(["select-poses", "tx60", "--frame", "probe", "--k", "5", "--out", str(tmp_path / "z.csv")]) == 2
+    assert "plans its poses around the features it touches" in capsys.readouterr().err

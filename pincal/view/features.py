@@ -24,9 +24,9 @@ from pincal.view.scene import CalibrationScene
 
 #: Thickness of a drawn plane, and radius of a drawn bar's rod, as fractions of the marker size.
 PLANE_THICKNESS = 0.2
-BAR_RADIUS = 0.15
+BAR_RADIUS = 0.08
 #: Radius of a drawn bar's balls, as a fraction of the marker size.
-BAR_BALL = 0.4
+BAR_BALL = 0.3
 
 
 def feature_transform(feature: Feature) -> Array:
