@@ -34,6 +34,7 @@ def run_script(script: str, *args: str) -> str:
         ("benchmark_hand.py", ["--quick"], "SIMULATED TX60: a sensor on the hand against a tracker"),
         ("benchmark_probes.py", ["--quick", "--layouts", "point"], "touch probe / ball bar vs tracker"),
         ("benchmark_hand_poses.py", ["--quick"], "SIMULATED TX60, a sensor on the hand: chosen against random"),
+        ("benchmark_probe_poses.py", ["--quick"], "SIMULATED TX60, a touch probe on two pivots and a 300 mm ball bar"),
         ("ros_round_trip.py", ["--xacro", "../tests/data/ur_like/urdf/ur_like.urdf.xacro", "--poses", "30"], "tool0"),
         ("benchmark_demo.py", ["--runs", "1"], "pincal demo wall time"),
         ("make_doc_images.py", ["--out", "{tmp}/p.png"], "SIMULATED data"),
