@@ -180,7 +180,7 @@ def test_selected_probe_contacts_calibrate_better_than_random_ones(tx60_module, 
 
     chosen = error_mm(sel.indices)
     random = [error_mm(random_candidates(rows, len(Q), 30, np.random.default_rng(100 + j))) for j in range(4)]
-    assert chosen < np.median(random), (chosen, random)  # benchmark_probe_poses.py: below the median, 7 truths of 8
+    assert chosen < np.median(random), (chosen, random)  # benchmark_probe_poses.py: so for 8 truths of 8 at k = 30
 
 
 def test_select_poses_command_plans_contacts_with_features(tmp_path, capsys):

@@ -70,7 +70,8 @@ def cmd_select_poses(args: argparse.Namespace) -> int:
         CANDIDATES.check(args.n_candidates, "--n-candidates")
         rng = np.random.default_rng(args.seed)
         box, floor = random_workspace(args, poe)
-        print(f"random candidates: {floor}" if floor else "random candidates anywhere inside the joint limits")
+        drawn = f"candidates planned for {args.frame}" if typed else "random candidates"
+        print(f"{drawn}: {floor}" if floor else f"{drawn} anywhere inside the joint limits")
         candidates = kind.candidate_configurations(poe, args.n_candidates, rng, box, None, **settings)
         numbers = np.arange(len(candidates))
         inside = f", {describe_workspace(box)}" if box is not None else ""
