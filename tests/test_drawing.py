@@ -255,3 +255,33 @@ def test_probe_from_state_names_what_is_wrong(candidates):
             KINDS["probe"].from_state(kind.measurements, {**state, "features": broken})
     with pytest.raises(InputError, match=r"kind_state.tool_points: missing"):
         KINDS["probe"].from_state(kind.measurements, {**state, "tool_points": None})
+
+
+def test_probe_candidates_touch_within_the_tolerance_and_bars_come_in_pairs(candidates):
+    """Contacts 0.2 mm off (taught, say) touch only within a wider tolerance; a bar alone needs an even k."""
+    from pincal.identification.pose_selection import select_poses
+
+    poe, planned = candidates
+    Q = planned["probe"]
+    exact = KINDS["probe"].candidate_rows(poe, Q, **OPTIONS["probe"])
+    off = Q + np.random.default_rng(9).normal(scale=4e-4, size=Q.shape)  # 0.4 mrad: some 0.2-0.5 mm at the tool
+    with pytest.raises(
+        InputError, match=r"none of the 24 candidates puts the nominal tool point on a feature \(within 0.001 mm\)"
+    ):
+        KINDS["probe"].candidate_rows(poe, off, **OPTIONS["probe"])
+    loose = KINDS["probe"].candidate_rows(poe, off, **OPTIONS["probe"], tolerance_m=2e-3)
+
+    def contacts(rows):  # (candidate, feature label) of every item
+        m = rows.kind.measurements
+        labels = [m.target_labels[m.targets[r]] for r in rows.kind.layout.item_rows[:, 0]]
+        return {(int(c), label.rstrip("0123456789") if label.startswith("bar") else label)
+                for c, label in zip(rows.item_candidate, labels, strict=True)}  # fmt: skip
+
+    assert contacts(exact) <= contacts(loose)  # every contact found again (2 mm may add a false one)
+    bars = planned["ball-bar"]
+    with pytest.raises(InputError, match="take two configurations each; choose 4"):
+        select_poses(poe, bars, 5, error_model="revolute", frame="ball-bar", **OPTIONS["ball-bar"])
+    chosen = select_poses(poe, bars, 6, error_model="revolute", frame="ball-bar", **OPTIONS["ball-bar"]).indices
+    assert len(chosen) == 6 and np.all(chosen[::2] % 2 == 0) and np.all(chosen[1::2] == chosen[::2] + 1)
+    with pytest.raises(InputError, match="frame 'ball-bar' plans with no features"):
+        KINDS["ball-bar"].candidate_rows(poe, bars, **OPTIONS["probe"])

@@ -23,14 +23,15 @@ consecutive. Points the arm cannot reach within the limits (and the workspace bo
 :func:`contact_rows` (the kinds' ``candidate_rows``): a row for each candidate and feature on
 which the nominal model puts the tool point, within ``tolerance_m`` (default
 :data:`CONTACT_TOLERANCE_M`; a face: and within its ``extent`` of its point), and a ball-bar
-pair for each two consecutive candidates whose tool points lie the bar's length apart within the
-same tolerance (scanned in order, a candidate in one pair at most). Planned candidates touch
-exactly (to the solver's 1e-10 m); configurations taught on the real robot touch only within the
-robot's errors: give a tolerance of that size (e.g. 2 mm; ``select-poses --contact-tolerance``),
-at the price of an odd false contact (a tool point that happens to pass within it of another
-feature, two neighbours that happen to lie a bar's length apart). The selection uses the rows'
-Jacobian, not their residuals, so a taught contact's miss does not matter. A pair's two
-candidates form one *unit*, chosen together (:attr:`~.base.CandidateRows.candidate_units`).
+pair for each two consecutive candidates that touch no feature and whose tool points lie the
+bar's length apart within the same tolerance (scanned in order, a candidate in one pair at
+most). Planned candidates touch exactly (to the solver's 1e-10 m); configurations taught on the
+real robot touch only within the robot's errors: give a tolerance of that size (e.g. 2 mm;
+``select-poses --contact-tolerance``), at the price of an odd false contact (a tool point that
+happens to pass within it of another feature, two neighbours that happen to lie a bar's length
+apart). The selection uses the rows' Jacobian, not their residuals, so a taught contact's miss
+does not matter. A pair's two candidates form one *unit*, chosen together
+(:attr:`~.base.CandidateRows.candidate_units`).
 """
 
 from __future__ import annotations
@@ -167,9 +168,11 @@ def contact_rows(
             geometry[f.label] = FeatureGeometry(f.shape, centre=f.centre)
     units = np.arange(len(Q))
     if length_m is not None:
+        free = np.ones(len(Q), dtype=bool)
+        free[row_candidate] = False  # a bar's ends touch no other feature
         c = 0
         while c + 1 < len(Q):
-            if abs(np.linalg.norm(x[c] - x[c + 1]) - length_m) <= tolerance:
+            if free[c] and free[c + 1] and abs(np.linalg.norm(x[c] - x[c + 1]) - length_m) <= tolerance:
                 label = f"bar{int(np.sum(units != np.arange(len(Q)))) + 1}"
                 described[label] = Contact("pair", length_m=length_m)
                 row_candidate += [c, c + 1]
