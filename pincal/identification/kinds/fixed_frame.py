@@ -288,7 +288,7 @@ class BaseFrame(MeasurementKind):
         nu = np.asarray(nu, dtype=float)
         predicted = lie.act(T, self.points(nu)[self._targets])
         X = self.frame(nu)
-        measured = self.measurements.positions
+        measured = self.measurements.readings
         if X is not None:
             measured = lie.act(lie.inverse(X), measured)
         return Drawing(predicted, measured, np.arange(len(self.measurements)))

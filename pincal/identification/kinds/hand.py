@@ -258,8 +258,8 @@ class HandSensor(MeasurementKind):
         K = len(self.target_labels)
         mount = self.mount0
         if not self._mount_given:
-            mount = hand_eye_start(T, m.positions, self._index, K, m.weights, m.rotations)
-        positions, rotations = target_means(T, mount, m.positions, self._index, K, m.weights, m.rotations)
+            mount = hand_eye_start(T, m.readings, self._index, K, m.weights, m.rotations)
+        positions, rotations = target_means(T, mount, m.readings, self._index, K, m.weights, m.rotations)
         targets = np.tile(np.eye(4), (K, 1, 1))
         targets[:, :3, 3] = positions
         if rotations is not None:
@@ -310,7 +310,7 @@ class HandSensor(MeasurementKind):
         if new:
             m = validation.measurements
             positions, rotations = target_means(
-                T, self.mount(nu), m.positions, validation._index, len(validation.target_labels), m.weights, m.rotations
+                T, self.mount(nu), m.readings, validation._index, len(validation.target_labels), m.weights, m.rotations
             )
             for k in new:
                 theirs[k, :3] = positions[k]
@@ -326,7 +326,7 @@ class HandSensor(MeasurementKind):
         """
         m = self.measurements
         rows = self._index == 0
-        reading = m.positions[rows].mean(axis=0) if np.any(rows) else np.zeros(3)
+        reading = m.readings[rows].mean(axis=0) if np.any(rows) else np.zeros(3)
         probe = MeasurementSet(
             Q,
             np.tile(reading, (len(Q), 1)),
@@ -374,7 +374,7 @@ class HandSensor(MeasurementKind):
     def drawing(self, T: Array, nu: Array) -> Drawing:
         """Where the model puts each reading, :math:`S_j y_j`, against its target's centre; the targets as points."""
         nu = np.asarray(nu, dtype=float)
-        predicted = lie.act(T @ self.mount(nu), self.measurements.positions)
+        predicted = lie.act(T @ self.mount(nu), self.measurements.readings)
         centres = self.target_positions(nu)
         features = tuple(Feature(label, "point", centres[k]) for k, label in enumerate(self.target_labels))
         return Drawing(
