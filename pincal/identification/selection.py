@@ -134,9 +134,13 @@ class ModelChoice:
 
 
 def sample_configurations(measurements: MeasurementSet, n: int, seed: int = 0) -> np.ndarray:
-    """Boolean mask of the rows of ``n`` configurations drawn without replacement (all rows if fewer)."""
-    ids = measurements.configuration_ids
-    n_conf = int(ids.max()) + 1 if len(ids) else 0
+    """Boolean mask of the rows of ``n`` configurations drawn without replacement (all rows if fewer).
+
+    Drawn by :attr:`~pincal.measurements.sets.MeasurementSet.split_units`: a ball-bar pair's two
+    configurations count as one and are drawn together, so that no pair is split.
+    """
+    ids = measurements.split_units
+    n_conf = measurements.n_split_units
     if n_conf <= n:
         return np.ones(len(ids), dtype=bool)
     chosen = np.random.default_rng(seed).choice(n_conf, size=n, replace=False)
@@ -364,8 +368,8 @@ def choose_model(
         for pick in path_picks(fitted_scores if choosing else [chosen_score]):
             base = pick.candidate
             trial = Candidate(base.error_model, base.prior, compliance=True)
-            warm = fits[base]
-            cp = candidate_problem(prepared, request, base.error_model, True, rows, at=warm.parameters)
+            rigid = fits[base]
+            cp = candidate_problem(prepared, request, base.error_model, True, rows, at=rigid.parameters)
             fitted = fit_candidates(cp, [trial], s.lm, s.residual_sigma_floor)  # sigma of its own plain fit
             fits.update(fitted)
             trials.append(cross_validate(fitted[trial], held_out, groups, s.lm))

@@ -219,10 +219,10 @@ def exp6(xi: ArrayLike) -> Array:
     if xi.shape == (6,):  # one twist: the same coefficients without the batched machinery
         W = _hat3_one(xi[3:])
         W2 = W @ W
-        a, b, c = _scalar_coeffs(math.sqrt(float(xi[3:] @ xi[3:])))
+        a1, b1, c1 = _scalar_coeffs(math.sqrt(float(xi[3:] @ xi[3:])))
         T = np.eye(4)
-        T[:3, :3] += a * W + b * W2
-        T[:3, 3] = xi[:3] + (b * W + c * W2) @ xi[:3]
+        T[:3, :3] += a1 * W + b1 * W2
+        T[:3, 3] = xi[:3] + (b1 * W + c1 * W2) @ xi[:3]
         return T
     w, v = xi[..., 3:], xi[..., :3]
     t = np.linalg.norm(w, axis=-1)[..., None, None]

@@ -120,7 +120,7 @@ def _chain_stacked(R_all: list[list[Array]], p_all: list[Array], tool: Array) ->
     pt = pt.reshape(pt.shape[:1] + (1,) * lead + pt.shape[1:] + (1,))
     p = p + (R * pt[None]).sum(axis=1)
     R = (R[:, :, None] * Rt[None]).sum(axis=1)
-    return R, p  # type: ignore[return-value]  # indexed as the nested lists are
+    return R, p  # indexed as the nested lists are
 
 
 def joint_exponentials_soa(xi: Array, theta: Array) -> tuple[list[list[Array]], list[Array]]:

@@ -278,8 +278,8 @@ def _read(path: str | os.PathLike[str], poe: PoeModel, poses_allowed: bool) -> T
         bad = np.abs(norms - 1) > QUATERNION_NORM_TOL
         if np.any(bad):
             r = int(np.flatnonzero(bad)[0])
-            quaternion = [c.header for c in columns if c.role == "quaternion"]
-            raise DataError(where, f"quaternion norm {norms[r]:.9g} is not 1 (within 1e-6)", int(rows[r]), quaternion)
+            headers = [c.header for c in columns if c.role == "quaternion"]
+            raise DataError(where, f"quaternion norm {norms[r]:.9g} is not 1 (within 1e-6)", int(rows[r]), headers)
         rotations = quaternion_to_matrix(q / norms[:, None])
     else:
         rotations = lie.exp3(pose[:, 3:6])
