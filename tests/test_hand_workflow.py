@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import cached_model
 
 from pincal import calibrate, lie
 from pincal.cli import main
@@ -15,7 +16,6 @@ from pincal.identification.hand_campaigns import aligned_rms_mm, hand_versus_tra
 from pincal.measurements import read_measurements
 from pincal.measurements.hand_simulation import inverse_kinematics, simulate_hand_campaign, wrap_into_limits
 from pincal.measurements.simulation import TrackerNoise, random_truth
-from tests.conftest import cached_model
 
 FAST = dict(method="lm", error_model="revolute", prior=None, compliance=None)
 
