@@ -23,12 +23,16 @@ and the compliance block chosen by cross-validation; the global stage).
 If the peer is installed (``pip install figaroh``), ``--peer`` runs it on the same data in the same
 process (scripts/_figaroh_runner.py).
 
-Usage: python scripts/benchmark_peer.py [--seeds 10] [--peer]
+``--summary`` prints one line (the README's): the position-only case, pincal's plain ``lm`` /
+``revolute`` solve (the first row) beside FIGAROH's (with ``--peer``) and the published figures.
+
+Usage: python scripts/benchmark_peer.py [--seeds 10] [--peer] [--summary]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import importlib.util
 import time
 
@@ -93,6 +97,39 @@ def model_error_mm(result, truth, marker, X, n: int = 1000) -> float:
     return float(np.linalg.norm(est - true, axis=1).mean() * 1e3)
 
 
+def solver_rows(full_pose: bool, solvers: list, seeds: int, peer) -> list[list]:
+    """Per solver (and FIGAROH last, if ``peer``): data kind, name, model errors per seed [mm], median time [s]."""
+    kind = "pose" if full_pose else "position"
+    block = []
+    for method, error_model, options, what in solvers:
+        errors, times = [], []
+        for seed in range(seeds):
+            nominal, truth, marker, X, mset = make_case(seed, full_pose)
+            t = time.perf_counter()
+            r = calibrate(
+                nominal,
+                mset,
+                method=method,
+                error_model=error_model,
+                frame="tracker",
+                seed=seed,
+                settings=SETTINGS,
+                **options,
+            )
+            times.append(time.perf_counter() - t)
+            errors.append(model_error_mm(r, truth, marker, X))
+        block.append([kind, f"pincal {method}, {error_model} ({what})", errors, float(np.median(times))])
+    if peer is not None:
+        errors, times = [], []
+        for seed in range(seeds):
+            nominal, truth, marker, X, mset = make_case(seed, full_pose)
+            err, dt = peer.run(nominal, truth, marker, X, mset, full_pose)
+            errors.append(err)
+            times.append(dt)
+        block.append([kind, "FIGAROH solve() (same data, same process)", errors, float(np.median(times))])
+    return block
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=10)
@@ -103,6 +140,7 @@ def main() -> None:
         default=0.01,
         help="noise per axis on full-pose orientations [deg] (the peer states only its 0.05 mm; default 0.01)",
     )
+    parser.add_argument("--summary", action="store_true", help="only the position-only summary line (the README's)")
     args = parser.parse_args()
     global NOISE, SETTINGS
     NOISE = TrackerNoise(sigma_position_m=5e-5, sigma_orientation_rad=float(np.radians(args.orientation_noise_deg)))
@@ -116,7 +154,6 @@ def main() -> None:
 
             peer.SIGMA_POSITION_M = NOISE.sigma_position_m
             peer.SIGMA_ORIENTATION_RAD = max(NOISE.sigma_orientation_rad, 1e-6)
-    rows = []
     # The solve FIGAROH makes (plain least squares, rigid) first, then pincal's own defaults.
     solvers = [
         ("lm", "revolute", {"prior": None, "compliance": None}, "plain: no prior, rigid"),
@@ -125,35 +162,22 @@ def main() -> None:
         ("igwo+lm", "revolute", {}, "prior and compliance by CV"),
         ("igwo+lm", "poe42", {}, "prior and compliance by CV"),
     ]
+    if args.summary:
+        (_, _, errors, median), *figaroh = solver_rows(False, solvers[:1], args.seeds, peer)
+        if figaroh:
+            version = importlib.metadata.version("figaroh")
+            theirs = f"FIGAROH {version}, same data: {np.mean(figaroh[0][2]):.4f} mm, {figaroh[0][3] * 1e3:.0f} ms"
+        else:
+            theirs = "FIGAROH not run here (--peer, pip install figaroh)"
+        print(
+            f"peer: FIGAROH's UR10 setting (scripts/benchmark_peer.py; SIMULATED, 100 poses, position only, "
+            f"{args.seeds} seeds): model error {np.mean(errors):.4f} mm, {median * 1e3:.0f} ms per solve "
+            f"(pincal lm, revolute, plain); {theirs}; published {PEER['position']:.3f} mm, ~{PEER['time_s']:g} s"
+        )
+        return
+    rows = []
     for full_pose in (False, True):
-        kind = "pose" if full_pose else "position"
-        block = []
-        for method, error_model, options, what in solvers:
-            errors, times = [], []
-            for seed in range(args.seeds):
-                nominal, truth, marker, X, mset = make_case(seed, full_pose)
-                t = time.perf_counter()
-                r = calibrate(
-                    nominal,
-                    mset,
-                    method=method,
-                    error_model=error_model,
-                    frame="tracker",
-                    seed=seed,
-                    settings=SETTINGS,
-                    **options,  # type: ignore[arg-type]
-                )
-                times.append(time.perf_counter() - t)
-                errors.append(model_error_mm(r, truth, marker, X))
-            block.append([kind, f"pincal {method}, {error_model} ({what})", errors, float(np.median(times))])
-        if peer is not None:
-            errors, times = [], []
-            for seed in range(args.seeds):
-                nominal, truth, marker, X, mset = make_case(seed, full_pose)
-                err, dt = peer.run(nominal, truth, marker, X, mset, full_pose)
-                errors.append(err)
-                times.append(dt)
-            block.append([kind, "FIGAROH solve() (same data, same process)", errors, float(np.median(times))])
+        block = solver_rows(full_pose, solvers, args.seeds, peer)
         reference = block[-1][3] if peer is not None else PEER["time_s"]
         for kind_, name, errors, median in block:
             rows.append(

@@ -38,7 +38,10 @@ poe42 and revolute), ``pincal.calibrate`` with every default, and the default ri
 ``--variants`` also the compliance block forced on). The README's
 figures to beat: 1.163 mm nominal, 0.203 mm plain least squares.
 
-Usage: python scripts/benchmark_real.py [IRB120_DIR] [--variants] [--irb4600 IRB4600_DIR]
+``--summary`` prints one line for the IRB 120 (the README's): the test sets' mean error in the
+base frame of the nominal model, pincal's default and plain LM.
+
+Usage: python scripts/benchmark_real.py [IRB120_DIR] [--variants] [--irb4600 IRB4600_DIR] [--summary]
 """
 
 from __future__ import annotations
@@ -310,6 +313,21 @@ def irb4600_table(folder: Path, variants: bool = False) -> str:
     return text
 
 
+def summary_line(base: Campaign) -> str:
+    """The README's line: the test sets' mean error [mm] in the base frame, nominal, pincal's default, plain LM."""
+    (nominal_row, default_row), result = pincal_rows(base, "pincal default")
+    model, X, ident_mm, t = plain_lm(base)
+    plain_row = _row("plain LM", ident_mm, model, X, base, t)
+    chosen = f", chose {result.selection.chosen.name}" if result.selection is not None else ""
+    ident = base.identification
+    return (
+        f"ABB IRB 120 (scripts/benchmark_real.py; REAL, {ident.n_configurations} configurations x {ident.n_targets} "
+        f"reflectors, base frame), test sets 1 / 2 [mm]: nominal (registered) {' / '.join(nominal_row[2:4])}, "
+        f"pincal's default {' / '.join(default_row[2:4])} ({float(default_row[4]):.2f} s{chosen}), "
+        f"plain LM (scipy) {' / '.join(plain_row[2:4])}"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("data", type=Path, nargs="?", help="the IRB 120 data folder (e.g. ../shared/data/irb120)")
@@ -317,9 +335,12 @@ def main() -> None:
     parser.add_argument(
         "--irb4600", type=Path, metavar="DIR", help="the IRB 4600 ball data folder (e.g. ../shared/data/irb4600_ball)"
     )
+    parser.add_argument("--summary", action="store_true", help="only the IRB 120 summary line (the README's)")
     args = parser.parse_args()
     if args.data is None and args.irb4600 is None:
         raise SystemExit("give the IRB 120 data folder, --irb4600 DIR, or both")
+    if args.summary and (args.data is None or args.irb4600 is not None or args.variants):
+        raise SystemExit("--summary takes the IRB 120 data folder alone (no --irb4600, no --variants)")
     if args.irb4600 is not None:
         if not (args.irb4600 / "ball_2021-04-26.csv").is_file():
             raise SystemExit(f"{args.irb4600}: no ball_2021-04-26.csv; give the IRB 4600 ball data folder")
@@ -329,6 +350,9 @@ def main() -> None:
         return
     if not (args.data / "calibration.csv").is_file():
         raise SystemExit(f"{args.data}: no calibration.csv; give the IRB 120 data folder")
+    if args.summary:
+        print(summary_line(load_campaigns(args.data)[0]))
+        return
     headers = ["model", "ident mean [mm]", "test1 mean [mm]", "test2 mean [mm]", "time [s]"]
     print("REAL measurements: ABB IRB 120, Wu et al. (2015); mean position error [mm]")
     for campaign in load_campaigns(args.data):

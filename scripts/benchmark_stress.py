@@ -12,7 +12,10 @@ position error [mm] on 200 validation configurations over the whole workspace of
 The columns "vs nominal" and "vs best" are the default's ratios; the design goal: never above
 1.00 against the nominal model, at most 1.10 against the best in hindsight.
 
-Usage: python scripts/benchmark_stress.py [--seeds 2] [--cases 0,3,9]
+The last line is the summary the README shows (the worst ratios, and on how many runs the default
+is within 10 % of the best in hindsight); ``--summary`` prints only it (the same runs).
+
+Usage: python scripts/benchmark_stress.py [--seeds 2] [--cases 0,3,9] [--summary]
 """
 
 from __future__ import annotations
@@ -30,10 +33,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=2, help="seeds per case (default: 2)")
     parser.add_argument("--cases", default=None, help="case indices, comma separated (default: all)")
+    parser.add_argument("--summary", action="store_true", help="only the summary line (the README's)")
     args = parser.parse_args()
     indices = range(len(STRESS_CASES)) if args.cases is None else [int(k) for k in args.cases.split(",")]
-    print(f"SIMULATED stress cases; {os.cpu_count()} cores; validation RMS position error [mm] over 200 poses")
-    rows, worst_nominal, worst_best = [], 0.0, 0.0
+    rows, worst_nominal, worst_best, within = [], 0.0, 0.0, 0
     for index in indices:
         case = STRESS_CASES[index]
         for seed in range(args.seeds):
@@ -48,6 +51,7 @@ def main() -> None:
             best_name = min(fixed, key=fixed.get)
             worst_nominal = max(worst_nominal, auto / nominal)
             worst_best = max(worst_best, auto / fixed[best_name])
+            within += auto <= 1.10 * fixed[best_name]
             rows.append(
                 [
                     f"{index}: {case.name}",
@@ -64,8 +68,14 @@ def main() -> None:
             )
     headers = ["case", "seed", "nominal", "default", "default chose", "poe42 plain", "best in hindsight"]
     headers += ["vs nominal", "vs best", "time [s]"]
-    print(format_table(headers, rows))
-    print(f"worst ratio against the registered nominal model {worst_nominal:.2f}, against the best {worst_best:.2f}")
+    if not args.summary:
+        print(f"SIMULATED stress cases; {os.cpu_count()} cores; validation RMS position error [mm] over 200 poses")
+        print(format_table(headers, rows))
+    print(
+        f"stress cases (scripts/benchmark_stress.py; SIMULATED, {len(indices)} cases x {args.seeds} seeds): "
+        f"pincal's default at most {worst_nominal:.2f}x the registered nominal model's validation RMS, within 10 % "
+        f"of the best fixed choice in hindsight on {within} of {len(rows)} (worst {worst_best:.2f}x)"
+    )
 
 
 if __name__ == "__main__":
