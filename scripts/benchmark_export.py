@@ -17,11 +17,12 @@ revolute:
    then 1000 programs over the full joint ranges (the statuses of their targets), and 1000 pose
    targets without start joints (the default multi-start).
 
-Usage: python scripts/benchmark_export.py
+Usage: python scripts/benchmark_export.py [--part export|compensation]   (default: both)
 """
 
 from __future__ import annotations
 
+import argparse
 import tempfile
 import time
 from pathlib import Path
@@ -34,7 +35,7 @@ from pincal import lie
 from pincal.kinematics.tables import format_table
 from pincal.measurements.datasets import default_campaign, load_default
 from pincal.measurements.simulation import TX60_CAMPAIGN_BOX, TX60_CAMPAIGN_JOINT_RANGE_DEG, configurations_in_box
-from pincal.output.compensation import STATUSES, compensate
+from pincal.output.compensation import STATUSES, CompensationSettings, compensate
 from pincal.output.export import export_urdf, load_calibrated, nearest_urdf_model
 
 N = 1000
@@ -66,6 +67,7 @@ def reloaded(urdf: Path, like: pincal.PoeModel) -> pincal.PoeModel:
 
 
 def export_table(poe42: pincal.IdentificationResult, revolute: pincal.IdentificationResult, truth) -> None:
+    """Part 1: each exported form's tool poses against the calibrated poe42 model's and the truth's."""
     model = poe42.model
     Q = model.random_configurations(N, rng=0)
     T_model, T_truth = model.forward(Q), truth.forward(Q)
@@ -114,6 +116,7 @@ def export_table(poe42: pincal.IdentificationResult, revolute: pincal.Identifica
 
 
 def compensation(result: pincal.IdentificationResult, truth) -> None:
+    """Part 2: joint targets in the campaign's workspace and over the full ranges, then pose targets."""
     nominal = result.nominal
     limits = np.radians(TX60_CAMPAIGN_JOINT_RANGE_DEG)
     Q = configurations_in_box(nominal, N, np.random.default_rng(2), TX60_CAMPAIGN_BOX, (-limits, limits))
@@ -150,7 +153,7 @@ def compensation(result: pincal.IdentificationResult, truth) -> None:
     free = compensate(result, poses)
     elapsed = time.perf_counter() - t
     print(
-        f"{N} pose targets without start joints ({pincal.output.compensation.CompensationSettings().n_seeds} "
+        f"{N} pose targets without start joints ({CompensationSettings().n_seeds} "
         f"starts): {free.ok.sum()} ok, {elapsed:.2f} s"
     )
 
@@ -160,13 +163,19 @@ def _stats(dp: np.ndarray, dphi: np.ndarray, fmt: str = ".4f") -> list[str]:
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--part", choices=("export", "compensation"), help="only this part (default: both)")
+    args = parser.parse_args()
     nominal, data = load_default()
     truth = default_campaign(nominal).truth
     poe42 = pincal.calibrate(nominal, data, method="lm", error_model="poe42", compliance=None)
-    revolute = pincal.calibrate(nominal, data, method="lm", error_model="revolute", compliance=None)
-    export_table(poe42, revolute, truth)
-    print()
-    compensation(poe42, truth)
+    if args.part != "compensation":
+        revolute = pincal.calibrate(nominal, data, method="lm", error_model="revolute", compliance=None)
+        export_table(poe42, revolute, truth)
+    if args.part is None:
+        print()
+    if args.part != "export":
+        compensation(poe42, truth)
 
 
 if __name__ == "__main__":

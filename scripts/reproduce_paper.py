@@ -28,7 +28,7 @@ from pincal.identification import CalibrationSettings, calibrate
 from pincal.identification.metrics import evaluate
 from pincal.kinematics.error_model import Poe42
 from pincal.kinematics.tables import format_table
-from pincal.measurements.datasets import default_campaign, load_default
+from pincal.measurements.datasets import DEFAULT_DATA_FILE, default_campaign, load_default
 from pincal.measurements.simulation import TABLE2
 from pincal.view.plots import plot_convergence, plot_method_bars, plot_pose_errors
 
@@ -224,7 +224,8 @@ def main() -> None:
         print(summary_line(result, evaluate(truth, valid)))
         return
     args.out.mkdir(parents=True, exist_ok=True)
-    print(f"data: {mset.source}\n")
+    # the file by its name: its path depends on where pincal is installed (the docs show this output)
+    print(f"data: SIMULATED, {DEFAULT_DATA_FILE} embedded in pincal ({len(mset)} rows; load_default())\n")
     results, floor = part_a(nominal, ident, valid, truth, args.seed, args.out)
     print()
     summary = part_b(nominal, mset, args.seed)

@@ -26,7 +26,8 @@ For every block this runs its command(s) from the repository root with this inte
 (``python`` stands for ``sys.executable``) and replaces the block's content by a header line
 (the commands, the date, this machine: cores, CPU model, Python and numpy versions, the 1-minute
 load average before and after, the commands' wall time) and their standard output in a ```text
-fence (trailing blanks of each line dropped). An argument naming a path outside the repository
+fence (trailing blanks of each line dropped; the repository's absolute path written ``.``, since
+a page must not depend on where it was checked out). An argument naming a path outside the repository
 (the real data, e.g. ``../shared/data/irb120``) must exist: if it does not, the block keeps its
 old content and the tool says so (not a failure). A command that fails leaves the old block; the
 tool goes on with the others and exits 1 naming it. The rest of the page is kept byte for byte.
@@ -323,7 +324,7 @@ def regenerate_block(
         start = time.perf_counter()
         outputs.append(run(command, root, timeout_s))
         wall += time.perf_counter() - start
-    output = "\n".join(out.rstrip("\n") for out in outputs)
+    output = "\n".join(out.rstrip("\n") for out in outputs).replace(str(root.resolve()), ".")
     content = [header(block.commands, loads[0], os.getloadavg()[0], wall), "", *fenced(output)]
     replace_block(block.page, index, block.commands, content)
     return loads[0], wall
