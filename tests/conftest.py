@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import functools
+import importlib.util
+import sys
 from pathlib import Path
 from typing import NamedTuple
 
@@ -58,6 +60,18 @@ def placeholder_pngs(request, monkeypatch):
 def pytest_configure(config):
     """Register the ``real_plots`` marker."""
     config.addinivalue_line("markers", "real_plots: draw the figures for real (see conftest.placeholder_pngs)")
+
+
+@functools.cache
+def load_script(name: str):
+    """The module of ``scripts/<name>.py``, imported once (its ``__main__`` guard keeps it from running)."""
+    path = Path(__file__).resolve().parent.parent / "scripts" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"scripts_{name}", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
 
 
 @functools.cache

@@ -15,7 +15,8 @@ An example's printed output is compared with the ```text block that follows it o
 
 A block that prints must show its output; a ```text block must follow a block the tests run
 (a ```python block, or the ```bash block of ``pincal demo``, whose output the session's one
-demo run gives).
+demo run gives). The ```text blocks inside generated blocks (``<!-- generated: COMMAND -->`` ...
+``<!-- end generated -->``: a script's figures) are scripts/update_benchmarks.py's, not checked here.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 import pytest
+from conftest import load_script
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
@@ -79,13 +81,21 @@ def examples() -> list[tuple[Block, Block | None]]:
     return pairs
 
 
+def page_outputs(page: Path) -> list[tuple[Block, Block | None]]:
+    """The ```text blocks of a page outside its generated blocks, each with the block before it (or None)."""
+    tool = load_script("update_benchmarks")
+    generated = [range(g.start + 1, g.end + 1) for g in tool.parse_blocks(page, tool.read_page(page)[1])]
+    blocks = page_blocks(page)
+    return [
+        (b, blocks[k - 1] if k else None)
+        for k, b in enumerate(blocks)
+        if b.kind == "text" and not any(b.line in lines for lines in generated)
+    ]
+
+
 def shown_outputs() -> list[tuple[Block, Block | None]]:
-    """Every ```text block of the README and the docs, with the block before it (or None)."""
-    pairs = []
-    for page in [README, *_doc_pages()]:
-        blocks = page_blocks(page)
-        pairs += [(b, blocks[k - 1] if k else None) for k, b in enumerate(blocks) if b.kind == "text"]
-    return pairs
+    """Every ```text block of the README and the docs outside generated blocks, with the block before it (or None)."""
+    return [pair for page in [README, *_doc_pages()] for pair in page_outputs(page)]
 
 
 def _mask_table_timings(lines: list[str]) -> list[str]:
@@ -221,6 +231,18 @@ def test_every_output_shown_is_checked(shown, before, demo_run):
         command = before.text.strip().split(" && ")[-1]
         assert command == "pincal demo", f"{shown.name}: the output of {command!r}, which no test runs"
         assert output_differences(demo_run.out, shown.text) == [], shown.name
+
+
+def test_outputs_inside_generated_blocks_are_left_to_the_tool(tmp_path):
+    """A ```text block inside a generated block is not an example's output; one after it and one in a fence are."""
+    page = tmp_path / "page.md"
+    page.write_text(
+        "```python\nprint(1)\n```\n\n```text\n1\n```\n\n"
+        "<!-- generated: python scripts/x.py -->\n\nPrinted by ...\n\n```text\nfigures\n```\n\n"
+        "<!-- end generated -->\n\n```text\nstray\n```\n"
+    )
+    pairs = [(shown.text, before.kind) for shown, before in page_outputs(page)]
+    assert pairs == [("1\n", "python"), ("stray\n", "text")]
 
 
 @pytest.mark.parametrize(

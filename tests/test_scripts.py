@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import load_script
+from test_docs import output_differences
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPTS = ROOT / "scripts"
@@ -38,6 +40,7 @@ def run_script(script: str, *args: str) -> str:
         ("ros_round_trip.py", ["--xacro", "../tests/data/ur_like/urdf/ur_like.urdf.xacro", "--poses", "30"], "tool0"),
         ("benchmark_demo.py", ["--runs", "1"], "pincal demo wall time"),
         ("make_doc_images.py", ["--out", "{tmp}/p.png"], "SIMULATED data"),
+        ("benchmark_embedded.py", [], "the truth (the noise floor)"),
     ],
 )
 def test_script_runs(script, args, expect, tmp_path):
@@ -47,27 +50,23 @@ def test_script_runs(script, args, expect, tmp_path):
 
 @pytest.fixture(scope="module")
 def paper_run(tmp_path_factory) -> str:
-    """What `scripts/reproduce_paper.py` prints on the current code (its full run: the docs quote all of it)."""
-    return run_script("reproduce_paper.py", "--out", str(tmp_path_factory.mktemp("paper")))
+    """What `scripts/reproduce_paper.py` prints on the current code (its full run: the docs show all of it).
+
+    Its plots go to a temporary folder, named in the output as the default ``out/reproduce_paper``
+    the docs' run writes to.
+    """
+    out = tmp_path_factory.mktemp("paper")
+    return run_script("reproduce_paper.py", "--out", str(out)).replace(str(out), "out/reproduce_paper")
 
 
-def _table(text: str, title: str) -> dict[str, list[str]]:
-    """The rows of the printed table under ``title``: first cell -> the other cells."""
-    lines = text[text.index(title) :].splitlines()
-    rule = next(k for k, line in enumerate(lines) if re.fullmatch(r"[- ]+", line))
-    rows = {}
-    for line in lines[rule + 1 :]:
-        cells = re.split(r"\s{2,}", line.strip())
-        if len(cells) < 2:  # a blank line, or the text under the table
-            break
-        rows[cells[0]] = cells[1:]
-    return rows
-
-
-def _benchmarks_section(heading: str) -> str:
-    text = (ROOT / "docs" / "benchmarks.md").read_text()
-    start = text.index(f"## {heading}\n")
-    return text[start : text.index("\n## ", start + 1)]
+def generated_output(page: Path, command: str) -> str:
+    """The output shown by the page's generated block of ``command`` (scripts/update_benchmarks.py)."""
+    tool = load_script("update_benchmarks")
+    lines = tool.read_page(page)[1]
+    (block,) = [b for b in tool.parse_blocks(page, lines) if [c.text for c in b.commands] == [command]]
+    shown = re.search(r"^```text\n(.*?)^```$", "".join(lines[block.start : block.end]), flags=re.S | re.M)
+    assert shown, f"{block.where(ROOT)}: no output yet: python scripts/update_benchmarks.py --only '{command}'"
+    return shown.group(1)
 
 
 def test_reproduce_paper_runs(paper_run):
@@ -80,59 +79,13 @@ def test_reproduce_paper_runs(paper_run):
     assert "(d) GWO: fitness" in paper_run
 
 
-def test_docs_paper_table_is_what_reproduce_paper_prints(paper_run):
-    """docs/benchmarks.md's paper table and the figures under it, and the README's row, are the script's on this code.
+def test_docs_paper_block_is_what_reproduce_paper_prints(paper_run):
+    """docs/benchmarks.md's block of reproduce_paper.py and the README's summary line are the script's on this code.
 
-    Every ACPE / ACAE of the table (nominal, GWO, IGWO, LM, IGWO + LM, the truth) and the paper's
-    column equal the printed values; the ratio to the noise floor, the five splits' ranges
-    (validation before and after, O1-O5) and the Table 2 differences match to the digits shown.
-    The time column is not compared (times vary with the machine's load).
+    Every figure but the times (test_docs' tolerances: one unit of the last digit shown); the
+    README's line is the full run's last line, which ``--summary`` prints alone.
     """
-    printed = _table(paper_run, "(a) methods")
-    rows = {
-        "nominal model": "nominal",
-        "GWO (30 wolves x 100 iterations)": "gwo",
-        "IGWO (same budget)": "igwo",
-        "LM alone": "lm",
-        "IGWO + LM (default)": "igwo+lm",
-        "the truth (noise floor)": "truth (noise floor)",
-    }
-    section = _benchmarks_section("The paper's experiment")
-    shown = {}
-    for line in section.splitlines():
-        cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if cells[0] in rows:
-            shown[cells[0]] = cells
-    assert set(shown) == set(rows), "the paper table's rows changed"
-    for label, method in rows.items():
-        values, cells = printed[method], shown[label]  # id ACPE, ACAE, va ACPE, ACAE, paper id, paper va, time
-        assert cells[1] == f"{values[0]} / {values[1]}", label
-        assert cells[2] == f"{values[2]} / {values[3]}", label
-        if method != "truth (noise floor)":
-            assert [float(x) for x in cells[3].split(" / ")] == [float(values[6]), float(values[7])], label
-
-    section = " ".join(section.split())  # the sentences, whatever their line breaks
-    ratio = re.search(r"noise floor = (\d\.\d+)", paper_run).group(1)
-    assert f"IGWO+LM's validation ACPE is {ratio}x the noise floor" in section
-
-    splits = _table(paper_run, "before/after per split")
-    before = sorted(float(cells[4]) for cells in splits.values())
-    after = sorted(float(cells[6]) for cells in splits.values())
-    assert f"validation ACPE after calibration is {after[0]:.4f}-{after[-1]:.4f} mm" in section
-    assert f"(before: {before[0]:.2f}-{before[-1]:.2f} mm)" in section
-    observability = _table(paper_run, "(b) observability")
-    columns = {
-        name: sorted(float(cells[k]) for split, cells in observability.items() if split != "paper")
-        for k, name in enumerate(("O1", "O2", "O3", "O4", "O5"))
-    }
-    for name, fmt in (("O1", ".4f"), ("O2", ".1e"), ("O3", ".4f"), ("O4", ".1e")):
-        low, high = (format(v, fmt).replace("e-0", "e-") for v in (columns[name][0], columns[name][-1]))
-        assert f"{name} {low}-{high}" in section, name
-    assert f"O5 {columns['O5'][0]:.4f}" in section and f"{columns['O5'][-1]:.4f}" == f"{columns['O5'][0]:.4f}"
-    w, v = re.search(r"largest difference to the truth: (\S+) rad \(w rows\), (\S+) mm", paper_run).groups()
-    assert f"within {float(w):.1e} rad (w rows) and {v} mm (v rows)".replace("e-0", "e-") in section
-
-    readme = (ROOT / "README.md").read_text()
-    nominal_va, result_va = printed["nominal"][2], printed["igwo+lm"][2]
-    row = f"| {nominal_va} | {result_va} ({float(ratio):.2f}x the noise floor) | paper, real TX60: 0.646 -> 0.237 |"
-    assert row in readme
+    shown = generated_output(ROOT / "docs" / "benchmarks.md", "python scripts/reproduce_paper.py")
+    assert output_differences(paper_run, shown) == []
+    summary = generated_output(ROOT / "README.md", "python scripts/reproduce_paper.py --summary")
+    assert output_differences(paper_run.rstrip("\n").splitlines()[-1], summary) == []
