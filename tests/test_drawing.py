@@ -10,7 +10,7 @@ import pytest
 from pincal import lie
 from pincal.exceptions import InputError
 from pincal.identification.kinds import KINDS, Drawing, Feature, HandSensor
-from pincal.identification.kinds.drawing import model_drawing
+from pincal.identification.kinds.model_drawing import model_drawing
 from pincal.identification.result import json_ready
 from pincal.identification.sensor_poses import plan_sensor_views
 from pincal.measurements.simulation import random_truth

@@ -47,8 +47,8 @@ def _is_type_checking(node: ast.If) -> bool:
     )
 
 
-def _imports(path: Path, package_dir: Path = PACKAGE) -> set[str]:
-    """Every pincal module a file imports, at any depth (function-level too), ``if TYPE_CHECKING:`` aside."""
+def _imports(path: Path, package_dir: Path = PACKAGE, type_checking: bool = False) -> set[str]:
+    """Every pincal module a file imports, at any depth (function-level too); TYPE_CHECKING ones if asked."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
     found: set[str] = set()
     me = _module_name(path, package_dir)
@@ -56,7 +56,7 @@ def _imports(path: Path, package_dir: Path = PACKAGE) -> set[str]:
 
     def visit(node: ast.AST) -> None:
         for child in ast.iter_child_nodes(node):
-            if isinstance(child, ast.If) and _is_type_checking(child):
+            if isinstance(child, ast.If) and _is_type_checking(child) and not type_checking:
                 for other in child.orelse:
                     visit(other)
                 continue
@@ -80,8 +80,25 @@ def _exists(module: str, package: Path = PACKAGE) -> bool:
     return (package / relative).with_suffix(".py").is_file() or (package / relative / "__init__.py").is_file()
 
 
-def _graph(package: Path = PACKAGE) -> dict[str, set[str]]:
-    return {_module_name(p, package): _imports(p, package) for p in sorted(package.rglob("*.py"))}
+def _graph(package: Path = PACKAGE, type_checking: bool = False) -> dict[str, set[str]]:
+    return {_module_name(p, package): _imports(p, package, type_checking) for p in sorted(package.rglob("*.py"))}
+
+
+def _private_imports(package: Path = PACKAGE) -> list[str]:
+    """Each ``from pincal... import _name`` (a private name taken from another module), as "module: source._name"."""
+    found = []
+    for path in sorted(package.rglob("*.py")):
+        me = _module_name(path, package)
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not isinstance(node, ast.ImportFrom):
+                continue
+            source = ("." * node.level) + (node.module or "")
+            if node.level == 0 and not source.startswith("pincal"):
+                continue
+            for alias in node.names:
+                if alias.name.startswith("_") and not alias.name.startswith("__"):
+                    found.append(f"{me}: {source}.{alias.name}")
+    return found
 
 
 def _upward_imports(graph: dict[str, set[str]]) -> list[str]:
@@ -142,6 +159,18 @@ def test_no_import_circles():
     assert cycle is None, "import circle: " + " -> ".join(cycle or [])
 
 
+def test_no_import_circles_even_for_the_type_checker():
+    """Imports under ``if TYPE_CHECKING:`` make no circle either: the files' own dependencies run one way."""
+    cycle = _cycle(_graph(type_checking=True))
+    assert cycle is None, "import circle (TYPE_CHECKING imports included): " + " -> ".join(cycle or [])
+
+
+def test_no_private_name_is_imported_across_modules():
+    """What one module takes from another is public (no ``_name``): the names say what a module offers."""
+    private = _private_imports()
+    assert not private, "\n".join(private)
+
+
 def test_no_module_is_much_over_400_lines():
     """Every module stays readable in one sitting (the issue's ~400 lines; at most MAX_LINES)."""
     long = {
@@ -183,3 +212,8 @@ def test_the_checks_see_an_upward_import_and_a_circle(tmp_path):
     (package / "measurements/sets.py").write_text("from pincal.kinematics import poe\n")
     graph = _graph(package)
     assert _upward_imports(graph) == [] and _cycle(graph) is None
+    # the circle through a TYPE_CHECKING import, and a private name taken across modules
+    (package / "cli/__init__.py").write_text("from ..view.plots import _g\n")
+    assert _cycle(_graph(package)) is None
+    assert _cycle(_graph(package, type_checking=True)) is not None
+    assert _private_imports(package) == ["pincal.cli: ..view.plots._g"]

@@ -33,8 +33,8 @@ def test_selected_poses_beat_random_ones(index, tx60_module, candidates):
     assert sel.observability.rank == 42
 
 
-def test_position_only_selection_and_bad_arguments(tx60_module, candidates):
-    """Position-only selection with a reflector works; bad index or k are InputErrors."""
+def test_position_only_selection_and_bad_arguments(tx60_module, candidates, monkeypatch):
+    """Position-only selection with a reflector works; bad index or k, or too many candidates, are InputErrors."""
     sel = select_poses(
         tx60_module, candidates, 20, orientation=False, tool_points=[[0.03, 0.0, 0.05]], error_model="revolute"
     )
@@ -43,6 +43,9 @@ def test_position_only_selection_and_bad_arguments(tx60_module, candidates):
         select_poses(tx60_module, candidates, 5, index="O2")
     with pytest.raises(InputError, match="between 1 and"):
         select_poses(tx60_module, candidates, 0)
+    monkeypatch.setenv("PINCAL_MAX_CANDIDATES", str(len(candidates) - 1))
+    with pytest.raises(InputError, match=f"candidates: {len(candidates)} candidates, more than the limit"):
+        select_poses(tx60_module, candidates, 5)
 
 
 def test_select_poses_command(tmp_path, capsys):

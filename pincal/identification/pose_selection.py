@@ -42,6 +42,7 @@ from pincal.identification.residuals import CalibrationProblem, Weighting
 from pincal.kinematics.error_model import ErrorModel, make_error_model
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
+from pincal.limits import CANDIDATES
 from pincal.threads import numeric_threads
 
 INDICES = ("O1", "O4")
@@ -175,7 +176,8 @@ def select_poses(
             ``targets``, ``sensor_pose`` and ``range_m`` for ``"hand"``.
 
     Raises:
-        InputError: an unknown index or frame, an option the kind does not take, ``k`` outside
+        InputError: an unknown index or frame, an option the kind does not take, more candidates
+            than :data:`pincal.limits.CANDIDATES`, ``k`` outside
             1 .. the candidates the kind can measure (or odd where only pairs are left).
     """
     start = time.perf_counter()
@@ -187,6 +189,7 @@ def select_poses(
     if Q.ndim != 2 or Q.shape[1] != nominal.n_joints:
         raise InputError(f"candidates: expected (M, {nominal.n_joints}) joint values, got shape {Q.shape}")
     M = len(Q)
+    CANDIDATES.check(M, "candidates")  # the API refuses what the CLI refuses
     if not 1 <= k <= M:
         raise InputError(f"k = {k}: choose between 1 and the {M} candidates")
     kind = KINDS[frame]

@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.axes import Axes
 
-from pincal.identification.kinds.drawing import Drawing, model_drawing
+from pincal.identification.kinds.drawing import Drawing
+from pincal.identification.kinds.model_drawing import model_drawing
 from pincal.identification.result import IdentificationResult
 from pincal.view.figures import FixedLayout, LegendEntry, axes_title, legend_below, log_ticks, place_labels, save_figure
 from pincal.view.style import CALIBRATED_COLOUR, NOMINAL_COLOUR

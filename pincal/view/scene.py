@@ -22,7 +22,8 @@ from numpy.typing import ArrayLike
 
 from pincal.exceptions import InputError
 from pincal.identification.kinds import KINDS, MeasurementKind
-from pincal.identification.kinds.drawing import Drawing, model_drawing
+from pincal.identification.kinds.drawing import Drawing
+from pincal.identification.kinds.model_drawing import model_drawing
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
 from pincal.measurements.sets import MeasurementSet

@@ -92,7 +92,7 @@ class ViewStyle:
     triad: float = 0.08
 
 
-def _use_loaded_mesh(obj: pin.GeometryObject) -> None:
+def use_loaded_mesh(obj: pin.GeometryObject) -> None:
     """Draw a mesh file from the triangles Pinocchio loaded, so that it takes the robot's colour.
 
     Pinocchio's meshcat loader sends a Collada (``.dae``) file as is, with its own colours, and
@@ -108,30 +108,32 @@ def _use_loaded_mesh(obj: pin.GeometryObject) -> None:
         obj.meshScale = np.ones(3)
 
 
-def _nice_step(x: float) -> float:
+def nice_step(x: float) -> float:
     """The value of the 1-2-5 series (..., 0.1, 0.2, 0.5, 1, ...) nearest to ``x > 0`` on a log scale."""
     e = math.floor(math.log10(x))
     return float(min((m * 10.0**k for k in (e - 1, e, e + 1) for m in (1, 2, 5)), key=lambda c: abs(math.log10(c / x))))
 
 
-def _rgb(colour: int) -> Array:
+def rgb(colour: int) -> Array:
+    """A ``0xRRGGBB`` colour as three floats in [0, 1]."""
     return np.array([((colour >> shift) & 0xFF) / 255 for shift in (16, 8, 0)])
 
 
-def _points(positions: Array, colours: Array, size_m: float) -> Any:
+def point_cloud(positions: Array, colours: Array, size_m: float) -> Any:
     """A meshcat point cloud of ``(N, 3)`` positions [m] with ``(N, 3)`` RGB colours in [0, 1]."""
     import meshcat.geometry as mg
 
     return mg.PointCloud(positions.T.astype(np.float32), colours.T.astype(np.float32), size=size_m)
 
 
-def _translation(p: Array) -> Array:
+def translation_matrix(p: Array) -> Array:
+    """The 4x4 homogeneous matrix of a pure translation by ``p`` [m]."""
     T = np.eye(4)
     T[:3, 3] = p
     return T
 
 
-def _segment_transform(a: Array, b: Array) -> Array:
+def segment_transform(a: Array, b: Array) -> Array:
     """Pose of a meshcat cylinder (its axis along y, centred) that joins ``a`` to ``b``."""
     d = (b - a) / np.linalg.norm(b - a)
     T = np.eye(4)
@@ -140,7 +142,7 @@ def _segment_transform(a: Array, b: Array) -> Array:
     return T
 
 
-def _three(p: ArrayLike) -> list[float]:
+def threejs_point(p: ArrayLike) -> list[float]:
     """A world point (z up) in three.js' scene coordinates (y up): ``(x, z, -y)``."""
     x, y, z = (float(c) for c in np.asarray(p, dtype=float))
     return [x, z, -y]

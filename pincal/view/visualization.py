@@ -75,13 +75,13 @@ from pincal.view.style import (
     PARTS,
     VALIDATION_POINT_COLOUR,
     ViewStyle,
-    _nice_step,
-    _points,
-    _rgb,
-    _segment_transform,
-    _three,
-    _translation,
-    _use_loaded_mesh,
+    nice_step,
+    point_cloud,
+    rgb,
+    segment_transform,
+    threejs_point,
+    translation_matrix,
+    use_loaded_mesh,
 )
 
 __all__ = [
@@ -165,7 +165,7 @@ class CalibrationView:
             )
             return capsule_geometry(poe, model, radius_scale=1.15 if ghost else 1.0)
         for obj in geometry.geometryObjects:
-            _use_loaded_mesh(obj)
+            use_loaded_mesh(obj)
             if ghost:
                 obj.meshScale = obj.meshScale * self.style.ghost_inflation
         return geometry
@@ -181,13 +181,13 @@ class CalibrationView:
         for name, (_, robot) in self.robots.items():
             alpha = style.ghost_opacity if name == "nominal" and s.calibrated is not None else 1.0
             with contextlib.redirect_stdout(io.StringIO()):
-                robot.loadViewerModel(rootNodeName=PARTS[name], visual_color=[*_rgb(colours[name]), alpha])
+                robot.loadViewerModel(rootNodeName=PARTS[name], visual_color=[*rgb(colours[name]), alpha])
 
         for name, rows in (("identification", ~s.validation_rows), ("validation", s.validation_rows)):
             if rows.any():
                 colour = VALIDATION_POINT_COLOUR if name == "validation" else IDENTIFICATION_POINT_COLOUR
                 self.vis[PARTS[f"{name}_points"]].set_object(
-                    _points(s.measured[rows], np.tile(_rgb(colour), (int(rows.sum()), 1)), style.point_size * extent)
+                    point_cloud(s.measured[rows], np.tile(rgb(colour), (int(rows.sum()), 1)), style.point_size * extent)
                 )
         low, high = self.error_range_m()
         for name in s.models:
@@ -196,7 +196,7 @@ class CalibrationView:
             material = mg.LineBasicMaterial(color=colour, transparent=True, opacity=style.cloud_opacity)
             part["vectors"].set_object(mg.LineSegments(mg.PointsGeometry(s.error_segments(name)), material))
             tips = error_colours(s.errors_m(name), low, high)
-            part["tips"].set_object(_points(s.magnified(name), tips, style.point_size * extent))
+            part["tips"].set_object(point_cloud(s.magnified(name), tips, style.point_size * extent))
         for name in s.models:  # the fixed features (targets, spheres, planes) as each model fits them
             ghost = name == "nominal" and s.calibrated is not None
             colour, alpha = (NOMINAL_COLOUR, style.ghost_opacity) if ghost else (colours[name], 1.0)
@@ -247,18 +247,18 @@ class CalibrationView:
             for k, row in enumerate(s.rows_of(index)):
                 m = s.measured[row]
                 pose["measured"][str(k)].set_object(mg.Sphere(r), mg.MeshLambertMaterial(color=MEASURED_COLOUR))
-                pose["measured"][str(k)].set_transform(_translation(m))
+                pose["measured"][str(k)].set_transform(translation_matrix(m))
                 for name in s.models:
                     colour = NOMINAL_ERROR_COLOUR if name == "nominal" else CALIBRATED_ERROR_COLOUR
                     tip, m = self._tips[name][row], s.drawing(name).expected[row]  # from that model's own fit
                     material = mg.MeshLambertMaterial(color=colour)
                     pose[name][f"point_{k}"].set_object(mg.Sphere(0.85 * r), material)
-                    pose[name][f"point_{k}"].set_transform(_translation(tip))
+                    pose[name][f"point_{k}"].set_transform(translation_matrix(tip))
                     length = float(np.linalg.norm(tip - m))
                     if length > 1e-9:
                         cylinder = mg.Cylinder(length, self.style.vector_radius * self.extent)
                         pose[name][f"vector_{k}"].set_object(cylinder, material)
-                        pose[name][f"vector_{k}"].set_transform(_segment_transform(m, tip))
+                        pose[name][f"vector_{k}"].set_transform(segment_transform(m, tip))
         return self.pose_label(number)
 
     def pose_errors_m(self, number: int) -> dict[str, float]:
@@ -292,12 +292,12 @@ class CalibrationView:
         labels = []
         if len(s.rows_of(index)):
             row = int(s.rows_of(index)[0])
-            text, at = s.main.expected_label, _three(s.measured[row])
+            text, at = s.main.expected_label, threejs_point(s.measured[row])
             labels.append({"text": text, "colour": f"#{MEASURED_COLOUR:06x}", "at": at})
             for name in s.models:
                 colour = NOMINAL_ERROR_COLOUR if name == "nominal" else CALIBRATED_ERROR_COLOUR
                 text = f"{name} x{s.factor_of(name):g}"
-                labels.append({"text": text, "colour": f"#{colour:06x}", "at": _three(self._tips[name][row])})
+                labels.append({"text": text, "colour": f"#{colour:06x}", "at": threejs_point(self._tips[name][row])})
         return {
             "pose": index,
             "n_poses": s.n_configurations,
@@ -340,7 +340,7 @@ class CalibrationView:
         """
         direction = CAMERA_DIRECTION / np.linalg.norm(CAMERA_DIRECTION)
         distance = self.radius / math.sin(math.radians(CAMERA_FOV_DEG) / 2)
-        return {"position": _three(self.centre + distance * direction), "target": _three(self.centre)}
+        return {"position": threejs_point(self.centre + distance * direction), "target": threejs_point(self.centre)}
 
     # ------------------------------------------------------------------ page
     def legend_html(self) -> str:
@@ -385,7 +385,7 @@ class CalibrationView:
         """A grid in the plane z = 0 of the world (the robot's mounting), under the robot and the points."""
         import meshcat.geometry as mg
 
-        step = _nice_step(self.extent / 12.0)  # about 12 cells across
+        step = nice_step(self.extent / 12.0)  # about 12 cells across
         half = math.ceil(0.75 * self.extent / step) * step
         cx, cy = (round(float(c) / step) * step for c in self.centre[:2])
         ticks = np.arange(-half, half + 0.5 * step, step)

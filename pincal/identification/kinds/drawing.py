@@ -16,23 +16,18 @@ The view (:mod:`pincal.view`) and the plots draw any kind from its drawing alone
 which kind it is; :meth:`Drawing.feature_rms_m` is the spread of the predicted points about each
 feature, :meth:`Drawing.summary_rms_m` the same per *summary* (a feature alone, or a group of
 features stated together: every placement of a ball bar, each of which holds one point).
-:func:`model_drawing` draws one model's identification and validation rows together.
+:func:`~pincal.identification.kinds.model_drawing.model_drawing` draws one model's
+identification and validation rows together.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pincal.kinematics import lie
 from pincal.kinematics.lie import Array
-from pincal.kinematics.poe import PoeModel
-from pincal.measurements.sets import MeasurementSet
-
-if TYPE_CHECKING:  # the kinds import this module for the hook's return type
-    from pincal.identification.kinds.base import MeasurementKind
 
 #: The shapes a :class:`Feature` can have.
 SHAPES = ("point", "sphere", "plane", "bar")
@@ -178,26 +173,3 @@ def _rms_by(errors: Array, index: np.ndarray, n: int) -> Array:
         if len(mine):
             out[k] = float(np.sqrt(np.mean(mine**2)))
     return out
-
-
-def model_drawing(kind: MeasurementKind, nu: Array, poe: PoeModel, validation: MeasurementSet | None = None) -> Drawing:
-    """One model's drawing of a kind's rows and, after them, of validation rows.
-
-    The validation rows are drawn as a calibration predicts them
-    (:class:`~pincal.identification.residuals.HeldOutRows`): the kind on those rows
-    (:meth:`~pincal.identification.kinds.base.MeasurementKind.for_validation`), its nuisance
-    carried over, what the identification never saw (a new target) fitted with the model held.
-
-    Args:
-        kind: the kind on the identification rows.
-        nu: its nuisance parameters (this model's fit; zeros for a kind made by ``from_state``).
-        poe: the model (``poe.forward`` of the rows' joints gives their tool poses).
-        validation: validation rows, or None.
-    """
-    rows = kind.measurements
-    drawing = kind.drawing(poe.forward(rows.joints), nu)
-    if validation is None:
-        return drawing
-    held = kind.for_validation(validation)
-    T = poe.forward(validation.joints)
-    return drawing.joined(held.drawing(T, kind.carry(nu, T, held)), len(rows))

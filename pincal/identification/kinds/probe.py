@@ -69,7 +69,8 @@ from pincal.identification.kinds.contact_geometry import (
 from pincal.identification.kinds.drawing import Drawing
 from pincal.identification.kinds.probe_candidates import contact_rows, plan_contacts
 from pincal.identification.kinds.probe_drawing import probe_drawing
-from pincal.identification.kinds.probe_start import fit_unseen, pair_rows, start_geometry
+from pincal.identification.kinds.probe_index import probe_index
+from pincal.identification.kinds.probe_start import fit_unseen, start_geometry
 from pincal.identification.kinds.probe_state import probe_from_state, probe_state
 from pincal.identification.kinds.tool_point import ToolPointRows
 from pincal.kinematics import lie
@@ -160,27 +161,18 @@ class TouchProbe(MeasurementKind):
         self._n0 = np.array([geometry[k].normal for k in plane_labels], dtype=float).reshape(-1, 3)
         self._d0 = np.array([geometry[k].offset for k in plane_labels], dtype=float)
         self._U = np.array([orthonormal_basis(n) for n in self._n0]).reshape(-1, 3, 2)
-        self._centre_of = {k: i for i, k in enumerate(centre_labels)}
-        self._plane_of = {k: i for i, k in enumerate(plane_labels)}
-        targets = np.asarray(self.measurements.targets)
-        kinds = np.array([self.features[k].kind for k in targets.tolist()], dtype=object)
-        label_of = [self.labels[k] for k in targets.tolist()]
-        self._rows = {kind: np.flatnonzero(kinds == kind) for kind in ("point", "sphere", "plane")}
-        self._point_centre = np.array([self._centre_of[label_of[j]] for j in self._rows["point"]], dtype=int)
-        self._sphere_centre = np.array([self._centre_of[label_of[j]] for j in self._rows["sphere"]], dtype=int)
-        self._radius = np.array([self.features[targets[j]].radius_m for j in self._rows["sphere"]], dtype=float)
-        self._plane = np.array([self._plane_of[label_of[j]] for j in self._rows["plane"]], dtype=int)
-        self._pairs, self._length = pair_rows(self.measurements, self._whole_pairs)
+        self.index = probe_index(self.measurements, centre_labels, plane_labels, self._whole_pairs)
         self._layout = self._make_layout()
 
     def _make_layout(self) -> KindLayout:
-        point, single = self._rows["point"], np.r_[self._rows["sphere"], self._rows["plane"]]
-        sizes = np.r_[np.full(len(point), 3), np.ones(len(single) + len(self._pairs), dtype=int)]
+        ix = self.index
+        point, single = ix.rows["point"], np.r_[ix.rows["sphere"], ix.rows["plane"]]
+        sizes = np.r_[np.full(len(point), 3), np.ones(len(single) + len(ix.pairs), dtype=int)]
         singles = np.r_[point, single]
-        width = 2 if len(self._pairs) else 1
-        item_rows = np.concatenate([np.repeat(singles[:, None], width, axis=1), self._pairs.reshape(-1, width)])
+        width = 2 if len(ix.pairs) else 1
+        item_rows = np.concatenate([np.repeat(singles[:, None], width, axis=1), ix.pairs.reshape(-1, width)])
         w = np.asarray(self.measurements.weights)
-        weights = np.r_[w[singles], w[self._pairs].mean(axis=1) if len(self._pairs) else np.zeros(0)]
+        weights = np.r_[w[singles], w[ix.pairs].mean(axis=1) if len(ix.pairs) else np.zeros(0)]
         return KindLayout(
             item_offsets=np.r_[0, np.cumsum(sizes)].astype(int),
             item_rows=item_rows.astype(int),
@@ -204,7 +196,7 @@ class TouchProbe(MeasurementKind):
         return self._layout
 
     # ------------------------------------------------------------------ the nuisance quantities
-    def _geometry(self, nu: Array) -> tuple[Array, Array, Array, Array, Array]:
+    def geometry(self, nu: Array) -> tuple[Array, Array, Array, Array, Array]:
         """Tool point ``(..., 3)``, centres ``(..., Kc, 3)``, normals ``(..., Kp, 3)``, offsets, ``|m|``."""
         t = self.tool_point0 + (nu[..., :3] if self.estimate_points else 0.0)
         c = self._c0 + nu[..., self._centre_cols]
@@ -214,11 +206,11 @@ class TouchProbe(MeasurementKind):
 
     def solution(self, nu: ArrayLike) -> tuple[Array, dict[str, FeatureGeometry]]:
         """The tool point ``(3,)`` [m] and every feature's absolute geometry (one parameter vector)."""
-        t, c, n, d, _ = self._geometry(np.asarray(nu, dtype=float))
+        t, c, n, d, _ = self.geometry(np.asarray(nu, dtype=float))
         geometry = {label: self._placeholder_or_start(label) for label in self.labels}
-        for label, i in self._centre_of.items():
+        for label, i in self.index.centre_of.items():
             geometry[label] = FeatureGeometry(self.features[self.labels.index(label)].kind, centre=c[i].copy())
-        for label, i in self._plane_of.items():
+        for label, i in self.index.plane_of.items():
             geometry[label] = FeatureGeometry("plane", normal=n[i].copy(), offset=float(d[i]))
         return np.array(t), geometry
 
@@ -227,9 +219,9 @@ class TouchProbe(MeasurementKind):
         nu = np.zeros(self.n_params)
         if self.estimate_points:
             nu[:3] = np.asarray(tool_point, dtype=float) - self.tool_point0
-        for label, i in self._centre_of.items():
+        for label, i in self.index.centre_of.items():
             nu[self._centre_cols[i]] = geometry[label].centre - self._c0[i]
-        for label, i in self._plane_of.items():
+        for label, i in self.index.plane_of.items():
             start = FeatureGeometry("plane", normal=self._n0[i], offset=float(self._d0[i]))
             g = geometry[label]
             nu[self._plane_cols[i]] = chart_of_plane(start, g.normal, g.offset)  # type: ignore[arg-type]
@@ -242,18 +234,19 @@ class TouchProbe(MeasurementKind):
     def _parts(self, T: Array, nu: Array, normalise: bool = True) -> tuple[list[Array], list[Array]]:
         """Residual components (normalised, unless told) and error vectors, block by block (batched)."""
         nu = np.asarray(nu, dtype=float)
-        t, c, n, d, _ = self._geometry(nu)
+        t, c, n, d, _ = self.geometry(nu)
         x = np.einsum("...nij,...j->...ni", T[..., :3, :3], t) + T[..., :3, 3]
-        rp, rs, rl, rb = self._rows["point"], self._rows["sphere"], self._rows["plane"], self._pairs
-        r_point = c[..., self._point_centre, :] - x[..., rp, :]
-        w = x[..., rs, :] - c[..., self._sphere_centre, :]
+        ix = self.index
+        rp, rs, rl, rb = ix.rows["point"], ix.rows["sphere"], ix.rows["plane"], ix.pairs
+        r_point = c[..., self.index.point_centre, :] - x[..., rp, :]
+        w = x[..., rs, :] - c[..., self.index.sphere_centre, :]
         rho = np.linalg.norm(w, axis=-1)
-        r_sphere = self._radius - rho
-        normals = n[..., self._plane, :]
-        r_plane = d[..., self._plane] - np.einsum("...mi,...mi->...m", normals, x[..., rl, :])
+        r_sphere = self.index.radius - rho
+        normals = n[..., self.index.plane, :]
+        r_plane = d[..., self.index.plane] - np.einsum("...mi,...mi->...m", normals, x[..., rl, :])
         wb = x[..., rb[:, 0], :] - x[..., rb[:, 1], :]
         length = np.linalg.norm(wb, axis=-1)
-        r_pair = self._length - length
+        r_pair = self.index.length - length
         residuals = [r_point.reshape(r_point.shape[:-2] + (-1,)), r_sphere, r_plane, r_pair]
         if self.spread0 is not None and normalise:
             factor = (self.spread0 / spread(x))[..., None]
@@ -282,14 +275,15 @@ class TouchProbe(MeasurementKind):
     def linearise(self, T: Array, nu: Array) -> Linearisation:
         """Residuals and derivatives (module docstring)."""
         nu = np.asarray(nu, dtype=float)
-        t, c, n, _, norm = self._geometry(nu)
+        t, c, n, _, norm = self.geometry(nu)
         R = T[:, :3, :3]
         x = R @ t + T[:, :3, 3]
         move = np.concatenate([np.broadcast_to(np.eye(3), (len(x), 3, 3)), -lie.hat3(x)], axis=2)  # [I, -[x]]
-        rp, rs, rl, rb = self._rows["point"], self._rows["sphere"], self._rows["plane"], self._pairs
-        u_s = x[rs] - c[self._sphere_centre]
+        ix = self.index
+        rp, rs, rl, rb = ix.rows["point"], ix.rows["sphere"], ix.rows["plane"], ix.pairs
+        u_s = x[rs] - c[self.index.sphere_centre]
         u_s /= np.linalg.norm(u_s, axis=1, keepdims=True)
-        n_l = n[self._plane]
+        n_l = n[self.index.plane]
         u_b = x[rb[:, 0]] - x[rb[:, 1]]
         u_b /= np.linalg.norm(u_b, axis=1, keepdims=True)
         # g = dr/dx per item, (M, d, 3)
@@ -320,11 +314,11 @@ class TouchProbe(MeasurementKind):
             J[:n_p, :3] = (g_point @ R[rp]).reshape(-1, 3)
             J[n_p : n_p + n_1, :3] = (g_single @ R[single])[:, 0]
             J[n_p + n_1 :, :3] = (g_pair @ (R[rb[:, 0]] - R[rb[:, 1]]))[:, 0]
-        for j, i in enumerate(self._point_centre):
+        for j, i in enumerate(self.index.point_centre):
             J[3 * j : 3 * j + 3, self._centre_cols[i]] = np.eye(3)
-        for j, i in enumerate(self._sphere_centre):
+        for j, i in enumerate(self.index.sphere_centre):
             J[n_p + j, self._centre_cols[i]] = u_s[j]
-        for j, i in enumerate(self._plane):
+        for j, i in enumerate(self.index.plane):
             P = np.eye(3) - np.outer(n[i], n[i])
             row = n_p + len(rs) + j
             J[row, self._plane_cols[i, :2]] = -(x[rl[j]] @ P @ self._U[i]) / norm[i]

@@ -37,14 +37,13 @@ does not matter. A pair's two candidates form one *unit*, chosen together
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from pincal.exceptions import InputError
-from pincal.identification.kinds.base import CandidateRows
+from pincal.identification.kinds.base import CandidateRows, MeasurementKind
 from pincal.identification.kinds.contact_geometry import FeatureGeometry, orthonormal_basis
 from pincal.identification.kinds.drawing import Feature
 from pincal.kinematics import lie
@@ -55,9 +54,6 @@ from pincal.measurements.features import MAX_FEATURE_LENGTH_M
 from pincal.measurements.features import Feature as Contact
 from pincal.measurements.sets import MeasurementSet
 from pincal.measurements.simulation import tool_in_box
-
-if TYPE_CHECKING:
-    from pincal.identification.kinds.probe import TouchProbe
 
 #: A candidate touches a feature when the nominal model puts its tool point this close to it [m] (default).
 CONTACT_TOLERANCE_M = 1e-6
@@ -126,7 +122,7 @@ def distance_m(feature: Feature, x: Array, tolerance_m: float = CONTACT_TOLERANC
 
 
 def contact_rows(
-    cls: type[TouchProbe],
+    cls: Callable[..., MeasurementKind],
     nominal: PoeModel,
     Q: Array,
     features: Sequence[Feature] | None = None,

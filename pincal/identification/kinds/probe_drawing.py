@@ -22,26 +22,22 @@ every touched point's foot, each bar placement as the segment from :math:`x_b` t
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from pincal.identification.kinds.drawing import Drawing, Feature
+from pincal.identification.kinds.probe_index import ProbeKind
 from pincal.kinematics.lie import Array
-
-if TYPE_CHECKING:  # the kind imports this module
-    from pincal.identification.kinds.probe import TouchProbe
 
 #: The summary every ball-bar placement's spread is stated in.
 BAR_GROUP = "ball bar"
 
 
-def probe_drawing(kind: TouchProbe, T: Array, nu: Array) -> Drawing:
+def probe_drawing(kind: ProbeKind, T: Array, nu: Array) -> Drawing:
     """The drawing of a probe's rows at tool poses ``T`` ``(N, 4, 4)`` and nuisance ``nu`` (module docstring)."""
-    t, c, n, d, _ = kind._geometry(np.asarray(nu, dtype=float))
+    t, c, n, d, _ = kind.geometry(np.asarray(nu, dtype=float))
     x = np.einsum("nij,j->ni", T[:, :3, :3], t) + T[:, :3, 3]
-    rows = kind._rows
-    radius = kind._radius
+    rows = kind.index.rows
+    radius = kind.index.radius
     features: list[Feature] = []
     index: dict[str, int] = {}
 
@@ -51,31 +47,31 @@ def probe_drawing(kind: TouchProbe, T: Array, nu: Array) -> Drawing:
             features.append(feature)
         return index[feature.label]
 
-    centre_label = {i: label for label, i in kind._centre_of.items()}
-    plane_label = {i: label for label, i in kind._plane_of.items()}
+    centre_label = {i: label for label, i in kind.index.centre_of.items()}
+    plane_label = {i: label for label, i in kind.index.plane_of.items()}
     predicted, expected, feature_of = [], [], []
-    for j, i in zip(rows["point"], kind._point_centre, strict=True):
+    for j, i in zip(rows["point"], kind.index.point_centre, strict=True):
         predicted.append(x[j])
         expected.append(c[i])
         feature_of.append(feature_index(Feature(centre_label[i], "point", c[i].copy())))
-    for j, i, rho in zip(rows["sphere"], kind._sphere_centre, radius, strict=True):
+    for j, i, rho in zip(rows["sphere"], kind.index.sphere_centre, radius, strict=True):
         w = x[j] - c[i]
         predicted.append(x[j])
         expected.append(c[i] + rho * w / np.linalg.norm(w))
         feature_of.append(feature_index(Feature(centre_label[i], "sphere", c[i].copy(), radius=float(rho))))
     for i in sorted(plane_label):
-        on = rows["plane"][kind._plane == i]
+        on = rows["plane"][kind.index.plane == i]
         feet = x[on] + (d[i] - x[on] @ n[i])[:, None] * n[i]
         centre = feet.mean(axis=0)
         extent = float(np.linalg.norm(feet - centre, axis=1).max())
         feature_index(Feature(plane_label[i], "plane", centre, normal=n[i].copy(), extent=extent))
-    for j, i in zip(rows["plane"], kind._plane, strict=True):
+    for j, i in zip(rows["plane"], kind.index.plane, strict=True):
         predicted.append(x[j])
         expected.append(x[j] + (d[i] - x[j] @ n[i]) * n[i])
         feature_of.append(index[plane_label[i]])
     row_of = [*rows["point"], *rows["sphere"], *rows["plane"]]
     targets = np.asarray(kind.measurements.targets)
-    for (a, b), length in zip(kind._pairs, kind._length, strict=True):
+    for (a, b), length in zip(kind.index.pairs, kind.index.length, strict=True):
         u = (x[a] - x[b]) / np.linalg.norm(x[a] - x[b])
         end = x[b] + length * u
         predicted.append(x[a])

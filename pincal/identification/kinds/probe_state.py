@@ -10,22 +10,23 @@ zero nuisance vector holds that state, as ``pincal view DIR`` draws a result fol
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable, Mapping
+from typing import Any, TypeVar
 
 import numpy as np
 
 from pincal.exceptions import InputError
 from pincal.identification.kinds.base import state_array
 from pincal.identification.kinds.contact_geometry import FeatureGeometry
+from pincal.identification.kinds.probe_index import ProbeKind
 from pincal.kinematics.lie import Array
 from pincal.measurements.sets import MeasurementSet
 
-if TYPE_CHECKING:  # the kind imports this module
-    from pincal.identification.kinds.probe import TouchProbe
+#: A touch probe's type (:class:`~pincal.identification.kinds.probe.TouchProbe`, which imports this module).
+Probe = TypeVar("Probe", bound=ProbeKind)
 
 
-def probe_state(kind: TouchProbe, nu: Array) -> dict[str, Any]:
+def probe_state(kind: ProbeKind, nu: Array) -> dict[str, Any]:
     """``tool_points`` ``(1, 3)`` [m], ``target_labels`` (``("tool point",)``), ``features`` by label (SI).
 
     Each touched feature: ``kind``, ``n_rows``, its given ``radius_m`` or ``length_m`` and its
@@ -50,7 +51,7 @@ def _sizes(feature: Any) -> dict[str, float]:
     return {k: v for k, v in (("radius_m", feature.radius_m), ("length_m", feature.length_m)) if v is not None}
 
 
-def probe_from_state(cls: type[TouchProbe], measurements: MeasurementSet, state: Mapping[str, Any]) -> TouchProbe:
+def probe_from_state(cls: Callable[..., Probe], measurements: MeasurementSet, state: Mapping[str, Any]) -> Probe:
     """The kind ``cls`` on ``measurements`` at a state's tool point and features (the inverse of :func:`probe_state`).
 
     Raises:

@@ -2,18 +2,16 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from pincal.identification.kinds.base import ChainTerm, KindLayout, Linearisation, MeasurementKind, ResidualBlock
+from pincal.identification.kinds.probe_index import ProbeKind
 from pincal.kinematics import lie
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
 from pincal.measurements.sets import MeasurementSet
-
-if TYPE_CHECKING:
-    from pincal.identification.kinds.probe import TouchProbe
 
 
 class ToolPointRows(MeasurementKind):
@@ -33,7 +31,7 @@ class ToolPointRows(MeasurementKind):
     fixes_base = False
     fixes_scale = False
 
-    def __init__(self, probe: TouchProbe, Q: Array) -> None:
+    def __init__(self, probe: ProbeKind, Q: Array) -> None:
         super().__init__(MeasurementSet(np.asarray(Q, dtype=float), np.zeros((len(Q), 3))))
         self.probe = probe
         self._layout = KindLayout.rows(len(Q), 3, (False, False, False), None)
@@ -56,7 +54,7 @@ class ToolPointRows(MeasurementKind):
 
     def residuals(self, T: Array, nu: Array) -> Array:
         """``(..., 3 N)``: minus the tool point of every row."""
-        t = self.probe._geometry(np.asarray(nu, dtype=float))[0]
+        t = self.probe.geometry(np.asarray(nu, dtype=float))[0]
         x = np.einsum("...nij,...j->...ni", T[..., :3, :3], t) + T[..., :3, 3]
         return -x.reshape(x.shape[:-2] + (-1,))
 
@@ -67,7 +65,7 @@ class ToolPointRows(MeasurementKind):
 
     def linearise(self, T: Array, nu: Array) -> Linearisation:
         r""":math:`-[I, -[x]_\times]` per row, :math:`-R_j` for the tool point."""
-        t = self.probe._geometry(np.asarray(nu, dtype=float))[0]
+        t = self.probe.geometry(np.asarray(nu, dtype=float))[0]
         R = T[:, :3, :3]
         x = R @ t + T[:, :3, 3]
         G = -np.concatenate([np.broadcast_to(np.eye(3), (len(x), 3, 3)), -lie.hat3(x)], axis=2)
