@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from pincal.identification.campaigns import STRESS_CASES, make_campaign, validation_rms_mm
+from pincal.identification.candidates import solve_normal, solve_normal_batched
 from pincal.identification.cross_validation import folds_of_groups, item_groups
 from pincal.identification.identifiability import FreeParameters
 from pincal.identification.lm import LmSettings, levenberg_marquardt
@@ -70,3 +71,17 @@ def test_tiago_like_campaign_chooses_a_fit_that_beats_nominal():
     r = calibrate(c.nominal, c.identification, method="lm", frame="tracker")
     assert not r.selection.chosen.nominal
     assert validation_rms_mm(r, c.validation) < 0.5 * validation_rms_mm(r, c.validation, nominal=True)
+
+
+def test_batched_normal_solves_equal_one_at_a_time():
+    """solve_normal_batched gives solve_normal's answer per system, a singular system among them included."""
+    rng = np.random.default_rng(3)
+    J = rng.normal(size=(4, 30, 6))
+    H = np.einsum("kri,krj->kij", J, J)
+    b = rng.normal(size=(4, 6))
+    one_by_one = np.array([solve_normal(Hk, bk) for Hk, bk in zip(H, b, strict=True)])
+    np.testing.assert_allclose(solve_normal_batched(H, b), one_by_one, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(np.einsum("kij,kj->ki", H, one_by_one), b, atol=1e-10)
+    H[2, :, 0] = H[2, 0, :] = 0.0  # rank deficient: Cholesky fails, least squares for every system
+    one_by_one = np.array([solve_normal(Hk, bk) for Hk, bk in zip(H, b, strict=True)])
+    np.testing.assert_allclose(solve_normal_batched(H, b), one_by_one, rtol=1e-10, atol=1e-12)

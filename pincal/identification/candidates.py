@@ -311,6 +311,21 @@ def solve_normal(H: Array, b: Array) -> Array:
         return np.asarray(np.linalg.lstsq(H, b, rcond=None)[0], dtype=float)
 
 
+def solve_normal_batched(H: Array, b: Array) -> Array:
+    """:func:`solve_normal` of ``(K, B, B)`` systems ``H`` and ``(K, B)`` right-hand sides: one Cholesky call for all.
+
+    Where a Cholesky factorisation fails, every system is solved by :func:`solve_normal` (the same answers).
+    """
+    if not b.shape[-1]:
+        return np.zeros(b.shape)
+    try:
+        L = np.linalg.cholesky(H)
+    except np.linalg.LinAlgError:
+        return np.array([solve_normal(Hk, bk) for Hk, bk in zip(H, b, strict=True)])
+    y = np.linalg.solve(L, b[..., None])
+    return np.asarray(np.linalg.solve(np.swapaxes(L, -1, -2), y)[..., 0], dtype=float)
+
+
 def nominal_fit(candidate: Candidate, cp: CandidateProblem, r0: Array) -> CandidateFit:
     """The nominal model: kinematics and compliance fixed at zero, the nuisance free (fitted at the start already)."""
     problem = cp.problem

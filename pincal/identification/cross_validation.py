@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pincal.identification.candidates import LINEARITY_TOLERANCE, Candidate, CandidateFit, solve_normal
+from pincal.identification.candidates import LINEARITY_TOLERANCE, Candidate, CandidateFit, solve_normal_batched
 from pincal.identification.lm import LmSettings, levenberg_marquardt
 from pincal.identification.residuals import CalibrationProblem
 from pincal.kinematics.lie import Array
@@ -148,13 +148,11 @@ def cross_validate_all(
         r, q, w = fit.residuals, fit.q, fit.prior_weights
         P = w * w
         g = J.T @ r
-        steps = []
-        diagonal = np.diag_indices_from(A)
-        for comp, A_f, Jc in zip(component_masks, folds_A, held_J, strict=True):
-            H = A - A_f
-            H[diagonal] += P
-            steps.append(solve_normal(H, -(g - Jc.T @ r[comp]) - P * q))
-        estimates = q + np.array(steps).reshape(len(held_out), -1)
+        H = A[None] - np.array(folds_A)  # (k, B, B): each fold's training rows' normal matrix
+        diagonal = np.arange(len(A))
+        H[:, diagonal, diagonal] += P
+        b = np.array([-(g - Jc.T @ r[comp]) - P * q for comp, Jc in zip(component_masks, held_J, strict=True)])
+        estimates = q + solve_normal_batched(H, b).reshape(len(held_out), -1)
         plans.append((fit, estimates, A, P))
         all_estimates.append(fit.free.expand(estimates))
     squares_all, position_all, angle_all = _item_squares(problem, np.concatenate(all_estimates))

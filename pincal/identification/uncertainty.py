@@ -105,7 +105,7 @@ def parameter_uncertainty(
     Jf = (Jw[:, free.index] / s_p).reshape(n_workspace, 3, -1)
     if kind.aligned:  # stated after the best rigid (and scale) alignment: those motions are not errors
         Jf = _aligned(Jf, -r.reshape(n_workspace, 3) / s_p, "scale" in kind.aligned)
-    trace = np.einsum("nib,bc,nic->n", Jf, cov, Jf)
+    trace = np.einsum("nib,nib->n", Jf @ cov, Jf)  # trace(J_n cov J_n^T) per configuration, one matmul
     rms_mm = np.sqrt(np.clip(trace, 0.0, None)) * 1e3
     return Uncertainty(
         parameter_std=std,
