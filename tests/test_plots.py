@@ -10,8 +10,10 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import StepPatch
 
 import pincal.view.plots as plots
+from pincal.exceptions import InputError
 from pincal.identification import calibrate
 from pincal.measurements.datasets import load_default
+from pincal.view.processes import PLOT_PROCESSES_VARIABLE, DrawingError, can_fork, draw_in_processes, plot_processes
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -29,7 +31,8 @@ def results():
 
 @pytest.fixture
 def figures(monkeypatch):
-    """Capture every figure instead of only writing it (the file is still written)."""
+    """Capture every figure instead of only writing it (the file is still written; drawn in this process)."""
+    monkeypatch.setenv(PLOT_PROCESSES_VARIABLE, "1")  # a forked drawing process would capture in its own memory
     captured = []
     save = plots.save_figure
 
@@ -325,3 +328,58 @@ def test_rows_of_a_fixed_frame_have_no_feature_plot(results, tmp_path):
 
     assert write_kind_plots(results["lm"], tmp_path) == []
     assert not (tmp_path / "feature_spread.png").exists()
+
+
+@pytest.mark.skipif(not can_fork(), reason="forked drawing needs Linux and no other thread")
+def test_figures_drawn_in_processes_are_the_files_drawn_here(results, tmp_path, monkeypatch):
+    """Two drawing processes write the same files, byte for byte and in the same order, as drawing in turn here."""
+    (tmp_path / "forked").mkdir()
+    (tmp_path / "here").mkdir()
+    monkeypatch.setenv(PLOT_PROCESSES_VARIABLE, "2")
+    forked = plots.write_result_plots(results["igwo+lm"], tmp_path / "forked")
+    monkeypatch.setenv(PLOT_PROCESSES_VARIABLE, "1")
+    here = plots.write_result_plots(results["igwo+lm"], tmp_path / "here")
+    assert [p.name for p in forked] == [p.name for p in here] and len(here) == 6
+    assert [p.parent for p in forked] == [tmp_path / "forked"] * 6
+    for a, b in zip(forked, here, strict=True):
+        assert a.read_bytes() == b.read_bytes(), a.name
+
+
+@pytest.mark.skipif(not can_fork(), reason="forked drawing needs Linux and no other thread")
+def test_a_figure_that_fails_in_a_drawing_process_is_raised_with_its_traceback(tmp_path):
+    """A job's exception in a forked process reaches the caller as a DrawingError naming it (Ctrl-C as itself)."""
+
+    def good(name):
+        path = tmp_path / name
+        path.write_text(name)
+        return [path]
+
+    def bad():
+        raise ValueError("no such colour: mauve")
+
+    assert draw_in_processes([lambda: good("a"), lambda: good("b"), lambda: good("c")], 2) == [
+        tmp_path / "a",
+        tmp_path / "b",
+        tmp_path / "c",
+    ]
+    with pytest.raises(DrawingError, match="(?s)ValueError: no such colour: mauve"):
+        draw_in_processes([lambda: good("d"), bad], 2)
+    assert (tmp_path / "d").read_text() == "d"
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):  # Ctrl-C in a drawing process is Ctrl-C here, not a fault
+        draw_in_processes([lambda: good("e"), interrupted], 2)
+
+
+def test_plot_processes_reads_its_variable(monkeypatch):
+    """PINCAL_PLOT_PROCESSES sets the drawing processes; anything but a positive integer is refused."""
+    monkeypatch.setenv(PLOT_PROCESSES_VARIABLE, "3")
+    assert plot_processes() == 3
+    monkeypatch.delenv(PLOT_PROCESSES_VARIABLE)
+    assert 1 <= plot_processes() <= 2
+    for text in ("0", "two", "-1"):
+        monkeypatch.setenv(PLOT_PROCESSES_VARIABLE, text)
+        with pytest.raises(InputError, match=PLOT_PROCESSES_VARIABLE):
+            plot_processes()

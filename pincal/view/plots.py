@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import textwrap
 from collections.abc import Mapping, Sequence
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +35,7 @@ from pincal.view.figures import (
     save_figure,
     value_scale,
 )
+from pincal.view.processes import Job, draw_in_processes, one_figure
 
 NOMINAL_COLOUR = "#d95f02"
 CALIBRATED_COLOUR = "#1b9e77"
@@ -426,7 +428,8 @@ def write_result_plots(result: IdentificationResult, folder: str | Path) -> list
     and attitude errors before and after, the paper's Figs. 4-5), ``histograms_identification.png``
     and ``histograms_validation.png``, ``workspace_errors.png`` (error against the tool's
     distance from the base) and ``convergence.png``. The validation files are written only when
-    the result has a validation set. Each set's errors are computed once, for all its figures.
+    the result has a validation set. Each set's errors are computed once, for all its figures,
+    which are then drawn side by side (:func:`pincal.view.processes.draw_in_processes`).
     For rows of fixed features (a sensor's targets), ``feature_spread.png`` too
     (:mod:`pincal.view.kind_plots`).
     """
@@ -435,12 +438,13 @@ def write_result_plots(result: IdentificationResult, folder: str | Path) -> list
     if result.validation is not None:
         sets.append(("validation", result.validation))
     errors = [(name, mset, _before_after(result, mset)) for name, mset in sets]
-    written = []
-    for name, mset, both in errors:
-        written.append(_pose_errors_figure(result, mset, name, both, folder / f"pose_errors_{name}.png"))
-        written.append(_histograms_figure(result, mset, name, both, folder / f"histograms_{name}.png"))
-    written.append(_workspace_figure(result, errors, folder / "workspace_errors.png"))
-    written.append(plot_stage_convergence(result, folder / "convergence.png"))
     from pincal.view.kind_plots import write_kind_plots  # the fixed features of a kind that has them
 
-    return written + write_kind_plots(result, folder)
+    jobs: list[Job] = []
+    for name, mset, both in errors:
+        for stem, draw in (("pose_errors", _pose_errors_figure), ("histograms", _histograms_figure)):
+            jobs.append(partial(one_figure, draw, result, mset, name, both, folder / f"{stem}_{name}.png"))
+    jobs.append(partial(one_figure, _workspace_figure, result, errors, folder / "workspace_errors.png"))
+    jobs.append(partial(one_figure, plot_stage_convergence, result, folder / "convergence.png"))
+    jobs.append(partial(write_kind_plots, result, folder))
+    return draw_in_processes(jobs)  # side by side in forked processes where that is safe
