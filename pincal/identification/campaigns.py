@@ -14,10 +14,12 @@ day) or re-registered on the validation rows with the kinematics held (another d
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from pincal.exceptions import InputError
 from pincal.identification.identifiability import FreeParameters
 from pincal.identification.kinds import TrackerFrame
 from pincal.identification.lm import LmSettings, levenberg_marquardt
@@ -242,6 +244,7 @@ def fixed_choice_errors(campaign: StressCampaign) -> dict[str, float]:
 
     The best of them is the "best in hindsight" the default is judged against: no user could
     pick it without the validation data. Keys: ``"poe42"``, ``"poe42 1 mm"``, ``"revolute 0.3 mm"``, ...
+    A choice whose fit runs off (the calibration refuses it) counts as ``inf``.
     """
     from pincal.identification.pipeline import calibrate
     from pincal.identification.settings import DEFAULT_PRIORS
@@ -250,15 +253,21 @@ def fixed_choice_errors(campaign: StressCampaign) -> dict[str, float]:
     out = {}
     for em in ("poe42", "revolute"):
         for prior in (None, *DEFAULT_PRIORS):
-            r = calibrate(
-                campaign.nominal,
-                campaign.identification,
-                method="lm",
-                frame=case.frame,
-                error_model=em,
-                prior=prior,
-                compliance=None,
-            )
             name = em if prior is None else f"{em} {prior.length_m * 1e3:g} mm"
+            try:
+                r = calibrate(
+                    campaign.nominal,
+                    campaign.identification,
+                    method="lm",
+                    frame=case.frame,
+                    error_model=em,
+                    prior=prior,
+                    compliance=None,
+                )
+            except InputError as error:  # a plain fit that runs off is refused, as a user asking for it is told
+                if "ran off" not in str(error):
+                    raise
+                out[name] = math.inf
+                continue
             out[name] = validation_rms_mm(r, campaign.validation, case.other_day)
     return out
