@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pincal.diagnostics import Diagnostic
-from pincal.exceptions import InputError
+from pincal.identification.candidate_problems import candidate_problem, compliance_trials, on_every_row, warm_start
 from pincal.identification.candidates import Candidate, CandidateFit, CandidateProblem, fit_candidates, polished
 from pincal.identification.cross_validation import (
     MIN_CONFIGURATIONS_FOR_CV,
@@ -39,12 +39,9 @@ from pincal.identification.cross_validation import (
 )
 from pincal.identification.gwo import Progress
 from pincal.identification.plausibility import MINIMUM_RATIO, check_enough_configurations
-from pincal.identification.preparation import PreparedProblem, registered_nominal
+from pincal.identification.preparation import PreparedProblem
 from pincal.identification.prior import ANGLE_RANGE_RAD, LENGTH_RANGE_M
-from pincal.identification.residuals import CalibrationProblem
 from pincal.identification.settings import CalibrationRequest
-from pincal.kinematics.lie import Array
-from pincal.kinematics.nearest_urdf import nearest_urdf_model
 from pincal.measurements.sets import MeasurementSet
 
 #: Above this many configurations the comparison runs on a seeded sample of them (its cost then
@@ -192,100 +189,6 @@ def compliance_pays(rigid: CandidateScore, compliant: CandidateScore) -> bool:
     return bool(diff.mean() > COMPLIANCE_STANDARD_ERRORS * _standard_error(diff))
 
 
-def candidate_problem(
-    prepared: PreparedProblem,
-    request: CalibrationRequest,
-    error_model: str,
-    compliance: bool,
-    rows: MeasurementSet,
-    at: Array | None = None,
-) -> CandidateProblem:
-    """The problem of an error model, rigid or with the prepared compliance block, on ``rows``: start and scan.
-
-    Args:
-        prepared: the prepared problem.
-        request: the checked arguments.
-        error_model: the error model's name.
-        compliance: with the prepared compliance block.
-        rows: the rows.
-        at: a whole parameter vector (of the rigid problem; the compliance block is appended at
-            zero) to take the Jacobian and the scan at instead of the start: the block is tried
-            on a fit already made, where one Jacobian serves the scan and the fit's first step.
-    """
-    base = prepared.problem
-    problem = base.with_chain(
-        prepared.error_model(error_model), prepared.basis if compliance else None
-    ).with_measurements(rows)
-    start = problem.zero()
-    start[problem.nuisance_block] = prepared.start[base.nuisance_block]
-    if rows is not prepared.identification:
-        start = registered_nominal(problem, request.settings.lm, start)
-    if (
-        problem.n_params == base.n_params
-        and rows is prepared.identification
-        and not compliance
-        and (problem.error_model.name == base.error_model.name)
-    ):
-        return CandidateProblem(problem, start, prepared.observable, prepared.jacobian, None, prepared.residuals)
-    point = start
-    if at is not None:
-        point = start.copy()
-        point[: min(len(at), problem.n_params)] = at[: problem.n_params]
-    if at is None and rows is prepared.identification and not compliance and base.error_model.name == "poe42":
-        # At the nominal model every error model's Jacobian is poe42's times d(twists)/d(parameters).
-        r, J = prepared.residuals, _mapped_jacobian(prepared.jacobian, base, problem)
-        return CandidateProblem(problem, start, prepared.free_mask(problem, request, start, J), J, None, r)
-    r, J = problem.jacobian(point)
-    return CandidateProblem(
-        problem, start, prepared.free_mask(problem, request, point, J), J, None if at is None else point, r
-    )
-
-
-def _mapped_jacobian(J_poe42: Array, poe42: CalibrationProblem, problem: CalibrationProblem) -> Array:
-    """The Jacobian of ``problem`` at the nominal model from that of the same problem under poe42 (chain rule)."""
-    em = problem.error_model
-    M = np.zeros((poe42.n_kinematic, em.n_params))
-    for k, D in enumerate(em.twist_jacobians(em.zero())):
-        M[6 * k : 6 * k + 6, em.blocks[k]] = D
-    M[-6:, em.blocks[-1]] = np.eye(6)  # the same tool block (right perturbation)
-    J = np.empty((len(J_poe42), problem.n_params))
-    J[:, problem.kinematic_block] = J_poe42[:, poe42.kinematic_block] @ M
-    J[:, problem.n_kinematic :] = J_poe42[:, poe42.n_kinematic :]
-    return J
-
-
-def warm_start(fits: Sequence[CandidateFit], problem: CalibrationProblem) -> Array | None:
-    """Another error model's best fit of the same rows as a start of ``problem`` (its nearest URDF for a revolute one).
-
-    The next error model's fits then start near their solution instead of at the nominal model:
-    one Gauss-Newton step from there usually replaces a Levenberg-Marquardt run (each fit still
-    starts from the known point of lowest cost, the nominal model included). The best fit under
-    a prior is taken (a plain fit may have run off), else the best one. None without a fitted
-    candidate, or when ``problem``'s error model cannot hold the fit's nearest URDF.
-    """
-    fitted = [f for f in fits if not f.candidate.nominal and _same_rows(f.problem, problem)]
-    held = [f for f in fitted if f.candidate.prior is not None]  # a plain fit may have run off
-    if not fitted:
-        return None
-    best = min(held or fitted, key=lambda f: float(f.residuals @ f.residuals))
-    p = best.parameters
-    model, _ = nearest_urdf_model(best.problem.poe(p))
-    try:
-        kinematic = problem.error_model.parameters_of(model)
-    except InputError:  # a pitch or gain the error model cannot hold
-        return None
-    out = problem.zero()
-    out[problem.kinematic_block] = kinematic
-    out[problem.nuisance_block] = best.problem.nuisance(p)
-    return out
-
-
-def _same_rows(a: CalibrationProblem, b: CalibrationProblem) -> bool:
-    """The two problems read the same rows through the same kind (their nuisance parameters correspond)."""
-    same_kind = type(a.kind) is type(b.kind) and a.kind.measurements is b.kind.measurements
-    return same_kind and a.nuisance_block.stop - a.n_kinematic == b.nuisance_block.stop - b.n_kinematic
-
-
 def _enough_residuals(cp: CandidateProblem) -> bool:
     n_free = int(np.count_nonzero(cp.observable))
     return cp.problem.n_distinct_residuals >= MINIMUM_RATIO * n_free
@@ -364,18 +267,11 @@ def choose_model(
     if request.compliance == "auto" and prepared.basis is not None:
         # The block is tried on every error model's rigid pick; the best is kept only if it pays.
         fitted_scores = [x for x in admissible if not x.candidate.nominal]
-        trials = []
-        for pick in path_picks(fitted_scores if choosing else [chosen_score]):
-            base = pick.candidate
-            trial = Candidate(base.error_model, base.prior, compliance=True)
-            rigid = fits[base]
-            cp = candidate_problem(prepared, request, base.error_model, True, rows, at=rigid.parameters)
-            fitted = fit_candidates(cp, [trial], s.lm, s.residual_sigma_floor)  # sigma of its own plain fit
-            fits.update(fitted)
-            trials.append(cross_validate(fitted[trial], held_out, groups, s.lm))
-            cv_problems = {**cv_problems, trial.key: cp}
-        scores += trials
-        kept = [x for x in trials if within_bounds(fits[x.candidate])]
+        picks = path_picks(fitted_scores if choosing else [chosen_score])
+        tried = compliance_trials(prepared, request, picks, fits, rows, (held_out, groups))
+        scores += [x for x, _ in tried]
+        cv_problems = {**cv_problems, **{x.candidate.key: cp for x, cp in tried}}
+        kept = [x for x, _ in tried if within_bounds(fits[x.candidate])]
         best_trial = min(kept, key=lambda x: x.cost_per_row) if kept else None
         if best_trial is not None and compliance_pays(chosen_score, best_trial):
             chosen, chosen_score = best_trial.candidate, best_trial
@@ -393,15 +289,7 @@ def choose_model(
         urdf_fit = None if urdf is None else fits[urdf]  # a Gauss-Newton step passed its linearity check: no polish
         return ModelChoice(chosen, polished(fits[chosen], s.lm), cp, selection, fits, tuple(warnings), urdf_fit)
     # The comparison ran on a sample: the chosen candidate (and the URDF's) on every row, from their sample fits.
-    refits = {}
-    for c in [chosen] + ([] if urdf is None else [urdf]):
-        full = candidate_problem(prepared, request, c.error_model, c.compliance, identification)
-        refits[c] = (
-            full,
-            fit_candidates(full, [c], s.lm, s.residual_sigma_floor, sigma=fits[c].sigma, start_from=fits[c].parameters)[
-                c
-            ],
-        )
+    refits = {c: on_every_row(prepared, request, fits[c]) for c in [chosen] + ([] if urdf is None else [urdf])}
     full, fit = refits[chosen]
     urdf_fit = None if urdf is None else refits[urdf][1]
     everything = {**fits, **{c: f for c, (_, f) in refits.items()}}
