@@ -24,6 +24,7 @@ and one batched evaluation of its ``k`` estimates: linear in the number of poses
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -232,6 +233,14 @@ def _score(
     )
 
 
+#: A fold's refit stops when an accepted step lowers its cost by less than this fraction (LM's
+#: ``ftol`` for the refits, not the fits'). On an ill-conditioned plain fit LM otherwise crawls
+#: along a flat valley for tens of iterations more; the scores stay within 0.34 % of exact
+#: refits (tests/test_cross_validation.py), as with ``ftol`` 1e-10, and the SIMULATED
+#: TIAGo-like calibration takes 0.80 s instead of 0.95 s.
+REFIT_FTOL = 1e-6
+
+
 def _refit(fit: CandidateFit, train: np.ndarray, x0: Array, settings: LmSettings) -> Array:
     """Levenberg-Marquardt on the training components only (with the candidate's prior rows), from ``x0``."""
     w = fit.prior_weights
@@ -246,7 +255,9 @@ def _refit(fit: CandidateFit, train: np.ndarray, x0: Array, settings: LmSettings
         r, J = fit.plain.jacobian(x)
         return np.concatenate([r[train], w[prior_rows] * x[prior_rows]]), np.vstack([J[train], Jp])
 
-    return levenberg_marquardt(jacobian, residuals, x0, settings).x
+    return levenberg_marquardt(
+        jacobian, residuals, x0, dataclasses.replace(settings, ftol=max(settings.ftol, REFIT_FTOL))
+    ).x
 
 
 def effective_parameters(A: Array, P: Array) -> float:
