@@ -41,7 +41,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from pincal.files import check_output_file
     from pincal.limits import ROWS
     from pincal.measurements.configurations import read_configurations
-    from pincal.measurements.measurement_files import write_measurements
     from pincal.measurements.simulation import (
         TX60_CAMPAIGN_BOX,
         TX60_CAMPAIGN_JOINT_RANGE_DEG,
@@ -105,25 +104,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         + (f" at the configurations of {args.configurations}" if given is not None else ""),
         configurations=given,
     )
-    comment = "\n".join(
-        [
-            f"simulated data, not real measurements: {campaign.description.removeprefix('simulated: ')}",
-            f"robot: {label}, chain {poe.base_frame} -> {poe.tool_frame}; rows in the base frame {poe.base_frame}",
-            f"truth: {truth_text}",
-            "columns: joints [deg], tool position [mm]" + ("" if args.position_only else ", orientation quaternion"),
-        ]
-    )
-    write_measurements(
-        out,
-        campaign.measurements,
-        joint_unit="deg",
-        length_unit="mm",
-        orientation=None if args.position_only else "quaternion",
-        comment=comment,
-        joint_kinds=poe.joint_kinds,
-    )
-    info(args, f"wrote {out}: {len(campaign.measurements)} simulated rows ({campaign.description})")
-    return 0
+    lines = [
+        f"robot: {label}, chain {poe.base_frame} -> {poe.tool_frame}; rows in the base frame {poe.base_frame}",
+        f"truth: {truth_text}",
+        "columns: joints [deg], tool position [mm]" + ("" if args.position_only else ", orientation quaternion"),
+    ]
+    return _write_simulated(args, out, poe, campaign, lines)
 
 
 #: ``--truth``: the paper's errors, a physical random truth (joint placements), random twist errors.
@@ -163,7 +149,6 @@ def _simulate_hand(args: argparse.Namespace, poe: Any, label: str, out: Any) -> 
     import pinocchio as pin
 
     from pincal.measurements.hand_simulation import simulate_hand_campaign
-    from pincal.measurements.measurement_files import write_measurements
     from pincal.measurements.simulation import TrackerNoise
 
     if args.configurations or args.outliers:
@@ -193,29 +178,16 @@ def _simulate_hand(args: argparse.Namespace, poe: Any, label: str, out: Any) -> 
         f"{name} at ({', '.join(f'{v * 1e3:.6g}' for v in t[:3, 3])}) mm"
         for name, t in zip(campaign.measurements.target_labels, campaign.targets, strict=True)
     )
-    comment = "\n".join(
-        [
-            f"simulated data, not real measurements: {campaign.description.removeprefix('simulated: ')}",
-            f"robot: {label}, chain {poe.base_frame} -> {poe.tool_frame}; rows: each target in the sensor frame",
-            f"truth: {truth_text}",
-            f"sensor in the tool frame (true, used to plan the poses): ({mm}) mm, rpy ({rpy}) deg",
-            f"targets in the base frame {poe.base_frame} (true): {targets}",
-            "columns: joints [deg], the target's position in the sensor frame [mm]"
-            + ("" if args.position_only else ", its orientation quaternion in the sensor frame")
-            + ", target label; calibrate with --frame hand",
-        ]
-    )
-    write_measurements(
-        out,
-        campaign.measurements,
-        joint_unit="deg",
-        length_unit="mm",
-        orientation=None if args.position_only else "quaternion",
-        comment=comment,
-        joint_kinds=poe.joint_kinds,
-    )
-    info(args, f"wrote {out}: {len(campaign.measurements)} simulated rows ({campaign.description})")
-    return 0
+    lines = [
+        f"robot: {label}, chain {poe.base_frame} -> {poe.tool_frame}; rows: each target in the sensor frame",
+        f"truth: {truth_text}",
+        f"sensor in the tool frame (true, used to plan the poses): ({mm}) mm, rpy ({rpy}) deg",
+        f"targets in the base frame {poe.base_frame} (true): {targets}",
+        "columns: joints [deg], the target's position in the sensor frame [mm]"
+        + ("" if args.position_only else ", its orientation quaternion in the sensor frame")
+        + ", target label; calibrate with --frame hand",
+    ]
+    return _write_simulated(args, out, poe, campaign, lines)
 
 
 def _write_contacts(args: argparse.Namespace, poe: Any, label: str, truth: Any, truth_text: str, out: Any) -> int:
@@ -223,7 +195,6 @@ def _write_contacts(args: argparse.Namespace, poe: Any, label: str, truth: Any, 
     import numpy as np
 
     from pincal.measurements.contact_simulation import DEFAULT_TOOL_POINT, simulate_contacts
-    from pincal.measurements.measurement_files import write_measurements
     from pincal.measurements.simulation import TX60_CAMPAIGN_BOX
 
     for option, given in (("configurations", args.configurations), ("position-only", args.position_only)):
@@ -250,19 +221,32 @@ def _write_contacts(args: argparse.Namespace, poe: Any, label: str, truth: Any, 
         workspace=box if box is not None else (TX60_CAMPAIGN_BOX if is_tx60 else None),
         label=f"written by pincal simulate for {label}",
     )
-    comment = "\n".join(
-        [
-            f"simulated data, not real measurements: {campaign.description.removeprefix('simulated: ')}",
-            f"robot: {label}, chain {poe.base_frame} -> {poe.tool_frame}; features in the base frame {poe.base_frame}",
-            f"truth: {truth_text}",
-            "columns: joints [deg], the feature touched (target, feature), radius and length [mm]; no readings; "
-            "calibrate with --frame probe (or ball-bar)",
-        ]
-    )
+    lines = [
+        f"robot: {label}, chain {poe.base_frame} -> {poe.tool_frame}; features in the base frame {poe.base_frame}",
+        f"truth: {truth_text}",
+        "columns: joints [deg], the feature touched (target, feature), radius and length [mm]; no readings; "
+        "calibrate with --frame probe (or ball-bar)",
+    ]
+    return _write_simulated(args, out, poe, campaign, lines)
+
+
+def _write_simulated(args: argparse.Namespace, out: Any, poe: Any, campaign: Any, lines: list[str]) -> int:
+    """Write a simulated campaign's rows (deg, mm, quaternions where it has orientations) under its comment lines."""
+    from pincal.measurements.measurement_files import write_measurements
+
+    mset, description = campaign.measurements, campaign.description
+    header = f"simulated data, not real measurements: {description.removeprefix('simulated: ')}"
     write_measurements(
-        out, campaign.measurements, joint_unit="deg", length_unit="mm", comment=comment, joint_kinds=poe.joint_kinds
+        out,
+        mset,
+        joint_unit="deg",
+        length_unit="mm",
+        orientation="quaternion" if mset.has_orientation else None,
+        comment="\n".join([header, *lines]),
+        joint_kinds=poe.joint_kinds,
     )
-    info(args, f"wrote {out}: {len(campaign.measurements)} simulated rows without readings ({campaign.description})")
+    what = "simulated rows" if mset.has_readings else "simulated rows without readings"
+    info(args, f"wrote {out}: {len(mset)} {what} ({description})")
     return 0
 
 
