@@ -26,7 +26,7 @@ import numpy as np
 import pincal
 from pincal import lie
 from pincal.identification.kinds import HandSensor
-from pincal.identification.pose_campaigns import held_out_hand_error_mm
+from pincal.identification.pose_campaigns import SELECTION_HEADERS, held_out_hand_error_mm, selection_row
 from pincal.identification.pose_selection import select_poses
 from pincal.kinematics.tables import format_table
 from pincal.measurements.simulation import perturb_joint_placements
@@ -68,21 +68,8 @@ def main() -> None:
                 )
                 for s in sets
             ]
-            chosen, random = errors[0], np.array(errors[1:])
-            rows.append(
-                [
-                    seed,
-                    k,
-                    f"{chosen:.4f}",
-                    f"{np.median(random):.4f}",
-                    f"{random.min():.4f}",
-                    f"{random.max():.4f}",
-                    f"{np.mean(random > chosen):.0%}",
-                    f"{sel.observability.O1:.4f}",
-                    f"{sel.random_observability.O1:.4f}",
-                ]
-            )
-    headers = ["truth", "k", "chosen", "random median", "best", "worst", "beaten", "O1 chosen", "O1 random"]
+            rows.append(selection_row(seed, k, errors, sel))
+    headers = list(SELECTION_HEADERS)
     title = (
         f"SIMULATED TX60, a sensor on the hand: chosen against random views of one target, held-out RMS error of "
         f"the sensor's origin after a rigid fit [mm] ({args.random_sets} random sets, {args.draws} noise draws each)"

@@ -27,7 +27,7 @@ import numpy as np
 
 import pincal
 from pincal.identification.kinds import Feature, TouchProbe
-from pincal.identification.pose_campaigns import held_out_probe_error_mm
+from pincal.identification.pose_campaigns import SELECTION_HEADERS, held_out_probe_error_mm, selection_row
 from pincal.identification.pose_selection import random_candidates, select_poses
 from pincal.kinematics.tables import format_table
 from pincal.measurements.simulation import TX60_CAMPAIGN_BOX, configurations_in_box, perturb_joint_placements
@@ -74,21 +74,8 @@ def main() -> None:
                     )
                 except pincal.InputError:  # too few residuals to calibrate
                     errors.append(np.inf)
-            chosen, random = errors[0], np.array(errors[1:])
-            rows.append(
-                [
-                    seed,
-                    k,
-                    f"{chosen:.4f}",
-                    f"{np.median(random):.4f}",
-                    f"{random.min():.4f}",
-                    f"{random.max():.4f}",
-                    f"{np.mean(random > chosen):.0%}",
-                    f"{sel.observability.O1:.4f}",
-                    f"{sel.random_observability.O1:.4f}",
-                ]
-            )
-    headers = ["truth", "k", "chosen", "random median", "best", "worst", "beaten", "O1 chosen", "O1 random"]
+            rows.append(selection_row(seed, k, errors, sel))
+    headers = list(SELECTION_HEADERS)
     title = (
         f"SIMULATED TX60, a touch probe on two pivots and a 300 mm ball bar: chosen against random contacts, held-out "
         f"RMS error of the tool point after a rigid fit [mm] ({args.random_sets} random sets, {args.draws} noise "

@@ -177,3 +177,27 @@ def held_out_probe_error_mm(
         placed = lie.act(result.model.forward(held_out), np.broadcast_to(result.tool_points[0], (len(held_out), 3)))
         errors.append(aligned_rms_mm(placed, true_points))
     return float(np.sqrt(np.mean(np.square(errors))))
+
+
+#: The columns of :func:`selection_row`.
+SELECTION_HEADERS = ("truth", "k", "chosen", "random median", "best", "worst", "beaten", "O1 chosen", "O1 random")
+
+
+def selection_row(seed: int, k: int, errors: list[float], selection: Any) -> list[str]:
+    """A table row comparing chosen poses with random sets: ``errors`` [mm] are the chosen set's, then the random ones'.
+
+    ``beaten``: the share of random sets whose error is above the chosen set's; the O1 columns
+    are the selection's observability index and the random comparison set's.
+    """
+    chosen, random = errors[0], np.array(errors[1:])
+    return [
+        str(seed),
+        str(k),
+        f"{chosen:.4f}",
+        f"{np.median(random):.4f}",
+        f"{random.min():.4f}",
+        f"{random.max():.4f}",
+        f"{np.mean(random > chosen):.0%}",
+        f"{selection.observability.O1:.4f}",
+        f"{selection.random_observability.O1:.4f}",
+    ]
