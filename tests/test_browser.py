@@ -248,27 +248,36 @@ def test_pincal_view_command_serves_the_page(browser, view, demo_folder):
     assert counts["calibrated robot"] > 5000 and counts["nominal robot"] > 1500, counts
 
 
-def test_chromium_draws_a_hand_results_targets_in_both_colours(browser, hand_folder, shots, capsys):
-    """A sensor-on-the-hand result: each fit of the targets shows in its colour; the caption states the spread."""
+def feature_pixels(browser, folder, shots, name):
+    """A result folder's view: caption, colour counts full, empty and of each fit's features alone (less empty).
+
+    Screenshots ``<name>_pose_1.png`` and ``<name>_<part>.png`` go to ``shots``.
+    """
     from pincal.cli.view import scene_of_folder
     from pincal.view.visualization import open_view
 
-    scene, urdf = scene_of_folder(hand_folder)
+    scene, urdf = scene_of_folder(folder)
     server, v = open_view(scene, urdf)
     try:
         load(browser, server.url, n_meshes_of(server))
         summary = str(browser.execute_script("return document.getElementById('pincal-summary').textContent;"))
-        full = colour_counts(capture(browser, shots / "hand_pose_1.png"))
+        full = colour_counts(capture(browser, shots / f"{name}_pose_1.png"))
         v.set_visible("all", False)
         empty = colour_counts(capture(browser))
         alone = {}
         for part in ("calibrated_features", "nominal_features"):
             only(v, part)
             alone[part] = {
-                k: n - empty[k] for k, n in colour_counts(capture(browser, shots / f"hand_{part}.png")).items()
+                k: n - empty[k] for k, n in colour_counts(capture(browser, shots / f"{name}_{part}.png")).items()
             }
     finally:
         server.close()
+    return summary, full, empty, alone
+
+
+def test_chromium_draws_a_hand_results_targets_in_both_colours(browser, hand_folder, shots, capsys):
+    """A sensor-on-the-hand result: each fit of the targets shows in its colour; the caption states the spread."""
+    summary, full, empty, alone = feature_pixels(browser, hand_folder, shots, "hand")
     with capsys.disabled():
         print(f"\nhand view pixels, full {full}, empty {empty}, targets alone {alone}")
     assert "target T1: RMS distance of the predicted points to it, nominal" in summary, summary
@@ -295,25 +304,7 @@ def probe_folder(tmp_path_factory):
 
 def test_chromium_draws_a_probe_results_spheres_and_bar_in_both_colours(browser, probe_folder, shots, capsys):
     """A touch-probe result: each fit of the spheres and bar placements shows in its colour; the caption, spreads."""
-    from pincal.cli.view import scene_of_folder
-    from pincal.view.visualization import open_view
-
-    scene, urdf = scene_of_folder(probe_folder)
-    server, v = open_view(scene, urdf)
-    try:
-        load(browser, server.url, n_meshes_of(server))
-        summary = str(browser.execute_script("return document.getElementById('pincal-summary').textContent;"))
-        full = colour_counts(capture(browser, shots / "probe_pose_1.png"))
-        v.set_visible("all", False)
-        empty = colour_counts(capture(browser))
-        alone = {}
-        for part in ("calibrated_features", "nominal_features"):
-            only(v, part)
-            alone[part] = {
-                k: n - empty[k] for k, n in colour_counts(capture(browser, shots / f"probe_{part}.png")).items()
-            }
-    finally:
-        server.close()
+    summary, full, empty, alone = feature_pixels(browser, probe_folder, shots, "probe")
     with capsys.disabled():
         print(f"\nprobe view pixels, full {full}, empty {empty}, features alone {alone}")
     assert "feature sphere1: RMS distance of the predicted points to it, nominal" in summary, summary
