@@ -43,7 +43,7 @@ from pincal.kinematics import lie
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
 
-#: The candidate gauge directions, in the order of :func:`gauge_directions`.
+#: The candidate gauge directions, in the order of :attr:`Survey.directions`.
 DIRECTIONS = (
     "base translation x",
     "base translation y",
@@ -162,13 +162,6 @@ def survey(problem: CalibrationProblem, p: ArrayLike, J: Array) -> Survey:
             change += float(np.sum(np.abs(cost - factor * cost0)))
         misses[i] = np.sqrt(change) / (_TEST_STEP * size)
     return Survey(G, misses, turns)
-
-
-def gauge_directions(problem: CalibrationProblem, p: ArrayLike) -> Array:
-    """``(7, B)``: the candidate directions :data:`DIRECTIONS` at ``p`` (rows of NaN where one cannot be formed)."""
-    p = np.asarray(p, dtype=float)
-    _, J = problem.jacobian(p)
-    return survey(problem, p, J).directions
 
 
 @dataclass(frozen=True)

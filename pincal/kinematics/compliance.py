@@ -50,8 +50,6 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from pincal.exceptions import InputError
-from pincal.kinematics import lie
-from pincal.kinematics.error_model import chain_products
 from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import REVOLUTE, PoeModel
 
@@ -436,12 +434,3 @@ class ComplianceBasis:
             s.payload_kg,
             s.payload_com_m,
         )
-
-
-def joint_columns(twists: Array, Q: Array) -> Array:
-    r"""``(N, 6, n)`` spatial twist of the chain per unit motion of joint i.
-
-    Column i is :math:`\mathrm{Ad}(\prod_{k<i} e^{\hat\xi_k\theta_k})\,\xi_i` (Pinocchio order).
-    """
-    prefix = chain_products(twists, Q)
-    return np.einsum("nkab,kb->nak", lie.adjoint(prefix[:, :-1]), twists)

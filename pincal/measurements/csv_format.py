@@ -22,10 +22,6 @@ from pincal.kinematics.lie import Array
 from pincal.kinematics.poe import PoeModel
 from pincal.limits import CSV_BYTES
 
-#: CSV files larger than this are refused before reading [bytes] (a campaign is a few MB; the
-#: default of :data:`pincal.limits.CSV_BYTES`, which ``PINCAL_MAX_CSV_BYTES`` changes).
-MAX_CSV_BYTES = CSV_BYTES.default
-
 #: Size of one unit of each accepted column unit, in SI (rad, m).
 ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180.0}
 
