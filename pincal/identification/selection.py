@@ -87,11 +87,6 @@ class Selection:
         """The chosen candidate's score."""
         return self.score(self.chosen.name)
 
-    @property
-    def nominal_score(self) -> CandidateScore | None:
-        """The nominal model's score (None if it was not scored)."""
-        return next((s for s in self.scores if s.candidate.nominal), None)
-
     def to_dict(self) -> dict[str, object]:
         """JSON-ready dict."""
         return {
