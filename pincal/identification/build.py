@@ -23,7 +23,7 @@ from pincal.identification.metrics import ErrorStats, error_stats
 from pincal.identification.observability import observability_of_jacobian
 from pincal.identification.plausibility import plausibility_diagnostics
 from pincal.identification.preparation import PreparedProblem
-from pincal.identification.prior import ANGLE_RANGE_RAD, LENGTH_RANGE_M
+from pincal.identification.prior import ANGLE_RANGE_RAD, LENGTH_RANGE_M, kinematics_in_range
 from pincal.identification.residuals import CalibrationProblem, HeldOutRows
 from pincal.identification.result import IdentificationResult, UrdfModel
 from pincal.identification.selection import ModelChoice
@@ -173,8 +173,7 @@ def build_result(
     gauge = gauge_of(prepared.survey(problem, staged.parameters))  # the survey the scans used
     p_final, scale = align_gauge(problem, staged.parameters, prepared.nominal, gauge.scale_free)
     gauge = dataclasses.replace(gauge, scale=scale)
-    bound = np.where(np.array(problem.error_model.param_units) == "rad", ANGLE_RANGE_RAD[1], LENGTH_RANGE_M[1])
-    if not np.all(np.isfinite(p_final)) or not np.all(np.abs(problem.kinematic(p_final)) <= bound):
+    if not np.all(np.isfinite(p_final)) or not kinematics_in_range(problem, p_final):
         raise InputError(
             f"{prepared.identification.source}: the fit ran off (kinematic errors not finite or beyond "
             f"{LENGTH_RANGE_M[1]:g} m / {ANGLE_RANGE_RAD[1]:g} rad): check the data's units (joint values in "

@@ -35,6 +35,13 @@ LENGTH_RANGE_M = (1e-9, 1e3)
 ANGLE_RANGE_RAD = (1e-9, 10.0)
 
 
+def kinematics_in_range(problem: CalibrationProblem, p: ArrayLike) -> bool:
+    """``p``'s kinematic errors are finite and within what any calibration gives (the ranges' upper ends)."""
+    kinematic = problem.kinematic(np.asarray(p, dtype=float))
+    bound = np.where(np.array(problem.error_model.param_units) == "rad", ANGLE_RANGE_RAD[1], LENGTH_RANGE_M[1])
+    return bool(np.all(np.abs(kinematic) <= bound))  # NaN fails too
+
+
 @dataclass(frozen=True)
 class Prior:
     """Standard deviations of the kinematic errors a priori.

@@ -40,7 +40,7 @@ from pincal.identification.cross_validation import (
 from pincal.identification.gwo import Progress
 from pincal.identification.plausibility import MINIMUM_RATIO, check_enough_configurations
 from pincal.identification.preparation import PreparedProblem
-from pincal.identification.prior import ANGLE_RANGE_RAD, LENGTH_RANGE_M
+from pincal.identification.prior import kinematics_in_range
 from pincal.identification.settings import CalibrationRequest
 from pincal.measurements.sets import MeasurementSet
 
@@ -293,10 +293,7 @@ def choose_model(
 
 def within_bounds(fit: CandidateFit) -> bool:
     """The fit's kinematic errors are finite and within what any calibration gives (1 km, 10 rad)."""
-    problem = fit.problem
-    kinematic = problem.kinematic(fit.parameters)
-    bound = np.where(np.array(problem.error_model.param_units) == "rad", ANGLE_RANGE_RAD[1], LENGTH_RANGE_M[1])
-    return bool(np.all(np.abs(kinematic) <= bound))  # NaN fails too
+    return kinematics_in_range(fit.problem, fit.parameters)
 
 
 def urdf_pick(scores: Sequence[CandidateScore], chosen: Candidate) -> Candidate | None:
