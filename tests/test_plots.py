@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -333,6 +335,10 @@ def test_rows_of_a_fixed_frame_have_no_feature_plot(results, tmp_path):
 @pytest.mark.skipif(not can_fork(), reason="forked drawing needs Linux and no other thread")
 def test_figures_drawn_in_processes_are_the_files_drawn_here(results, tmp_path, monkeypatch):
     """Two drawing processes write the same files, byte for byte and in the same order, as drawing in turn here."""
+    if not can_fork():  # another thread started since collection: the drawing would stay here
+        pytest.skip("a thread is running: draw_in_processes would not fork")
+    pids = draw_in_processes([lambda: [Path(str(os.getpid()))], lambda: [Path(str(os.getpid()))]], 2)
+    assert len({str(p) for p in pids}) == 2 and str(os.getpid()) not in {str(p) for p in pids}  # really forked
     (tmp_path / "forked").mkdir()
     (tmp_path / "here").mkdir()
     monkeypatch.setenv(PLOT_PROCESSES_VARIABLE, "2")
