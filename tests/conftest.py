@@ -188,3 +188,20 @@ def hand_folder(tmp_path_factory):
     calibrate = ["calibrate", "tx60", "--frame", "hand", "--data", str(data), "--split", "40", *pose, *fast]
     assert main([*calibrate, "--out", str(out), "--quiet"]) == 0
     return out
+
+
+def check_jacobian(problem, p, atol: float = 1e-12) -> None:
+    """The problem's analytic Jacobian at ``p`` equals central differences within 1e-6 relative.
+
+    Its residuals equal ``residuals(p)`` to ``atol``; a column may also pass with both below 1e-9
+    (a parameter the rows do not see); the step is 1e-6.
+    """
+    r, J = problem.jacobian(p)
+    np.testing.assert_allclose(r, problem.residuals(p), atol=atol)
+    h = 1e-6
+    for k in range(problem.n_params):
+        e = np.zeros(problem.n_params)
+        e[k] = h
+        fd = (problem.residuals(p + e) - problem.residuals(p - e)) / (2 * h)
+        err = np.linalg.norm(J[:, k] - fd) / max(np.linalg.norm(fd), 1e-300)
+        assert err <= 1e-6 or np.linalg.norm(fd) < 1e-9, (problem.param_names[k], err)

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import cached_poe
+from conftest import cached_poe, check_jacobian
 
 from pincal import calibrate, compensate, export_urdf, lie, load_calibrated
 from pincal.cli import main
@@ -76,15 +76,7 @@ def test_jacobian_of_the_compliance_block_matches_central_differences(tx60, basi
     problem = CalibrationProblem(RevoluteErrors(tx60), kind, compliance=comp)
     assert problem.compliance_block.stop == problem.n_params and problem.compliance_block.start > 0
     p = rng.normal(scale=2e-3, size=problem.n_params)
-    r, J = problem.jacobian(p)
-    np.testing.assert_allclose(r, problem.residuals(p), atol=1e-12)
-    h = 1e-6
-    for k in range(problem.n_params):
-        e = np.zeros(problem.n_params)
-        e[k] = h
-        fd = (problem.residuals(p + e) - problem.residuals(p - e)) / (2 * h)
-        err = np.linalg.norm(J[:, k] - fd) / max(np.linalg.norm(fd), 1e-300)
-        assert err <= 1e-6 or np.linalg.norm(fd) < 1e-9, (problem.param_names[k], err)
+    check_jacobian(problem, p)
     np.testing.assert_allclose(problem.fitness(np.stack([p, 2 * p]))[1], problem.fitness(2 * p), rtol=1e-12)
     expected = problem.item_norms(p).sum()
     assert problem.fitness(p) == pytest.approx(expected, rel=1e-12)

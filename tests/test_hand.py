@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import check_jacobian
 
 from pincal import lie
 from pincal.exceptions import InputError
@@ -40,15 +41,8 @@ def test_hand_jacobian_matches_central_differences(tx60, orientation):
     assert problem.n_params == 42 + 6 + 2 * (6 if orientation else 3)
     p = rng.normal(scale=2e-3, size=problem.n_params)
     p[42:] += rng.normal(scale=0.05, size=problem.n_params - 42)  # away from the start: J_r(mu), J_r(rho) matter
-    r, J = problem.jacobian(p)
-    np.testing.assert_allclose(r, problem.residuals(p), atol=1e-12)
-    h = 1e-6
-    for k in range(problem.n_params):
-        e = np.zeros(problem.n_params)
-        e[k] = h
-        fd = (problem.residuals(p + e) - problem.residuals(p - e)) / (2 * h)
-        err = np.linalg.norm(J[:, k] - fd) / max(np.linalg.norm(fd), 1e-300)
-        assert err <= 1e-6 or np.linalg.norm(fd) < 1e-9, (problem.param_names[k], err)
+    check_jacobian(problem, p)
+    r = problem.residuals(p)
     assert problem.fitness(p) == pytest.approx(problem.item_norms(p).sum(), rel=1e-12)
     dp, dphi = problem.errors(p)  # base-frame vectors of the residuals' lengths
     lengths = np.linalg.norm(r.reshape(len(noisy), -1, 3), axis=2)

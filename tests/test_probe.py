@@ -6,6 +6,7 @@ import functools
 
 import numpy as np
 import pytest
+from conftest import check_jacobian
 
 from pincal.exceptions import InputError
 from pincal.identification.kinds import BallBar, BaseFrame, TouchProbe, make_kind
@@ -36,19 +37,6 @@ def mixed_set(tx60, rng):
     return MeasurementSet.from_contacts(Q, labels, features)
 
 
-def check_jacobian(problem, p):
-    """Every analytic column equals central differences within 1e-6 relative."""
-    r, J = problem.jacobian(p)
-    np.testing.assert_allclose(r, problem.residuals(p), atol=1e-10)
-    h = 1e-6
-    for k in range(problem.n_params):
-        e = np.zeros(problem.n_params)
-        e[k] = h
-        fd = (problem.residuals(p + e) - problem.residuals(p - e)) / (2 * h)
-        err = np.linalg.norm(J[:, k] - fd) / max(np.linalg.norm(fd), 1e-300)
-        assert err <= 1e-6 or np.linalg.norm(fd) < 1e-9, (problem.param_names[k], err)
-
-
 @pytest.mark.parametrize("error_model", [Poe42, RevoluteErrors])
 def test_probe_jacobian_matches_central_differences(tx60, error_model):
     """Points, spheres, planes and pairs: the chain, tool-point and feature columns equal central differences."""
@@ -56,7 +44,7 @@ def test_probe_jacobian_matches_central_differences(tx60, error_model):
     kind = TouchProbe(mixed_set(tx60, rng), TOOL + 0.01).started(tx60)
     assert kind.spread0 is None  # a sphere and pairs hold lengths: no normalisation
     problem = CalibrationProblem(error_model(tx60), kind)
-    check_jacobian(problem, rng.normal(scale=2e-3, size=problem.n_params))
+    check_jacobian(problem, rng.normal(scale=2e-3, size=problem.n_params), atol=1e-10)
 
 
 def test_scale_free_jacobian_with_the_spread_normalisation(tx60):
@@ -69,7 +57,7 @@ def test_scale_free_jacobian_with_the_spread_normalisation(tx60):
     assert kind.spread0 is not None and not kind.fixes_scale
     problem = CalibrationProblem(Poe42(tx60), kind)
     p = rng.normal(scale=2e-3, size=problem.n_params)
-    check_jacobian(problem, p)
+    check_jacobian(problem, p, atol=1e-10)
     raw = TouchProbe(mset, TOOL, start=kind.start)  # the same without the nominal model: unnormalised
     x = lie.act(problem.poses(p), problem.kind.solution(problem.nuisance(p))[0][None])
     spread = np.sqrt(np.mean(np.sum((x - x.mean(axis=0)) ** 2, axis=1)))

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import check_jacobian
 
 from pincal import lie
 from pincal.exceptions import InputError
@@ -117,15 +118,7 @@ def test_jacobian_with_points_and_tracker_matches_central_differences(tx60, orie
         kind = BaseFrame(mset, points + 0.01, with_points)
     problem = CalibrationProblem(Poe42(tx60), kind)
     p = rng.normal(scale=2e-3, size=problem.n_params)
-    r, J = problem.jacobian(p)
-    np.testing.assert_allclose(r, problem.residuals(p), atol=1e-12)
-    h = 1e-6
-    for k in range(problem.n_params):
-        e = np.zeros(problem.n_params)
-        e[k] = h
-        fd = (problem.residuals(p + e) - problem.residuals(p - e)) / (2 * h)
-        err = np.linalg.norm(J[:, k] - fd) / max(np.linalg.norm(fd), 1e-300)
-        assert err <= 1e-6 or np.linalg.norm(fd) < 1e-9, (problem.param_names[k], err)
+    check_jacobian(problem, p)
     np.testing.assert_allclose(problem.fitness(p[None])[0], problem.fitness(p), rtol=1e-12)
     expected = problem.item_norms(p).sum()
     assert problem.fitness(p) == pytest.approx(expected, rel=1e-12)
