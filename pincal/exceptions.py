@@ -63,6 +63,10 @@ class InputError(PincalError, ValueError):
     """A file or value given by the user that pincal cannot use; the message names it."""
 
 
+class FitRanOff(InputError):
+    """A calibration whose estimate left any plausible range (kinematic errors beyond 1 km / 10 rad, or not finite)."""
+
+
 class ShapeError(PincalError, ValueError):
     """An array argument of the wrong shape."""
 

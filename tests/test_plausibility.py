@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import cached_poe
 
-from pincal.exceptions import InputError
+from pincal.exceptions import FitRanOff, InputError
 from pincal.identification import calibrate
 from pincal.identification.plausibility import check_enough_configurations, minimum_rows, plausibility_diagnostics
 from pincal.measurements.simulation import (
@@ -68,7 +68,7 @@ def test_radians_under_degree_headers_are_flagged():
     """Joint values 57 times too small: plain poe42 runs off and is refused naming radians; a prior's fit warns."""
     ident, _ = campaign()
     small = dataclasses.replace(ident, joints=np.radians(ident.joints))
-    with pytest.raises(InputError, match=r"the fit ran off .*radians under a \[deg\] header"):
+    with pytest.raises(FitRanOff, match=r"the fit ran off .*radians under a \[deg\] header"):
         calibrate(cached_poe("tx60"), small, method="lm", error_model="poe42", prior=None)
     result = calibrate(cached_poe("tx60"), small, method="lm")  # the default holds it with a prior
     warnings = plausibility_diagnostics(result)

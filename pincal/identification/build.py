@@ -16,7 +16,7 @@ import dataclasses
 import numpy as np
 
 from pincal.diagnostics import Diagnostic
-from pincal.exceptions import InputError
+from pincal.exceptions import FitRanOff
 from pincal.identification import checks
 from pincal.identification.gauge import gauge_of, nearest_similarity, rescaled
 from pincal.identification.metrics import ErrorStats, error_stats
@@ -174,7 +174,7 @@ def build_result(
     p_final, scale = align_gauge(problem, staged.parameters, prepared.nominal, gauge.scale_free)
     gauge = dataclasses.replace(gauge, scale=scale)
     if not np.all(np.isfinite(p_final)) or not kinematics_in_range(problem, p_final):
-        raise InputError(
+        raise FitRanOff(
             f"{prepared.identification.source}: the fit ran off (kinematic errors not finite or beyond "
             f"{LENGTH_RANGE_M[1]:g} m / {ANGLE_RANGE_RAD[1]:g} rad): check the data's units (joint values in "
             "radians under a [deg] header?) and frame, or give a prior"

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pincal.exceptions import InputError
+from pincal.exceptions import FitRanOff
 from pincal.identification.identifiability import FreeParameters
 from pincal.identification.kinds import TrackerFrame
 from pincal.identification.lm import LmSettings, levenberg_marquardt
@@ -264,9 +264,7 @@ def fixed_choice_errors(campaign: StressCampaign) -> dict[str, float]:
                     prior=prior,
                     compliance=None,
                 )
-            except InputError as error:  # a plain fit that runs off is refused, as a user asking for it is told
-                if "ran off" not in str(error):
-                    raise
+            except FitRanOff:  # a plain fit that runs off is refused, as a user asking for it is told
                 out[name] = math.inf
                 continue
             out[name] = validation_rms_mm(r, campaign.validation, case.other_day)
